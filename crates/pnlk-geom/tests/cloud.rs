@@ -1,0 +1,190 @@
+//! Point-cloud operations, sampling, perturbations, the sensor model and the kd-tree.
+
+use nalgebra::Vector3;
+use pnlk_geom::knn::{NearestNeighbors, median};
+use pnlk_geom::partial::{SENSOR_SHIFT, visibility_mask};
+use pnlk_geom::perturb::{TestPerturbation, training_twist};
+use pnlk_geom::{PointCloud, Se3, rng, shapes};
+use rand::Rng;
+
+fn random_cloud(n: usize, seed: u64) -> PointCloud {
+    let mut r = rng(seed);
+    PointCloud::new((0..n).map(|_| [r.random::<f32>() * 4.0 - 1.0, r.random(), r.random::<f32>() * 2.0]).collect())
+}
+
+#[test]
+fn unit_box_normalisation_matches_reference() {
+    let mut c = random_cloud(500, 1);
+    let before = c.clone();
+    let ub = c.normalize_unit_box().unwrap();
+    let b = c.bounding_box().unwrap();
+    assert!((b.max_extent() - 1.0).abs() < 1e-5);
+    let m = c.centroid().unwrap();
+    assert!(m.iter().all(|v| v.abs() < 1e-6), "{m:?}");
+    // The returned similarity maps the original onto the normalised cloud and back.
+    for (p, q) in before.points().iter().zip(c.points()) {
+        let a = ub.apply(*p);
+        let back = ub.undo(*q);
+        for i in 0..3 {
+            assert!((a[i] - q[i]).abs() < 1e-5 && (back[i] - p[i]).abs() < 1e-5);
+        }
+    }
+    let mut flat = PointCloud::new(vec![[1.0, 2.0, 3.0]; 4]);
+    assert!(flat.normalize_unit_box().is_err());
+}
+
+#[test]
+fn centring_and_validation() {
+    let mut c = PointCloud::new(vec![[1.0, 0.0, 0.0], [3.0, 2.0, -4.0]]);
+    assert_eq!(c.centre().unwrap(), [2.0, 1.0, -2.0]);
+    assert_eq!(c.points()[0], [-1.0, -1.0, 2.0]);
+    assert!(PointCloud::new(vec![]).validate().is_err());
+    assert!(PointCloud::new(vec![]).centroid().is_err());
+    let bad = PointCloud::new(vec![[0.0; 3], [0.0, f32::NAN, 0.0]]);
+    assert!(matches!(bad.validate(), Err(pnlk_geom::GeomError::NonFinite { index: 1, .. })));
+    assert!(PointCloud::with_normals(vec![[0.0; 3]], vec![]).is_err());
+}
+
+#[test]
+fn resampling_is_seeded_and_follows_the_reference_scheme() {
+    let c = random_cloud(100, 2);
+    let a = c.resample(60, &mut rng(7)).unwrap();
+    let b = c.resample(60, &mut rng(7)).unwrap();
+    assert_eq!(a, b);
+    assert_ne!(a, c.resample(60, &mut rng(8)).unwrap());
+    let idx = pnlk_geom::cloud::resample_indices(100, 60, &mut rng(7)).unwrap();
+    let mut s = idx.clone();
+    s.sort();
+    s.dedup();
+    assert_eq!(s.len(), 60, "a subset without replacement");
+    // N < n: repeated permutations, so every index appears 2 or 3 times for 250 of 100.
+    let idx = pnlk_geom::cloud::resample_indices(100, 250, &mut rng(7)).unwrap();
+    let mut counts = [0usize; 100];
+    idx.iter().for_each(|&i| counts[i] += 1);
+    assert!(counts.iter().all(|&k| k == 2 || k == 3));
+    assert_eq!(counts.iter().filter(|&&k| k == 3).count(), 50);
+    assert!(c.resample(10, &mut rng(0)).is_ok());
+    assert!(PointCloud::default().resample(10, &mut rng(0)).is_err());
+}
+
+#[test]
+fn surface_sampling_is_area_weighted_and_on_the_surface() {
+    // A 2×1×1 box: the four long faces hold 8 of the 10 units of area.
+    let mesh = shapes::cuboid([2.0, 1.0, 1.0]);
+    assert!((mesh.area() - 10.0).abs() < 1e-9);
+    let c = mesh.sample_surface(20000, &mut rng(3)).unwrap();
+    let mut on_ends = 0;
+    for (p, n) in c.points().iter().zip(c.normals().unwrap()) {
+        let on_face = (p[0].abs() - 1.0).abs() < 1e-5 || (p[1].abs() - 0.5).abs() < 1e-5 || (p[2].abs() - 0.5).abs() < 1e-5;
+        assert!(on_face, "{p:?} is not on the box");
+        assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-5);
+        if (p[0].abs() - 1.0).abs() < 1e-5 {
+            on_ends += 1;
+        }
+    }
+    let frac = on_ends as f64 / 20000.0;
+    assert!((frac - 0.2).abs() < 0.01, "end faces hold {frac}, expected 0.2");
+    let flat = pnlk_geom::TriangleMesh::new(vec![[0.0; 3]; 3], vec![[0, 1, 2]]).unwrap();
+    assert!(flat.sample_surface(10, &mut rng(0)).is_err());
+    assert!(pnlk_geom::TriangleMesh::new(vec![[0.0; 3]; 3], vec![[0, 1, 3]]).is_err());
+}
+
+#[test]
+fn gaussian_noise_has_the_requested_spread() {
+    let mut c = PointCloud::new(vec![[0.0; 3]; 20000]);
+    c.add_gaussian_noise(0.02, &mut rng(4)).unwrap();
+    let var: f64 = c.points().iter().flat_map(|p| p.iter()).map(|&v| (v as f64).powi(2)).sum::<f64>() / 60000.0;
+    assert!((var.sqrt() - 0.02).abs() < 0.0005, "std {}", var.sqrt());
+    let mut j = PointCloud::new(vec![[0.0; 3]; 1000]);
+    j.jitter(0.05, 0.05, &mut rng(5)).unwrap();
+    assert!(j.points().iter().flat_map(|p| p.iter()).all(|v| v.abs() <= 0.05));
+}
+
+#[test]
+fn transform_moves_points_and_rotates_normals() {
+    let g = Se3::exp(&pnlk_geom::Twist::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 1.0, 0.0, 0.0));
+    let c = PointCloud::with_normals(vec![[1.0, 0.0, 0.0]], vec![[1.0, 0.0, 0.0]]).unwrap();
+    let t = c.transformed(&g);
+    let expect = g.apply(&Vector3::new(1.0, 0.0, 0.0));
+    assert!((t.points()[0][0] as f64 - expect.x).abs() < 1e-6 && (t.points()[0][1] as f64 - expect.y).abs() < 1e-6);
+    assert!((t.normals().unwrap()[0][1] - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn sensor_model_keeps_the_near_half() {
+    let mut c = shapes::sphere(0.5, 24, 48).sample_surface(10000, &mut rng(6)).unwrap();
+    c.centre().unwrap();
+    let mask = visibility_mask(c.points()).unwrap();
+    let kept = mask.iter().filter(|m| **m).count() as f64 / mask.len() as f64;
+    assert!((0.4..0.6).contains(&kept), "kept {kept}");
+    // The kept points face the sensor: they lie on the side of −[1,1,1].
+    let dir = Vector3::from(SENSOR_SHIFT).normalize();
+    for (p, &m) in c.points().iter().zip(&mask) {
+        let d = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64).dot(&dir);
+        if m {
+            assert!(d < 0.05, "visible point on the far side: {d}");
+        }
+    }
+    assert!(visibility_mask(&[]).is_err());
+}
+
+#[test]
+fn training_perturbations_match_the_reference_distribution() {
+    let mut r = rng(9);
+    let angles: Vec<f64> = (0..20000)
+        .map(|_| {
+            let xi = training_twist(0.8, &mut r);
+            assert!(xi.norm() <= 0.8 + 1e-12);
+            Se3::exp(&xi).angle_deg()
+        })
+        .collect();
+    let mean = angles.iter().sum::<f64>() / angles.len() as f64;
+    let max = angles.iter().cloned().fold(0.0, f64::max);
+    // conventions.md: rotation angles up to 45.7°, mean 15.6°.
+    assert!((mean - 15.6).abs() < 0.4, "mean {mean}");
+    assert!(max <= 45.84 && max > 40.0, "max {max}");
+}
+
+#[test]
+fn test_perturbations_have_the_exact_angle() {
+    let mut r = rng(10);
+    for _ in 0..200 {
+        let p = TestPerturbation::sample(30.0, 0.3, &mut r).unwrap();
+        assert!((p.transform().angle_deg() - 30.0).abs() < 1e-9);
+        assert!(p.translation.iter().all(|t| (0.0..=0.3).contains(t)));
+        assert_eq!(p.row()[3..], [p.translation.x, p.translation.y, p.translation.z]);
+    }
+    let a = TestPerturbation::sample(45.0, 0.3, &mut rng(1)).unwrap();
+    assert_eq!(a, TestPerturbation::sample(45.0, 0.3, &mut rng(1)).unwrap());
+    assert!(TestPerturbation::sample(200.0, 0.3, &mut r).is_err());
+    assert!(TestPerturbation::sample(10.0, -1.0, &mut r).is_err());
+}
+
+#[test]
+fn kd_tree_agrees_with_brute_force() {
+    let c = random_cloud(3000, 11);
+    let q = random_cloud(300, 12);
+    let tree = NearestNeighbors::new(c.points()).unwrap();
+    for p in q.points() {
+        let brute = c
+            .points()
+            .iter()
+            .map(|x| (0..3).map(|i| (x[i] - p[i]).powi(2)).sum::<f32>())
+            .fold(f32::INFINITY, f32::min);
+        let (i, d) = tree.nearest(p);
+        assert!((d - brute).abs() < 1e-6);
+        let x = c.points()[i];
+        assert!(((0..3).map(|k| (x[k] - p[k]).powi(2)).sum::<f32>() - brute).abs() < 1e-6);
+        let knn = tree.k_nearest(p, 5);
+        assert_eq!(knn.len(), 5);
+        assert!(knn.windows(2).all(|w| w[0].1 <= w[1].1));
+        assert!((knn[0].1 - brute).abs() < 1e-6);
+    }
+    // Degenerate sets do not panic: all points equal, and an empty or NaN set is an error.
+    let same = NearestNeighbors::new(&vec![[0.5f32; 3]; 1000]).unwrap();
+    assert_eq!(same.nearest(&[0.0; 3]).1, 0.75);
+    assert_eq!(same.k_nearest(&[0.0; 3], 2000).len(), 1000);
+    assert!(NearestNeighbors::new(&[]).is_err());
+    assert!(NearestNeighbors::new(&[[f32::INFINITY, 0.0, 0.0]]).is_err());
+    assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+}
