@@ -1,1 +1,45 @@
-fn main(){}
+//! `pnlk`: the command-line tool. A thin layer over the `pnlk`, `pnlk-geom` and `pnlk-io`
+//! crates: it parses arguments, calls the library and prints.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// pnlk: learned, correspondence-free rigid point-cloud registration (PointNetLK).
+#[derive(Parser)]
+#[command(name = "pnlk", version, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a point cloud or mesh file: format, points, faces, bounding box, normals.
+    Info(commands::info::Args),
+    /// Write a rigidly moved (optionally resampled) copy of a cloud and print the ground truth.
+    Perturb(commands::perturb::Args),
+    /// Sample points uniformly over the surface of a mesh.
+    Sample(commands::sample::Args),
+    /// Register pairs made from built-in shapes (and ../shared/data when present) and print
+    /// success rates per initial angle.
+    Demo(commands::demo::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => commands::info::run(a),
+        Command::Perturb(a) => commands::perturb::run(a),
+        Command::Sample(a) => commands::sample::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

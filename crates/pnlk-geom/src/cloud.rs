@@ -57,15 +57,24 @@ impl UnitBox {
 impl PointCloud {
     /// A cloud without normals.
     pub fn new(points: Vec<[f32; 3]>) -> Self {
-        Self { points, normals: None }
+        Self {
+            points,
+            normals: None,
+        }
     }
 
     /// A cloud with one normal per point.
     pub fn with_normals(points: Vec<[f32; 3]>, normals: Vec<[f32; 3]>) -> Result<Self, GeomError> {
         if normals.len() != points.len() {
-            return Err(GeomError::NormalCount { points: points.len(), normals: normals.len() });
+            return Err(GeomError::NormalCount {
+                points: points.len(),
+                normals: normals.len(),
+            });
         }
-        Ok(Self { points, normals: Some(normals) })
+        Ok(Self {
+            points,
+            normals: Some(normals),
+        })
     }
 
     /// The points.
@@ -109,8 +118,15 @@ impl PointCloud {
         if self.points.is_empty() {
             return Err(GeomError::EmptyCloud);
         }
-        match self.points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
-            Some(index) => Err(GeomError::NonFinite { index, value: self.points[index] }),
+        match self
+            .points
+            .iter()
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            Some(index) => Err(GeomError::NonFinite {
+                index,
+                value: self.points[index],
+            }),
             None => Ok(()),
         }
     }
@@ -118,7 +134,10 @@ impl PointCloud {
     /// The axis-aligned bounding box, `None` for an empty cloud.
     pub fn bounding_box(&self) -> Option<BoundingBox> {
         let first = *self.points.first()?;
-        let mut b = BoundingBox { min: first, max: first };
+        let mut b = BoundingBox {
+            min: first,
+            max: first,
+        };
         for p in &self.points {
             for i in 0..3 {
                 b.min[i] = b.min[i].min(p[i]);
@@ -203,13 +222,21 @@ impl PointCloud {
     pub fn select(&self, indices: &[usize]) -> Self {
         Self {
             points: indices.iter().map(|&i| self.points[i]).collect(),
-            normals: self.normals.as_ref().map(|ns| indices.iter().map(|&i| ns[i]).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|ns| indices.iter().map(|&i| ns[i]).collect()),
         }
     }
 
     /// The points whose mask entry is true.
     pub fn filter(&self, mask: &[bool]) -> Self {
-        let idx: Vec<usize> = mask.iter().enumerate().filter(|(_, m)| **m).map(|(i, _)| i).collect();
+        let idx: Vec<usize> = mask
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m)
+            .map(|(i, _)| i)
+            .collect();
         self.select(&idx)
     }
 
@@ -239,7 +266,12 @@ impl PointCloud {
     }
 
     /// The reference classifier's jitter: Gaussian noise of `sigma` clipped to `±clip`.
-    pub fn jitter<R: Rng + ?Sized>(&mut self, sigma: f64, clip: f64, rng: &mut R) -> Result<(), GeomError> {
+    pub fn jitter<R: Rng + ?Sized>(
+        &mut self,
+        sigma: f64,
+        clip: f64,
+        rng: &mut R,
+    ) -> Result<(), GeomError> {
         let normal = Normal::new(0.0, sigma)
             .map_err(|_| GeomError::InvalidParameter(format!("jitter sigma {sigma}")))?;
         for p in &mut self.points {

@@ -14,7 +14,11 @@ pub enum GeomError {
     NormalCount { points: usize, normals: usize },
     /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {vertex}, but the mesh has {vertices} vertices")]
-    FaceIndex { face: usize, vertex: u32, vertices: usize },
+    FaceIndex {
+        face: usize,
+        vertex: u32,
+        vertices: usize,
+    },
     /// The mesh has no triangle of positive area to sample from.
     #[error("the mesh has no triangle with positive area")]
     DegenerateMesh,

@@ -18,12 +18,18 @@ impl NearestNeighbors {
             return Err(GeomError::EmptyCloud);
         }
         if let Some(index) = points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
-            return Err(GeomError::NonFinite { index, value: points[index] });
+            return Err(GeomError::NonFinite {
+                index,
+                value: points[index],
+            });
         }
         if points.len() > u32::MAX as usize {
             return Err(GeomError::InvalidParameter("more than 2³² points".into()));
         }
-        Ok(Self { tree: ImmutableKdTree::new_from_slice(points), len: points.len() })
+        Ok(Self {
+            tree: ImmutableKdTree::new_from_slice(points),
+            len: points.len(),
+        })
     }
 
     /// The number of points in the tree.

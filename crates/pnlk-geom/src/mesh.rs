@@ -17,7 +17,11 @@ fn sub(a: [f32; 3], b: [f32; 3]) -> [f64; 3] {
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn norm(a: [f64; 3]) -> f64 {
@@ -27,7 +31,10 @@ fn norm(a: [f64; 3]) -> f64 {
 impl TriangleMesh {
     /// A mesh whose triangles are checked to refer to existing vertices.
     pub fn new(vertices: Vec<[f32; 3]>, triangles: Vec<[u32; 3]>) -> Result<Self, GeomError> {
-        let mesh = Self { vertices, triangles };
+        let mesh = Self {
+            vertices,
+            triangles,
+        };
         mesh.validate()?;
         Ok(mesh)
     }
@@ -37,7 +44,11 @@ impl TriangleMesh {
         let n = self.vertices.len();
         for (face, t) in self.triangles.iter().enumerate() {
             if let Some(&vertex) = t.iter().find(|&&v| v as usize >= n) {
-                return Err(GeomError::FaceIndex { face, vertex, vertices: n });
+                return Err(GeomError::FaceIndex {
+                    face,
+                    vertex,
+                    vertices: n,
+                });
             }
         }
         Ok(())
@@ -61,7 +72,11 @@ impl TriangleMesh {
 
     /// `n` points drawn uniformly over the surface (triangles chosen by area, points uniform
     /// in each triangle), with the triangles' unit normals.
-    pub fn sample_surface<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> Result<PointCloud, GeomError> {
+    pub fn sample_surface<R: Rng + ?Sized>(
+        &self,
+        n: usize,
+        rng: &mut R,
+    ) -> Result<PointCloud, GeomError> {
         self.validate()?;
         let areas = self.triangle_areas();
         let mut cumulative = Vec::with_capacity(areas.len());

@@ -19,7 +19,10 @@ pub fn visibility_mask(points: &[[f32; 3]]) -> Result<Vec<bool>, GeomError> {
 
 /// [`visibility_mask`] with another shift (the direction and distance of the object from the
 /// sensor).
-pub fn visibility_mask_with_shift(points: &[[f32; 3]], shift: [f64; 3]) -> Result<Vec<bool>, GeomError> {
+pub fn visibility_mask_with_shift(
+    points: &[[f32; 3]],
+    shift: [f64; 3],
+) -> Result<Vec<bool>, GeomError> {
     if points.is_empty() {
         return Err(GeomError::EmptyCloud);
     }

@@ -48,7 +48,10 @@ impl TestPerturbation {
         let axis: [f64; 3] = UnitSphere.sample(rng);
         let w = Vector3::from(axis) * angle_deg.to_radians();
         let t = Vector3::from_fn(|_, _| rng.random::<f64>() * max_translation);
-        Ok(Self { rotation_vector: w, translation: t })
+        Ok(Self {
+            rotation_vector: w,
+            translation: t,
+        })
     }
 
     /// The transform `(R = exp(ω), t)` (the "wt" convention), mapping template onto source.

@@ -25,22 +25,34 @@ impl Default for Se3 {
 impl Se3 {
     /// The identity transform.
     pub fn identity() -> Self {
-        Self { rotation: Matrix3::identity(), translation: Vector3::zeros() }
+        Self {
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
+        }
     }
 
     /// A transform from its parts; `rotation` is trusted to be a rotation.
     pub fn new(rotation: Matrix3<f64>, translation: Vector3<f64>) -> Self {
-        Self { rotation, translation }
+        Self {
+            rotation,
+            translation,
+        }
     }
 
     /// A pure translation.
     pub fn from_translation(t: Vector3<f64>) -> Self {
-        Self { rotation: Matrix3::identity(), translation: t }
+        Self {
+            rotation: Matrix3::identity(),
+            translation: t,
+        }
     }
 
     /// `(R = exp(ω), t)`: the reference's "wt" row format (rotation vector, translation).
     pub fn from_rotation_vector_translation(w: &Vector3<f64>, t: &Vector3<f64>) -> Self {
-        Self { rotation: so3::exp(w), translation: *t }
+        Self {
+            rotation: so3::exp(w),
+            translation: *t,
+        }
     }
 
     /// The exponential of a twist: `R = exp(ω)`, `t = V·v`,
@@ -53,7 +65,10 @@ impl Se3 {
         let wh2 = wh * wh;
         let r = Matrix3::identity() + wh * so3::sinc1(t) + wh2 * so3::sinc2(t);
         let vm = Matrix3::identity() + wh * so3::sinc2(t) + wh2 * so3::sinc3(t);
-        Self { rotation: r, translation: vm * v }
+        Self {
+            rotation: r,
+            translation: vm * v,
+        }
     }
 
     /// The twist `ξ` with `exp(ξ) = self`, `|ω| ∈ [0, π]`.
@@ -84,7 +99,10 @@ impl Se3 {
     /// The inverse transform `(Rᵀ, −Rᵀ·t)`.
     pub fn inverse(&self) -> Se3 {
         let rt = self.rotation.transpose();
-        Se3 { rotation: rt, translation: -(rt * self.translation) }
+        Se3 {
+            rotation: rt,
+            translation: -(rt * self.translation),
+        }
     }
 
     /// Applies the transform to one point in `f64`.
@@ -140,7 +158,9 @@ impl Se3 {
             )));
         }
         if r.determinant() < 0.0 {
-            return Err(GeomError::NotRigid("the rotation block is a reflection (det < 0)".into()));
+            return Err(GeomError::NotRigid(
+                "the rotation block is a reflection (det < 0)".into(),
+            ));
         }
         Ok(Se3 {
             rotation: so3::orthonormalize(&r),

@@ -15,9 +15,22 @@ pub fn cuboid(size: [f32; 3]) -> TriangleMesh {
             ]
         })
         .collect();
-    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-    let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-    TriangleMesh { vertices, triangles }
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let triangles = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    TriangleMesh {
+        vertices,
+        triangles,
+    }
 }
 
 /// A surface of revolution about z: `profile` gives (radius, z) pairs from bottom to top,
@@ -42,7 +55,10 @@ pub fn revolve(profile: &[(f32, f32)], segments: usize) -> TriangleMesh {
             triangles.push([a, d, c]);
         }
     }
-    TriangleMesh { vertices, triangles }
+    TriangleMesh {
+        vertices,
+        triangles,
+    }
 }
 
 /// A closed cylinder about z, centred at the origin.
@@ -63,7 +79,10 @@ pub fn sphere(radius: f32, rings: usize, segments: usize) -> TriangleMesh {
     let profile: Vec<(f32, f32)> = (0..=rings)
         .map(|i| {
             let a = std::f64::consts::PI * i as f64 / rings as f64;
-            ((radius as f64 * a.sin()) as f32, (-radius as f64 * a.cos()) as f32)
+            (
+                (radius as f64 * a.sin()) as f32,
+                (-radius as f64 * a.cos()) as f32,
+            )
         })
         .collect();
     revolve(&profile, segments)
@@ -75,7 +94,10 @@ pub fn torus(major: f32, minor: f32, rings: usize, segments: usize) -> TriangleM
     let profile: Vec<(f32, f32)> = (0..=rings)
         .map(|i| {
             let a = TAU * i as f64 / rings as f64;
-            ((major as f64 - minor as f64 * a.cos()) as f32, (-minor as f64 * a.sin()) as f32)
+            (
+                (major as f64 - minor as f64 * a.cos()) as f32,
+                (-minor as f64 * a.sin()) as f32,
+            )
         })
         .collect();
     revolve(&profile, segments)
@@ -96,7 +118,8 @@ impl TriangleMesh {
     pub fn merge(mut self, other: &TriangleMesh) -> Self {
         let base = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
         self
     }
 }

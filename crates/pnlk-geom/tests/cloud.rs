@@ -9,7 +9,17 @@ use rand::Rng;
 
 fn random_cloud(n: usize, seed: u64) -> PointCloud {
     let mut r = rng(seed);
-    PointCloud::new((0..n).map(|_| [r.random::<f32>() * 4.0 - 1.0, r.random(), r.random::<f32>() * 2.0]).collect())
+    PointCloud::new(
+        (0..n)
+            .map(|_| {
+                [
+                    r.random::<f32>() * 4.0 - 1.0,
+                    r.random(),
+                    r.random::<f32>() * 2.0,
+                ]
+            })
+            .collect(),
+    )
 }
 
 #[test]
@@ -41,7 +51,10 @@ fn centring_and_validation() {
     assert!(PointCloud::new(vec![]).validate().is_err());
     assert!(PointCloud::new(vec![]).centroid().is_err());
     let bad = PointCloud::new(vec![[0.0; 3], [0.0, f32::NAN, 0.0]]);
-    assert!(matches!(bad.validate(), Err(pnlk_geom::GeomError::NonFinite { index: 1, .. })));
+    assert!(matches!(
+        bad.validate(),
+        Err(pnlk_geom::GeomError::NonFinite { index: 1, .. })
+    ));
     assert!(PointCloud::with_normals(vec![[0.0; 3]], vec![]).is_err());
 }
 
@@ -75,7 +88,9 @@ fn surface_sampling_is_area_weighted_and_on_the_surface() {
     let c = mesh.sample_surface(20000, &mut rng(3)).unwrap();
     let mut on_ends = 0;
     for (p, n) in c.points().iter().zip(c.normals().unwrap()) {
-        let on_face = (p[0].abs() - 1.0).abs() < 1e-5 || (p[1].abs() - 0.5).abs() < 1e-5 || (p[2].abs() - 0.5).abs() < 1e-5;
+        let on_face = (p[0].abs() - 1.0).abs() < 1e-5
+            || (p[1].abs() - 0.5).abs() < 1e-5
+            || (p[2].abs() - 0.5).abs() < 1e-5;
         assert!(on_face, "{p:?} is not on the box");
         assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-5);
         if (p[0].abs() - 1.0).abs() < 1e-5 {
@@ -83,7 +98,10 @@ fn surface_sampling_is_area_weighted_and_on_the_surface() {
         }
     }
     let frac = on_ends as f64 / 20000.0;
-    assert!((frac - 0.2).abs() < 0.01, "end faces hold {frac}, expected 0.2");
+    assert!(
+        (frac - 0.2).abs() < 0.01,
+        "end faces hold {frac}, expected 0.2"
+    );
     let flat = pnlk_geom::TriangleMesh::new(vec![[0.0; 3]; 3], vec![[0, 1, 2]]).unwrap();
     assert!(flat.sample_surface(10, &mut rng(0)).is_err());
     assert!(pnlk_geom::TriangleMesh::new(vec![[0.0; 3]; 3], vec![[0, 1, 3]]).is_err());
@@ -93,26 +111,49 @@ fn surface_sampling_is_area_weighted_and_on_the_surface() {
 fn gaussian_noise_has_the_requested_spread() {
     let mut c = PointCloud::new(vec![[0.0; 3]; 20000]);
     c.add_gaussian_noise(0.02, &mut rng(4)).unwrap();
-    let var: f64 = c.points().iter().flat_map(|p| p.iter()).map(|&v| (v as f64).powi(2)).sum::<f64>() / 60000.0;
+    let var: f64 = c
+        .points()
+        .iter()
+        .flat_map(|p| p.iter())
+        .map(|&v| (v as f64).powi(2))
+        .sum::<f64>()
+        / 60000.0;
     assert!((var.sqrt() - 0.02).abs() < 0.0005, "std {}", var.sqrt());
     let mut j = PointCloud::new(vec![[0.0; 3]; 1000]);
     j.jitter(0.05, 0.05, &mut rng(5)).unwrap();
-    assert!(j.points().iter().flat_map(|p| p.iter()).all(|v| v.abs() <= 0.05));
+    assert!(
+        j.points()
+            .iter()
+            .flat_map(|p| p.iter())
+            .all(|v| v.abs() <= 0.05)
+    );
 }
 
 #[test]
 fn transform_moves_points_and_rotates_normals() {
-    let g = Se3::exp(&pnlk_geom::Twist::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 1.0, 0.0, 0.0));
+    let g = Se3::exp(&pnlk_geom::Twist::new(
+        0.0,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        1.0,
+        0.0,
+        0.0,
+    ));
     let c = PointCloud::with_normals(vec![[1.0, 0.0, 0.0]], vec![[1.0, 0.0, 0.0]]).unwrap();
     let t = c.transformed(&g);
     let expect = g.apply(&Vector3::new(1.0, 0.0, 0.0));
-    assert!((t.points()[0][0] as f64 - expect.x).abs() < 1e-6 && (t.points()[0][1] as f64 - expect.y).abs() < 1e-6);
+    assert!(
+        (t.points()[0][0] as f64 - expect.x).abs() < 1e-6
+            && (t.points()[0][1] as f64 - expect.y).abs() < 1e-6
+    );
     assert!((t.normals().unwrap()[0][1] - 1.0).abs() < 1e-6);
 }
 
 #[test]
 fn sensor_model_keeps_the_near_half() {
-    let mut c = shapes::sphere(0.5, 24, 48).sample_surface(10000, &mut rng(6)).unwrap();
+    let mut c = shapes::sphere(0.5, 24, 48)
+        .sample_surface(10000, &mut rng(6))
+        .unwrap();
     c.centre().unwrap();
     let mask = visibility_mask(c.points()).unwrap();
     let kept = mask.iter().filter(|m| **m).count() as f64 / mask.len() as f64;
@@ -152,7 +193,10 @@ fn test_perturbations_have_the_exact_angle() {
         let p = TestPerturbation::sample(30.0, 0.3, &mut r).unwrap();
         assert!((p.transform().angle_deg() - 30.0).abs() < 1e-9);
         assert!(p.translation.iter().all(|t| (0.0..=0.3).contains(t)));
-        assert_eq!(p.row()[3..], [p.translation.x, p.translation.y, p.translation.z]);
+        assert_eq!(
+            p.row()[3..],
+            [p.translation.x, p.translation.y, p.translation.z]
+        );
     }
     let a = TestPerturbation::sample(45.0, 0.3, &mut rng(1)).unwrap();
     assert_eq!(a, TestPerturbation::sample(45.0, 0.3, &mut rng(1)).unwrap());

@@ -49,7 +49,10 @@ fn log_of_identity_is_zero_and_finite() {
 
 #[test]
 fn taylor_branch_is_continuous_at_threshold() {
-    for t in [so3::TAYLOR_THRESHOLD * (1.0 - 1e-9), so3::TAYLOR_THRESHOLD * (1.0 + 1e-9)] {
+    for t in [
+        so3::TAYLOR_THRESHOLD * (1.0 - 1e-9),
+        so3::TAYLOR_THRESHOLD * (1.0 + 1e-9),
+    ] {
         let a = so3::sinc1(t) - t.sin() / t;
         let b = so3::sinc2(t) - (1.0 - t.cos()) / (t * t);
         assert!(a.abs() < 1e-13 && b.abs() < 1e-9, "t={t} {a} {b}");
@@ -62,7 +65,12 @@ fn taylor_branch_is_continuous_at_threshold() {
 
 #[test]
 fn log_at_exactly_pi_is_correct_not_zero() {
-    for axis in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, -2.0, 3.0]] {
+    for axis in [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [1.0, -2.0, 3.0],
+    ] {
         let n = unit(axis);
         // The reference's acos((tr R − 1)/2) gives NaN here from round-off.
         let r = so3::exp(&(n * PI));
@@ -104,7 +112,11 @@ fn pose_error_of_known_offsets() {
 }
 
 fn twist_strategy(max_angle: f64) -> impl Strategy<Value = Twist> {
-    (prop::array::uniform3(-1.0f64..1.0), 0.0..max_angle, prop::array::uniform3(-3.0f64..3.0))
+    (
+        prop::array::uniform3(-1.0f64..1.0),
+        0.0..max_angle,
+        prop::array::uniform3(-3.0f64..3.0),
+    )
         .prop_map(|(axis, angle, v)| {
             let w = unit(axis) * angle;
             Twist::new(w.x, w.y, w.z, v[0], v[1], v[2])

@@ -36,7 +36,10 @@ pub struct ReadError {
 impl ReadError {
     /// A problem at a place.
     pub fn new(at: Location, message: impl Into<String>) -> Self {
-        Self { at, message: message.into() }
+        Self {
+            at,
+            message: message.into(),
+        }
     }
 }
 
@@ -45,10 +48,17 @@ impl ReadError {
 pub enum Error {
     /// The file could not be opened, read or written.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The content is malformed.
     #[error("{} ({format}): {source}", path.display())]
-    Read { path: PathBuf, format: &'static str, source: ReadError },
+    Read {
+        path: PathBuf,
+        format: &'static str,
+        source: ReadError,
+    },
     /// Neither the extension nor the content says what the file is.
     #[error("{}: unknown file format (expected .ply, .pcd, .off, .obj, .stl, .xyz/.csv/.txt or .npy)", path.display())]
     UnknownFormat { path: PathBuf },
@@ -62,14 +72,24 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        Error::Io { path: path.to_path_buf(), source }
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     }
 
     pub(crate) fn read(path: &Path, format: crate::Format, source: ReadError) -> Self {
-        Error::Read { path: path.to_path_buf(), format: format.name(), source }
+        Error::Read {
+            path: path.to_path_buf(),
+            format: format.name(),
+            source,
+        }
     }
 
     pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Self {
-        Error::Invalid { path: path.to_path_buf(), message: message.into() }
+        Error::Invalid {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
     }
 }

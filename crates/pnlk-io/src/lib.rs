@@ -84,9 +84,15 @@ impl Format {
             return Some(Format::Npy);
         }
         let text = String::from_utf8_lossy(head);
-        let first = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#'));
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty() && !l.starts_with('#'));
         let first = first.unwrap_or("");
-        if text.trim_start().starts_with("# .PCD") || first.starts_with("VERSION") || first.starts_with("FIELDS") {
+        if text.trim_start().starts_with("# .PCD")
+            || first.starts_with("VERSION")
+            || first.starts_with("FIELDS")
+        {
             return Some(Format::Pcd);
         }
         if off::is_off_header(first) {
@@ -149,10 +155,15 @@ pub fn load(path: impl AsRef<Path>) -> Result<Loaded, Error> {
 pub fn load_with(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<Loaded, Error> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let ext = path.extension().and_then(|e| e.to_str()).and_then(Format::from_extension);
-    let format = Format::sniff(&bytes).or(ext).ok_or_else(|| Error::UnknownFormat {
-        path: path.to_path_buf(),
-    })?;
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .and_then(Format::from_extension);
+    let format = Format::sniff(&bytes)
+        .or(ext)
+        .ok_or_else(|| Error::UnknownFormat {
+            path: path.to_path_buf(),
+        })?;
     parse(&bytes, format, opts).map_err(|e| Error::read(path, format, e))
 }
 
@@ -179,7 +190,9 @@ pub fn load_cloud(path: impl AsRef<Path>) -> Result<PointCloud, Error> {
 pub fn load_mesh(path: impl AsRef<Path>) -> Result<TriangleMesh, Error> {
     let path = path.as_ref();
     let loaded = load(path)?;
-    loaded.mesh().ok_or_else(|| Error::NoFaces { path: path.to_path_buf() })
+    loaded.mesh().ok_or_else(|| Error::NoFaces {
+        path: path.to_path_buf(),
+    })
 }
 
 /// What a reader produced, before the checks common to all formats.
@@ -195,7 +208,11 @@ pub(crate) struct Raw {
 
 impl Raw {
     pub fn new(encoding: &'static str, opts: &LoadOptions) -> Self {
-        Raw { encoding, skip_invalid: opts.skip_invalid, ..Default::default() }
+        Raw {
+            encoding,
+            skip_invalid: opts.skip_invalid,
+            ..Default::default()
+        }
     }
 
     /// Adds a point, failing on a non-finite coordinate unless invalid points are skipped.
@@ -203,7 +220,10 @@ impl Raw {
         if !self.skip_invalid && p.iter().any(|v| !v.is_finite()) {
             return Err(ReadError::new(
                 at,
-                format!("point {} has a non-finite coordinate {p:?} (use --skip-invalid to drop such points)", self.points.len()),
+                format!(
+                    "point {} has a non-finite coordinate {p:?} (use --skip-invalid to drop such points)",
+                    self.points.len()
+                ),
             ));
         }
         self.points.push(p);
@@ -220,22 +240,31 @@ impl Raw {
 
     fn finish(mut self, format: Format) -> Result<Loaded, ReadError> {
         let n = self.points.len();
-        if let Some(ns) = &self.normals {
-            if ns.len() != n {
-                return Err(ReadError::new(Location::None, format!("{} normals for {n} points", ns.len())));
-            }
+        if let Some(ns) = &self.normals
+            && ns.len() != n
+        {
+            return Err(ReadError::new(
+                Location::None,
+                format!("{} normals for {n} points", ns.len()),
+            ));
         }
         for (face, t) in self.triangles.iter().enumerate() {
             if let Some(v) = t.iter().find(|&&v| v as usize >= n) {
                 return Err(ReadError::new(
                     Location::None,
-                    format!("a face (triangle {face}) refers to vertex {v}, but the file has {n} vertices"),
+                    format!(
+                        "a face (triangle {face}) refers to vertex {v}, but the file has {n} vertices"
+                    ),
                 ));
             }
         }
         let mut skipped = 0;
         if self.skip_invalid {
-            let keep: Vec<bool> = self.points.iter().map(|p| p.iter().all(|v| v.is_finite())).collect();
+            let keep: Vec<bool> = self
+                .points
+                .iter()
+                .map(|p| p.iter().all(|v| v.is_finite()))
+                .collect();
             skipped = keep.iter().filter(|k| !**k).count();
             if skipped > 0 {
                 let mut map = vec![u32::MAX; n];
@@ -246,9 +275,8 @@ impl Raw {
                         next += 1;
                     }
                 }
-                let retain = |v: &Vec<[f32; 3]>| v.iter().zip(&keep).filter(|(_, k)| **k).map(|(p, _)| *p).collect::<Vec<_>>();
-                self.points = retain(&self.points);
-                self.normals = self.normals.as_ref().map(retain);
+                self.points = keep_where(&self.points, &keep);
+                self.normals = self.normals.as_deref().map(|ns| keep_where(ns, &keep));
                 self.triangles = self
                     .triangles
                     .iter()
@@ -258,13 +286,30 @@ impl Raw {
             }
         }
         if self.points.is_empty() {
-            let why = if skipped > 0 { format!("all {skipped} points are invalid") } else { "the file has no points".into() };
+            let why = if skipped > 0 {
+                format!("all {skipped} points are invalid")
+            } else {
+                "the file has no points".into()
+            };
             return Err(ReadError::new(Location::None, why));
         }
         let cloud = match self.normals {
-            Some(ns) => PointCloud::with_normals(self.points, ns).map_err(|e| ReadError::new(Location::None, e.to_string()))?,
+            Some(ns) => PointCloud::with_normals(self.points, ns)
+                .map_err(|e| ReadError::new(Location::None, e.to_string()))?,
             None => PointCloud::new(self.points),
         };
-        Ok(Loaded { format, encoding: self.encoding, cloud, triangles: self.triangles, faces: self.faces, skipped })
+        Ok(Loaded {
+            format,
+            encoding: self.encoding,
+            cloud,
+            triangles: self.triangles,
+            faces: self.faces,
+            skipped,
+        })
     }
+}
+
+/// The entries of `v` whose `keep` flag is set.
+fn keep_where(v: &[[f32; 3]], keep: &[bool]) -> Vec<[f32; 3]> {
+    v.iter().zip(keep).filter(|(_, k)| **k).map(|(p, _)| *p).collect()
 }

@@ -3,7 +3,8 @@
 /// Decompresses `input`, which must expand to exactly `expected` bytes.
 pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
     // Never trust the declared size for the allocation; grow as data arrives.
-    let mut out: Vec<u8> = Vec::with_capacity(expected.min(input.len().saturating_mul(8)).min(1 << 26));
+    let mut out: Vec<u8> =
+        Vec::with_capacity(expected.min(input.len().saturating_mul(8)).min(1 << 26));
     let mut i = 0;
     while i < input.len() {
         let ctrl = input[i] as usize;
@@ -11,7 +12,10 @@ pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
         if ctrl < 32 {
             let n = ctrl + 1;
             if i + n > input.len() {
-                return Err(format!("a literal run at compressed byte {} overruns the input", i - 1));
+                return Err(format!(
+                    "a literal run at compressed byte {} overruns the input",
+                    i - 1
+                ));
             }
             if out.len() + n > expected {
                 return Err("the data expands past its declared size".into());
@@ -34,7 +38,10 @@ pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
             i += 1;
             let offset = ((ctrl & 0x1f) << 8) + b as usize + 1;
             if offset > out.len() {
-                return Err(format!("a back-reference at compressed byte {} points before the start", i - 2));
+                return Err(format!(
+                    "a back-reference at compressed byte {} points before the start",
+                    i - 2
+                ));
             }
             if out.len() + len > expected {
                 return Err("the data expands past its declared size".into());
@@ -47,7 +54,10 @@ pub fn decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
         }
     }
     if out.len() != expected {
-        return Err(format!("the data expands to {} bytes, the header says {expected}", out.len()));
+        return Err(format!(
+            "the data expands to {} bytes, the header says {expected}",
+            out.len()
+        ));
     }
     Ok(out)
 }
@@ -91,7 +101,10 @@ pub fn compress(input: &[u8]) -> Vec<u8> {
                         out.push((off & 0xff) as u8);
                         for k in 0..len {
                             if i + k + 3 <= input.len() {
-                                table.insert([input[i + k], input[i + k + 1], input[i + k + 2]], i + k);
+                                table.insert(
+                                    [input[i + k], input[i + k + 1], input[i + k + 2]],
+                                    i + k,
+                                );
                             }
                         }
                         i += len;
@@ -118,12 +131,17 @@ mod tests {
 
     #[test]
     fn round_trip_and_errors() {
-        let data: Vec<u8> = (0..5000u32).flat_map(|i| ((i % 97) as f32).to_le_bytes()).collect();
+        let data: Vec<u8> = (0..5000u32)
+            .flat_map(|i| ((i % 97) as f32).to_le_bytes())
+            .collect();
         let c = compress(&data);
         assert!(c.len() < data.len() / 2);
         assert_eq!(decompress(&c, data.len()).unwrap(), data);
         assert!(decompress(&c, data.len() + 1).is_err());
         assert!(decompress(&c[..c.len() - 1], data.len()).is_err());
-        assert!(decompress(&[0x20, 0x00], 3).is_err(), "reference before start");
+        assert!(
+            decompress(&[0x20, 0x00], 3).is_err(),
+            "reference before start"
+        );
     }
 }

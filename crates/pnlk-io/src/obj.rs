@@ -25,13 +25,21 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
                     idx.push(number::<i64>(first, ln, "a vertex index")?);
                 }
                 if idx.len() < 3 {
-                    return Err(ReadError::new(Location::Line(ln), "a face needs at least 3 vertices"));
+                    return Err(ReadError::new(
+                        Location::Line(ln),
+                        "a face needs at least 3 vertices",
+                    ));
                 }
                 // Relative indices refer to the vertices read so far.
                 let n = raw.points.len() as i64;
                 for i in &mut idx {
                     *i = match *i {
-                        0 => return Err(ReadError::new(Location::Line(ln), "vertex index 0 (OBJ indices start at 1)")),
+                        0 => {
+                            return Err(ReadError::new(
+                                Location::Line(ln),
+                                "vertex index 0 (OBJ indices start at 1)",
+                            ));
+                        }
                         i if i < 0 => n + i,
                         i => i - 1,
                     };
@@ -47,7 +55,10 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
         poly.clear();
         for i in idx {
             if i < 0 || i as usize >= n {
-                return Err(ReadError::new(Location::Line(ln), format!("a face refers to a vertex that does not exist (the file has {n})")));
+                return Err(ReadError::new(
+                    Location::Line(ln),
+                    format!("a face refers to a vertex that does not exist (the file has {n})"),
+                ));
             }
             poly.push(i as u32);
         }

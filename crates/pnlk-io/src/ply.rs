@@ -52,7 +52,11 @@ impl Scalar {
         macro_rules! get {
             ($t:ty, $n:expr) => {{
                 let a: [u8; $n] = b[..$n].try_into().unwrap_or([0; $n]);
-                (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+                (if big {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }) as f64
             }};
         }
         match self {
@@ -108,7 +112,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
     let mut pos = 0;
     let mut n_lines = 0;
     while pos < bytes.len() {
-        let nl = bytes[pos..].iter().position(|&b| b == b'\n').map(|i| pos + i);
+        let nl = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|i| pos + i);
         let line_end = nl.unwrap_or(bytes.len());
         n_lines += 1;
         let line = &bytes[pos..line_end];
@@ -120,7 +127,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
         pos = line_end + 1;
     }
     let (header_end, data_start) = end.ok_or_else(|| {
-        ReadError::new(Location::Line(n_lines.max(1)), "the header has no `end_header` line")
+        ReadError::new(
+            Location::Line(n_lines.max(1)),
+            "the header has no `end_header` line",
+        )
     })?;
     let text = as_text(&bytes[..header_end])?;
     let mut encoding = None;
@@ -138,44 +148,78 @@ fn parse_header(bytes: &[u8]) -> Result<Header, ReadError> {
                     Some("binary_little_endian") => Encoding::BinaryLe,
                     Some("binary_big_endian") => Encoding::BinaryBe,
                     other => {
-                        return Err(ReadError::new(at, format!("unknown PLY format {:?}", other.unwrap_or(""))));
+                        return Err(ReadError::new(
+                            at,
+                            format!("unknown PLY format {:?}", other.unwrap_or("")),
+                        ));
                     }
                 })
             }
             "comment" | "obj_info" => {}
             "element" => {
-                let name = t.next().ok_or_else(|| ReadError::new(at, "`element` without a name"))?;
-                let count = t.next().ok_or_else(|| ReadError::new(at, "`element` without a count"))?;
+                let name = t
+                    .next()
+                    .ok_or_else(|| ReadError::new(at, "`element` without a name"))?;
+                let count = t
+                    .next()
+                    .ok_or_else(|| ReadError::new(at, "`element` without a count"))?;
                 let count: usize = number(count, ln, "an element count")?;
-                elements.push(Element { name: name.to_string(), count, props: Vec::new(), line: ln });
+                elements.push(Element {
+                    name: name.to_string(),
+                    count,
+                    props: Vec::new(),
+                    line: ln,
+                });
             }
             "property" => {
                 let el = elements
                     .last_mut()
                     .ok_or_else(|| ReadError::new(at, "`property` before any `element`"))?;
-                let ty = t.next().ok_or_else(|| ReadError::new(at, "`property` without a type"))?;
+                let ty = t
+                    .next()
+                    .ok_or_else(|| ReadError::new(at, "`property` without a type"))?;
                 let scalar = |s: Option<&str>| {
                     let s = s.unwrap_or("");
-                    Scalar::parse(s).ok_or_else(|| ReadError::new(at, format!("unknown property type {s:?}")))
+                    Scalar::parse(s)
+                        .ok_or_else(|| ReadError::new(at, format!("unknown property type {s:?}")))
                 };
                 let kind = if ty == "list" {
                     let count = scalar(t.next())?;
                     if !count.is_integer() {
                         return Err(ReadError::new(at, "a list count must have an integer type"));
                     }
-                    Kind::List { count, item: scalar(t.next())? }
+                    Kind::List {
+                        count,
+                        item: scalar(t.next())?,
+                    }
                 } else {
                     Kind::Scalar(scalar(Some(ty))?)
                 };
-                let name = t.next().ok_or_else(|| ReadError::new(at, "`property` without a name"))?;
-                el.props.push(Property { name: name.to_string(), kind });
+                let name = t
+                    .next()
+                    .ok_or_else(|| ReadError::new(at, "`property` without a name"))?;
+                el.props.push(Property {
+                    name: name.to_string(),
+                    kind,
+                });
             }
             "end_header" => {}
-            other => return Err(ReadError::new(at, format!("unknown header keyword {other:?}"))),
+            other => {
+                return Err(ReadError::new(
+                    at,
+                    format!("unknown header keyword {other:?}"),
+                ));
+            }
         }
     }
-    let encoding = encoding.ok_or_else(|| ReadError::new(Location::Line(1), "the header has no `format` line"))?;
-    Ok(Header { encoding, elements, data_start, lines: n_lines })
+    let encoding = encoding
+        .ok_or_else(|| ReadError::new(Location::Line(1), "the header has no `format` line"))?;
+    Ok(Header {
+        encoding,
+        elements,
+        data_start,
+        lines: n_lines,
+    })
 }
 
 /// Reads the values of the body, one at a time.
@@ -193,10 +237,21 @@ struct Ascii<'a>(Tokens<'a>);
 impl Values for Ascii<'_> {
     fn value(&mut self, s: Scalar, prop: &str) -> Result<f64, ReadError> {
         let Some(tok) = self.0.next() else {
-            return Err(ReadError::new(self.at(), format!("unexpected end of file: expected property `{prop}`")));
+            return Err(ReadError::new(
+                self.at(),
+                format!("unexpected end of file: expected property `{prop}`"),
+            ));
         };
-        let parsed = tok.parse::<f64>().ok().filter(|v| !s.is_integer() || v.fract() == 0.0);
-        parsed.ok_or_else(|| ReadError::new(self.at(), format!("property `{prop}`: expected a number, found {tok:?}")))
+        let parsed = tok
+            .parse::<f64>()
+            .ok()
+            .filter(|v| !s.is_integer() || v.fract() == 0.0);
+        parsed.ok_or_else(|| {
+            ReadError::new(
+                self.at(),
+                format!("property `{prop}`: expected a number, found {tok:?}"),
+            )
+        })
     }
     fn at(&self) -> Location {
         Location::Line(self.0.line())
@@ -217,7 +272,10 @@ struct Binary<'a> {
 impl Values for Binary<'_> {
     fn value(&mut self, s: Scalar, prop: &str) -> Result<f64, ReadError> {
         if self.bytes.remaining() < s.size() {
-            return Err(ReadError::new(self.at(), format!("unexpected end of file reading property `{prop}`")));
+            return Err(ReadError::new(
+                self.at(),
+                format!("unexpected end of file reading property `{prop}`"),
+            ));
         }
         let b = self.bytes.take(s.size(), prop)?;
         Ok(s.decode(b, self.big))
@@ -234,7 +292,11 @@ impl Values for Binary<'_> {
 }
 
 fn find(props: &[Property], names: &[&str]) -> Option<usize> {
-    names.iter().find_map(|n| props.iter().position(|p| p.name == *n && matches!(p.kind, Kind::Scalar(_))))
+    names.iter().find_map(|n| {
+        props
+            .iter()
+            .position(|p| p.name == *n && matches!(p.kind, Kind::Scalar(_)))
+    })
 }
 
 fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), ReadError> {
@@ -269,7 +331,11 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
             ));
         }
         let xyz = if is_vertex {
-            match (find(&el.props, &["x"]), find(&el.props, &["y"]), find(&el.props, &["z"])) {
+            match (
+                find(&el.props, &["x"]),
+                find(&el.props, &["y"]),
+                find(&el.props, &["z"]),
+            ) {
                 (Some(x), Some(y), Some(z)) => Some([x, y, z]),
                 _ => {
                     return Err(ReadError::new(
@@ -283,7 +349,11 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
         };
         let nxyz = if is_vertex {
             let n = |a: &str, b: &str| find(&el.props, &[a, b]);
-            match (n("nx", "normal_x"), n("ny", "normal_y"), n("nz", "normal_z")) {
+            match (
+                n("nx", "normal_x"),
+                n("ny", "normal_y"),
+                n("nz", "normal_z"),
+            ) {
                 (Some(x), Some(y), Some(z)) => Some([x, y, z]),
                 _ => None,
             }
@@ -293,8 +363,15 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
         let index_list = if is_face {
             el.props
                 .iter()
-                .position(|p| matches!(p.kind, Kind::List { .. }) && (p.name == "vertex_indices" || p.name == "vertex_index"))
-                .or_else(|| el.props.iter().position(|p| matches!(p.kind, Kind::List { .. })))
+                .position(|p| {
+                    matches!(p.kind, Kind::List { .. })
+                        && (p.name == "vertex_indices" || p.name == "vertex_index")
+                })
+                .or_else(|| {
+                    el.props
+                        .iter()
+                        .position(|p| matches!(p.kind, Kind::List { .. }))
+                })
         } else {
             None
         };
@@ -309,13 +386,22 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
                     Kind::List { count, item } => {
                         let n = src.value(count, &p.name)?;
                         if !(n >= 0.0 && n.fract() == 0.0) {
-                            return Err(ReadError::new(src.at(), format!("list `{}` has a bad count {n}", p.name)));
-                        }
-                        let n = n as usize;
-                        if n > 0 && src.min_size(item) > 0 && n > src.remaining() / src.min_size(item) {
                             return Err(ReadError::new(
                                 src.at(),
-                                format!("list `{}` claims {n} items, more than the file holds", p.name),
+                                format!("list `{}` has a bad count {n}", p.name),
+                            ));
+                        }
+                        let n = n as usize;
+                        if n > 0
+                            && src.min_size(item) > 0
+                            && n > src.remaining() / src.min_size(item)
+                        {
+                            return Err(ReadError::new(
+                                src.at(),
+                                format!(
+                                    "list `{}` claims {n} items, more than the file holds",
+                                    p.name
+                                ),
                             ));
                         }
                         let collect = index_list == Some(k);
@@ -326,7 +412,10 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
                             let v = src.value(item, &p.name)?;
                             if collect {
                                 if !(v >= 0.0 && v <= u32::MAX as f64 && v.fract() == 0.0) {
-                                    return Err(ReadError::new(src.at(), format!("bad vertex index {v} in a face")));
+                                    return Err(ReadError::new(
+                                        src.at(),
+                                        format!("bad vertex index {v} in a face"),
+                                    ));
                                 }
                                 poly.push(v as u32);
                             }
@@ -349,7 +438,10 @@ fn read_body(h: &Header, src: &mut dyn Values, raw: &mut Raw) -> Result<(), Read
         }
     }
     if !seen_vertex {
-        return Err(ReadError::new(Location::None, "the file has no `vertex` element"));
+        return Err(ReadError::new(
+            Location::None,
+            "the file has no `vertex` element",
+        ));
     }
     Ok(())
 }
@@ -370,8 +462,18 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
         }
         Encoding::BinaryLe | Encoding::BinaryBe => {
             let big = h.encoding == Encoding::BinaryBe;
-            let mut raw = Raw::new(if big { "binary_big_endian" } else { "binary_little_endian" }, opts);
-            let mut src = Binary { bytes: Bytes::new(body, h.data_start), big };
+            let mut raw = Raw::new(
+                if big {
+                    "binary_big_endian"
+                } else {
+                    "binary_little_endian"
+                },
+                opts,
+            );
+            let mut src = Binary {
+                bytes: Bytes::new(body, h.data_start),
+                big,
+            };
             read_body(&h, &mut src, &mut raw)?;
             Ok(raw)
         }

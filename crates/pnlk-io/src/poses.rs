@@ -22,7 +22,11 @@ pub struct ScanPose {
 /// `camera` lines are ignored.
 pub fn read_stanford_conf(path: &Path) -> Result<Vec<ScanPose>, Error> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse_stanford_conf(&bytes).map_err(|e| Error::Read { path: path.to_path_buf(), format: "conf", source: e })
+    parse_stanford_conf(&bytes).map_err(|e| Error::Read {
+        path: path.to_path_buf(),
+        format: "conf",
+        source: e,
+    })
 }
 
 /// Parses the content of a Stanford `.conf` file.
@@ -35,19 +39,33 @@ pub fn parse_stanford_conf(bytes: &[u8]) -> Result<Vec<ScanPose>, ReadError> {
             continue;
         }
         if t.len() != 9 {
-            return Err(ReadError::new(Location::Line(ln), format!("`bmesh` needs a file and 7 numbers, found {} fields", t.len() - 1)));
+            return Err(ReadError::new(
+                Location::Line(ln),
+                format!(
+                    "`bmesh` needs a file and 7 numbers, found {} fields",
+                    t.len() - 1
+                ),
+            ));
         }
         let v: Vec<f64> = t[2..]
             .iter()
             .map(|s| s.parse::<f64>().ok().filter(|x| x.is_finite()))
             .collect::<Option<_>>()
-            .ok_or_else(|| ReadError::new(Location::Line(ln), "expected 7 numbers after the file name"))?;
+            .ok_or_else(|| {
+                ReadError::new(Location::Line(ln), "expected 7 numbers after the file name")
+            })?;
         let q = Quaternion::new(v[6], v[3], v[4], v[5]);
         if q.norm() < 1e-9 {
             return Err(ReadError::new(Location::Line(ln), "a zero quaternion"));
         }
-        let r = UnitQuaternion::from_quaternion(q).to_rotation_matrix().into_inner().transpose();
-        out.push(ScanPose { file: t[1].to_string(), scan_to_world: Se3::new(r, Vector3::new(v[0], v[1], v[2])) });
+        let r = UnitQuaternion::from_quaternion(q)
+            .to_rotation_matrix()
+            .into_inner()
+            .transpose();
+        out.push(ScanPose {
+            file: t[1].to_string(),
+            scan_to_world: Se3::new(r, Vector3::new(v[0], v[1], v[2])),
+        });
     }
     Ok(out)
 }

@@ -33,7 +33,11 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
         if !bytes.starts_with(b"solid") {
             return Err(ReadError::new(
                 Location::Byte(80),
-                format!("a binary STL of {n} triangles must be {} bytes long, the file has {}", 84 + 50 * n as u128, bytes.len()),
+                format!(
+                    "a binary STL of {n} triangles must be {} bytes long, the file has {}",
+                    84 + 50 * n as u128,
+                    bytes.len()
+                ),
             ));
         }
     }
@@ -42,12 +46,16 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
 
 fn read_binary(bytes: &[u8], n: usize, opts: &LoadOptions) -> Result<Raw, ReadError> {
     let mut raw = Raw::new("binary", opts);
-    let mut d = Dedup { map: HashMap::new() };
+    let mut d = Dedup {
+        map: HashMap::new(),
+    };
     let mut b = Bytes::new(&bytes[84..], 84);
     for _ in 0..n {
         let rec = b.take(50, "a triangle")?;
         let at = Location::Byte(b.base + b.pos - 50);
-        let f = |k: usize| f32::from_le_bytes([rec[4 * k], rec[4 * k + 1], rec[4 * k + 2], rec[4 * k + 3]]);
+        let f = |k: usize| {
+            f32::from_le_bytes([rec[4 * k], rec[4 * k + 1], rec[4 * k + 2], rec[4 * k + 3]])
+        };
         let mut t = [0u32; 3];
         for (v, slot) in t.iter_mut().enumerate() {
             *slot = d.index(&mut raw, [f(3 + 3 * v), f(4 + 3 * v), f(5 + 3 * v)], at)?;
@@ -60,10 +68,15 @@ fn read_binary(bytes: &[u8], n: usize, opts: &LoadOptions) -> Result<Raw, ReadEr
 fn read_ascii(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
     let text = as_text(bytes)?;
     let mut raw = Raw::new("ascii", opts);
-    let mut d = Dedup { map: HashMap::new() };
+    let mut d = Dedup {
+        map: HashMap::new(),
+    };
     let mut t = Tokens::new(text, 1);
     if t.next() != Some("solid") {
-        return Err(ReadError::new(Location::Line(1), "an ascii STL must start with `solid`"));
+        return Err(ReadError::new(
+            Location::Line(1),
+            "an ascii STL must start with `solid`",
+        ));
     }
     let mut tri = Vec::with_capacity(3);
     let mut closed = false;
@@ -80,7 +93,10 @@ fn read_ascii(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
             }
             "endloop" => {
                 if tri.len() < 3 {
-                    return Err(ReadError::new(Location::Line(t.line()), format!("a facet with {} vertices", tri.len())));
+                    return Err(ReadError::new(
+                        Location::Line(t.line()),
+                        format!("a facet with {} vertices", tri.len()),
+                    ));
                 }
                 raw.push_polygon(&tri);
                 tri.clear();
@@ -93,7 +109,10 @@ fn read_ascii(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
         }
     }
     if !closed {
-        return Err(ReadError::new(Location::Line(t.line()), "unexpected end of file: no `endsolid`"));
+        return Err(ReadError::new(
+            Location::Line(t.line()),
+            "unexpected end of file: no `endsolid`",
+        ));
     }
     Ok(raw)
 }

@@ -5,19 +5,28 @@ use crate::{Location, ReadError};
 /// The bytes as text; invalid UTF-8 is an error at the byte where it starts.
 pub fn as_text(bytes: &[u8]) -> Result<&str, ReadError> {
     std::str::from_utf8(bytes).map_err(|e| {
-        ReadError::new(Location::Byte(e.valid_up_to()), "the file is not valid UTF-8 text")
+        ReadError::new(
+            Location::Byte(e.valid_up_to()),
+            "the file is not valid UTF-8 text",
+        )
     })
 }
 
 /// Lines with their 1-based numbers; `\r\n` and `\n` both end a line.
 pub fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
-    text.split('\n').enumerate().map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)))
+    text.split('\n')
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.strip_suffix('\r').unwrap_or(l)))
 }
 
 /// Parses a number token, naming the line on failure.
 pub fn number<T: std::str::FromStr>(tok: &str, line: usize, what: &str) -> Result<T, ReadError> {
-    tok.parse::<T>()
-        .map_err(|_| ReadError::new(Location::Line(line), format!("expected {what}, found {tok:?}")))
+    tok.parse::<T>().map_err(|_| {
+        ReadError::new(
+            Location::Line(line),
+            format!("expected {what}, found {tok:?}"),
+        )
+    })
 }
 
 /// A whitespace-separated token stream over a text that remembers line numbers.
@@ -29,7 +38,11 @@ pub struct Tokens<'a> {
 
 impl<'a> Tokens<'a> {
     pub fn new(text: &'a str, first_line: usize) -> Self {
-        Self { text, pos: 0, line: first_line }
+        Self {
+            text,
+            pos: 0,
+            line: first_line,
+        }
     }
 
     /// The line of the last token returned (or where the stream stands).
@@ -39,8 +52,12 @@ impl<'a> Tokens<'a> {
 
     /// The next token, or an error naming what was expected at the end of the file.
     pub fn expect(&mut self, what: &str) -> Result<&'a str, ReadError> {
-        self.next()
-            .ok_or_else(|| ReadError::new(Location::Line(self.line), format!("unexpected end of file: expected {what}")))
+        self.next().ok_or_else(|| {
+            ReadError::new(
+                Location::Line(self.line),
+                format!("unexpected end of file: expected {what}"),
+            )
+        })
     }
 }
 
@@ -93,7 +110,10 @@ impl<'a> Bytes<'a> {
         if self.remaining() < n {
             return Err(ReadError::new(
                 self.at(),
-                format!("unexpected end of file reading {what}: {n} bytes needed, {} left", self.remaining()),
+                format!(
+                    "unexpected end of file reading {what}: {n} bytes needed, {} left",
+                    self.remaining()
+                ),
             ));
         }
         let s = &self.data[self.pos..self.pos + n];

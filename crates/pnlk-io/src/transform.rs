@@ -13,7 +13,11 @@ use std::path::Path;
 /// Reads a transform from a text, JSON or `.npy` file (chosen by content).
 pub fn read_transform(path: &Path) -> Result<Se3, Error> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse_transform(&bytes).map_err(|e| Error::Read { path: path.to_path_buf(), format: "transform", source: e })
+    parse_transform(&bytes).map_err(|e| Error::Read {
+        path: path.to_path_buf(),
+        format: "transform",
+        source: e,
+    })
 }
 
 /// Parses a transform from the bytes of a text, JSON or `.npy` file.
@@ -21,7 +25,10 @@ pub fn parse_transform(bytes: &[u8]) -> Result<Se3, ReadError> {
     let m = if bytes.starts_with(b"\x93NUMPY") {
         let a = crate::npy::parse(bytes)?;
         if a.shape != [4, 4] {
-            return Err(ReadError::new(Location::None, format!("expected a 4×4 array, found shape {:?}", a.shape)));
+            return Err(ReadError::new(
+                Location::None,
+                format!("expected a 4×4 array, found shape {:?}", a.shape),
+            ));
         }
         Matrix4::from_row_slice(&a.data)
     } else {
@@ -44,22 +51,42 @@ fn parse_text(text: &str) -> Result<Matrix4<f64>, ReadError> {
             continue;
         }
         let row = l
-            .split(|c: char| c == ',' || c.is_ascii_whitespace() || c == '[' || c == ']' || c == ';')
+            .split(|c: char| {
+                c == ',' || c.is_ascii_whitespace() || c == '[' || c == ']' || c == ';'
+            })
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>().map_err(|_| ReadError::new(Location::Line(ln), format!("expected a number, found {s:?}"))))
+            .map(|s| {
+                s.parse::<f64>().map_err(|_| {
+                    ReadError::new(
+                        Location::Line(ln),
+                        format!("expected a number, found {s:?}"),
+                    )
+                })
+            })
             .collect::<Result<Vec<_>, _>>()?;
         if row.is_empty() {
             continue;
         }
         if row.len() != 4 {
-            return Err(ReadError::new(Location::Line(ln), format!("a row of a 4×4 transform needs 4 numbers, found {}", row.len())));
+            return Err(ReadError::new(
+                Location::Line(ln),
+                format!(
+                    "a row of a 4×4 transform needs 4 numbers, found {}",
+                    row.len()
+                ),
+            ));
         }
         rows.push(row);
     }
     match rows.len() {
         3 => rows.push(vec![0.0, 0.0, 0.0, 1.0]),
         4 => {}
-        n => return Err(ReadError::new(Location::None, format!("expected 4 rows of 4 numbers, found {n} rows"))),
+        n => {
+            return Err(ReadError::new(
+                Location::None,
+                format!("expected 4 rows of 4 numbers, found {n} rows"),
+            ));
+        }
     }
     Ok(Matrix4::from_fn(|i, j| rows[i][j]))
 }
@@ -68,15 +95,17 @@ fn parse_json(text: &str) -> Result<Matrix4<f64>, ReadError> {
     let v: serde_json::Value = serde_json::from_str(text)
         .map_err(|e| ReadError::new(Location::Line(e.line()), format!("invalid JSON: {e}")))?;
     let m = match &v {
-        serde_json::Value::Object(o) => o
-            .get("transform")
-            .ok_or_else(|| ReadError::new(Location::None, "the JSON object has no \"transform\" key"))?,
+        serde_json::Value::Object(o) => o.get("transform").ok_or_else(|| {
+            ReadError::new(Location::None, "the JSON object has no \"transform\" key")
+        })?,
         other => other,
     };
     let bad = || ReadError::new(Location::None, "\"transform\" must be 4 rows of 4 numbers");
     let rows = m.as_array().ok_or_else(bad)?;
     let flat: Vec<f64> = if rows.len() == 16 {
-        rows.iter().map(|x| x.as_f64().ok_or_else(bad)).collect::<Result<_, _>>()?
+        rows.iter()
+            .map(|x| x.as_f64().ok_or_else(bad))
+            .collect::<Result<_, _>>()?
     } else if rows.len() == 4 {
         let mut f = Vec::with_capacity(16);
         for r in rows {
@@ -99,12 +128,17 @@ pub fn to_json_rows(g: &Se3) -> serde_json::Value {
 
 /// The transform as text: 4 rows of 4 numbers, full precision.
 pub fn to_text(g: &Se3) -> String {
-    g.to_rows().iter().map(|r| format!("{:?} {:?} {:?} {:?}\n", r[0], r[1], r[2], r[3])).collect()
+    g.to_rows()
+        .iter()
+        .map(|r| format!("{:?} {:?} {:?} {:?}\n", r[0], r[1], r[2], r[3]))
+        .collect()
 }
 
 /// Writes a transform atomically: JSON (`{"transform": rows}`) for `.json`, text otherwise.
 pub fn write_transform(path: &Path, g: &Se3) -> Result<(), Error> {
-    let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let is_json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
     let body = if is_json {
         let v = serde_json::json!({ "transform": to_json_rows(g) });
         serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
@@ -154,7 +188,11 @@ impl RowFormat {
 /// Reads a CSV of 6-number rows (no header), as the reference's perturbation files.
 pub fn read_rows(path: &Path) -> Result<Vec<[f64; 6]>, Error> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse_rows(&bytes).map_err(|e| Error::Read { path: path.to_path_buf(), format: "csv", source: e })
+    parse_rows(&bytes).map_err(|e| Error::Read {
+        path: path.to_path_buf(),
+        format: "csv",
+        source: e,
+    })
 }
 
 /// Parses 6-number rows.
@@ -169,11 +207,21 @@ pub fn parse_rows(bytes: &[u8]) -> Result<Vec<[f64; 6]>, ReadError> {
         let v = l
             .split(|c: char| c == ',' || c.is_ascii_whitespace())
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>().map_err(|_| ReadError::new(Location::Line(ln), format!("expected a number, found {s:?}"))))
+            .map(|s| {
+                s.parse::<f64>().map_err(|_| {
+                    ReadError::new(
+                        Location::Line(ln),
+                        format!("expected a number, found {s:?}"),
+                    )
+                })
+            })
             .collect::<Result<Vec<_>, _>>()?;
-        let row: [f64; 6] = v
-            .try_into()
-            .map_err(|v: Vec<f64>| ReadError::new(Location::Line(ln), format!("expected 6 numbers, found {}", v.len())))?;
+        let row: [f64; 6] = v.try_into().map_err(|v: Vec<f64>| {
+            ReadError::new(
+                Location::Line(ln),
+                format!("expected 6 numbers, found {}", v.len()),
+            )
+        })?;
         if row.iter().any(|x| !x.is_finite()) {
             return Err(ReadError::new(Location::Line(ln), "a non-finite number"));
         }
@@ -186,7 +234,13 @@ pub fn parse_rows(bytes: &[u8]) -> Result<Vec<[f64; 6]>, ReadError> {
 pub fn write_rows(path: &Path, rows: &[[f64; 6]]) -> Result<(), Error> {
     let s: String = rows
         .iter()
-        .map(|r| r.iter().map(|v| format!("{v:?}")).collect::<Vec<_>>().join(",") + "\n")
+        .map(|r| {
+            r.iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(",")
+                + "\n"
+        })
         .collect();
     write_atomic(path, s.as_bytes())
 }

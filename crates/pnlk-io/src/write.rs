@@ -37,16 +37,22 @@ pub fn ply_bytes(cloud: &PointCloud, triangles: &[[u32; 3]], encoding: PlyEncodi
     let mut out = h.into_bytes();
     match encoding {
         PlyEncoding::Binary => {
-            out.reserve(cloud.len() * if normals.is_some() { 24 } else { 12 } + triangles.len() * 13);
+            out.reserve(
+                cloud.len() * if normals.is_some() { 24 } else { 12 } + triangles.len() * 13,
+            );
             for (i, p) in cloud.points().iter().enumerate() {
-                p.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+                p.iter()
+                    .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
                 if let Some(ns) = normals {
-                    ns[i].iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+                    ns[i]
+                        .iter()
+                        .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
                 }
             }
             for t in triangles {
                 out.push(3);
-                t.iter().for_each(|v| out.extend_from_slice(&(*v as i32).to_le_bytes()));
+                t.iter()
+                    .for_each(|v| out.extend_from_slice(&(*v as i32).to_le_bytes()));
             }
         }
         PlyEncoding::Ascii => {
@@ -83,7 +89,12 @@ pub fn xyz_text(cloud: &PointCloud) -> String {
 }
 
 /// Writes a PLY file atomically.
-pub fn write_ply(path: &Path, cloud: &PointCloud, triangles: &[[u32; 3]], encoding: PlyEncoding) -> Result<(), Error> {
+pub fn write_ply(
+    path: &Path,
+    cloud: &PointCloud,
+    triangles: &[[u32; 3]],
+    encoding: PlyEncoding,
+) -> Result<(), Error> {
     check(path, cloud)?;
     write_atomic(path, &ply_bytes(cloud, triangles, encoding))
 }
@@ -97,7 +108,11 @@ pub fn write_xyz(path: &Path, cloud: &PointCloud) -> Result<(), Error> {
 /// Writes a cloud in the format its extension names: `.ply` (binary), `.xyz`/`.txt`/`.csv`…
 /// (text columns, comma separated for `.csv`).
 pub fn save(path: &Path, cloud: &PointCloud) -> Result<(), Error> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "ply" => write_ply(path, cloud, &[], PlyEncoding::Binary),
         "xyz" | "txt" | "pts" | "asc" => write_xyz(path, cloud),
@@ -105,13 +120,19 @@ pub fn save(path: &Path, cloud: &PointCloud) -> Result<(), Error> {
             check(path, cloud)?;
             write_atomic(path, xyz_text(cloud).replace(' ', ",").as_bytes())
         }
-        _ => Err(Error::invalid(path, format!("cannot write {ext:?} files: use .ply, .xyz or .csv"))),
+        _ => Err(Error::invalid(
+            path,
+            format!("cannot write {ext:?} files: use .ply, .xyz or .csv"),
+        )),
     }
 }
 
 fn check(path: &Path, cloud: &PointCloud) -> Result<(), Error> {
     if cloud.is_empty() {
-        return Err(Error::invalid(path, "refusing to write an empty point cloud"));
+        return Err(Error::invalid(
+            path,
+            "refusing to write an empty point cloud",
+        ));
     }
     Ok(())
 }

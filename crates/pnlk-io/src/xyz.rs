@@ -9,7 +9,8 @@ use crate::text::{as_text, lines, number};
 use crate::{LoadOptions, Location, Raw, ReadError};
 
 fn split(line: &str) -> impl Iterator<Item = &str> {
-    line.split(|c: char| c == ',' || c == ';' || c.is_ascii_whitespace()).filter(|t| !t.is_empty())
+    line.split(|c: char| c == ',' || c == ';' || c.is_ascii_whitespace())
+        .filter(|t| !t.is_empty())
 }
 
 pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
@@ -32,17 +33,33 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
         }
         if first_data && toks.iter().any(|t| t.parse::<f64>().is_err()) {
             if header_seen {
-                return Err(ReadError::new(Location::Line(ln), format!("expected numbers, found {l:?}")));
+                return Err(ReadError::new(
+                    Location::Line(ln),
+                    format!("expected numbers, found {l:?}"),
+                ));
             }
             // A header naming the columns.
             header_seen = true;
-            let names: Vec<String> = toks.iter().map(|t| t.trim_matches('"').to_ascii_lowercase()).collect();
-            let find = |cands: &[&str]| cands.iter().find_map(|c| names.iter().position(|n| n == c));
+            let names: Vec<String> = toks
+                .iter()
+                .map(|t| t.trim_matches('"').to_ascii_lowercase())
+                .collect();
+            let find =
+                |cands: &[&str]| cands.iter().find_map(|c| names.iter().position(|n| n == c));
             match (find(&["x"]), find(&["y"]), find(&["z"])) {
                 (Some(x), Some(y), Some(z)) => cols = [x, y, z],
-                _ => return Err(ReadError::new(Location::Line(ln), format!("the header {l:?} names no x, y and z columns"))),
+                _ => {
+                    return Err(ReadError::new(
+                        Location::Line(ln),
+                        format!("the header {l:?} names no x, y and z columns"),
+                    ));
+                }
             }
-            normal_cols = match (find(&["nx", "normal_x"]), find(&["ny", "normal_y"]), find(&["nz", "normal_z"])) {
+            normal_cols = match (
+                find(&["nx", "normal_x"]),
+                find(&["ny", "normal_y"]),
+                find(&["nz", "normal_z"]),
+            ) {
                 (Some(a), Some(b), Some(c)) => Some([a, b, c]),
                 _ => None,
             };
@@ -54,18 +71,33 @@ pub(crate) fn read(bytes: &[u8], opts: &LoadOptions) -> Result<Raw, ReadError> {
             continue; // a PTS-style point count
         }
         first_data = false;
-        let need = cols.iter().chain(normal_cols.iter().flatten()).max().copied().unwrap_or(2) + 1;
+        let need = cols
+            .iter()
+            .chain(normal_cols.iter().flatten())
+            .max()
+            .copied()
+            .unwrap_or(2)
+            + 1;
         if toks.len() < need {
-            return Err(ReadError::new(Location::Line(ln), format!("expected at least {need} columns, found {}", toks.len())));
+            return Err(ReadError::new(
+                Location::Line(ln),
+                format!("expected at least {need} columns, found {}", toks.len()),
+            ));
         }
         let v = |i: usize| number::<f32>(toks[i], ln, "a number");
         raw.push_point([v(cols[0])?, v(cols[1])?, v(cols[2])?], Location::Line(ln))?;
         if let Some([a, b, c]) = normal_cols {
             normals.push([v(a)?, v(b)?, v(c)?]);
         } else if unnamed_normals {
-            let n = if toks.len() >= 6 { (v(3), v(4), v(5)) } else { (Ok(f32::NAN), Ok(0.0), Ok(0.0)) };
+            let n = if toks.len() >= 6 {
+                (v(3), v(4), v(5))
+            } else {
+                (Ok(f32::NAN), Ok(0.0), Ok(0.0))
+            };
             match n {
-                (Ok(a), Ok(b), Ok(c)) if ((a * a + b * b + c * c).sqrt() - 1.0).abs() < 1e-3 => normals.push([a, b, c]),
+                (Ok(a), Ok(b), Ok(c)) if ((a * a + b * b + c * c).sqrt() - 1.0).abs() < 1e-3 => {
+                    normals.push([a, b, c])
+                }
                 _ => unnamed_normals = false,
             }
         }
