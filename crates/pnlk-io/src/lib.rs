@@ -311,5 +311,9 @@ impl Raw {
 
 /// The entries of `v` whose `keep` flag is set.
 fn keep_where(v: &[[f32; 3]], keep: &[bool]) -> Vec<[f32; 3]> {
-    v.iter().zip(keep).filter(|(_, k)| **k).map(|(p, _)| *p).collect()
+    v.iter()
+        .zip(keep)
+        .filter(|(_, k)| **k)
+        .map(|(p, _)| *p)
+        .collect()
 }
