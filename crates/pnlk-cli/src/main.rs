@@ -16,6 +16,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Register SOURCE onto TEMPLATE with PointNetLK and print the transform.
+    Register(commands::register::Args),
+    /// Import a PointNetLK checkpoint into pnlk's model format.
+    Convert(commands::convert::Args),
+    /// Time registration, batches and the PointNet forward on this machine.
+    Bench(commands::bench::Args),
     /// Describe a point cloud or mesh file: format, points, faces, bounding box, normals.
     Info(commands::info::Args),
     /// Write a rigidly moved (optionally resampled) copy of a cloud and print the ground truth.
@@ -30,6 +36,9 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Register(a) => commands::register::run(a),
+        Command::Convert(a) => commands::convert::run(a),
+        Command::Bench(a) => commands::bench::run(a),
         Command::Info(a) => commands::info::run(a),
         Command::Perturb(a) => commands::perturb::run(a),
         Command::Sample(a) => commands::sample::run(a),

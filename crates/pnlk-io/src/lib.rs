@@ -317,3 +317,24 @@ fn keep_where(v: &[[f32; 3]], keep: &[bool]) -> Vec<[f32; 3]> {
         .map(|(p, _)| *p)
         .collect()
 }
+
+/// The `shared` folder beside the root of the Cargo workspace that contains `start` (or the
+/// folder `$PNLK_SHARED` names), when it exists. Tests and the demo read real data from it;
+/// users usually do not have it.
+pub fn find_shared(start: &Path) -> Option<std::path::PathBuf> {
+    if let Some(p) = std::env::var_os("PNLK_SHARED") {
+        let p = std::path::PathBuf::from(p);
+        return p.is_dir().then_some(p);
+    }
+    let mut dir = start.to_path_buf();
+    loop {
+        let manifest = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap_or_default();
+        if manifest.contains("[workspace]") {
+            let shared = dir.join("../shared");
+            return shared.is_dir().then_some(shared);
+        }
+        if !dir.pop() {
+            return None;
+        }
+    }
+}

@@ -11,26 +11,13 @@ use std::path::{Path, PathBuf};
 
 /// `../shared/data` beside the workspace root, or `None` (with a printed reason).
 fn shared_data() -> Option<PathBuf> {
-    let mut dir = Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf();
-    while !std::fs::read_to_string(dir.join("Cargo.toml")).is_ok_and(|t| t.contains("[workspace]"))
-    {
-        if !dir.pop() {
-            return None;
-        }
-    }
-    let data = std::env::var_os("PNLK_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| dir.join("../shared"))
-        .join("data");
-    if data.is_dir() {
-        Some(data)
-    } else {
+    let found = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))).map(|s| s.join("data"));
+    if found.is_none() {
         println!(
-            "skipped: {} is absent (the shared real data is not on this machine)",
-            data.display()
+            "skipped: ../shared/data beside the workspace is absent (the real data is not on this machine)"
         );
-        None
     }
+    found
 }
 
 /// (path, format, points, faces) for every data file of `../shared/data/README.md`.

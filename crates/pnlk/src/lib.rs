@@ -1,12 +1,18 @@
 //! pnlk: learned, correspondence-free rigid registration (PointNetLK) and its baselines.
 //!
 //! The data path, one module a stage: files ([`pnlk_io`]) → clouds ([`pnlk_geom`]) →
-//! registration pairs ([`pairs`]) → registration ([`icp`]) → reports ([`report`]).
-//! The PointNet model and the Lucas–Kanade loop join this crate with the engine.
+//! features ([`model`]) → Lucas–Kanade ([`lk`]) → transform ([`register`]) → reports
+//! ([`report`]). [`icp`] is the classical baseline, [`pairs`] makes pairs with ground truth,
+//! [`checkpoint`] reads and writes model files.
 
+pub mod bench;
+pub mod checkpoint;
 pub mod demo;
 pub mod icp;
+pub mod lk;
+pub mod model;
 pub mod pairs;
+pub mod register;
 pub mod report;
 
 pub use pnlk_geom as geom;

@@ -1,8 +1,12 @@
 //! One module per subcommand.
 
+pub mod bench;
+pub mod convert;
 pub mod demo;
 pub mod info;
+pub mod model_args;
 pub mod perturb;
+pub mod register;
 pub mod sample;
 
 use pnlk_io::{LoadOptions, Loaded};

@@ -1,0 +1,85 @@
+//! `pnlk bench`.
+
+use super::model_args::ModelArgs;
+use super::print_json;
+use pnlk::bench::{
+    bench_cloud, bench_pair, forward_flops, forward_once, median_ms, register_batch_once,
+    register_once,
+};
+use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
+use serde_json::json;
+
+#[derive(clap::Args)]
+#[command(
+    after_help = "Timings are medians over --repeats runs after a warm-up, on this machine as it is \
+(other load counts). Registration: template preparation (6-forward Jacobian) plus 10 updates with early stop \
+off, 17 forwards in all, N points per cloud. Without --model a random PointNet of the default size is timed \
+(the cost does not depend on the weights)."
+)]
+pub struct Args {
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Repeats per measurement.
+    #[arg(long, default_value_t = 7)]
+    repeats: usize,
+    /// Only N = 1000 (a quick check).
+    #[arg(long)]
+    quick: bool,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let weights = match &a.model.model {
+        Some(_) => a.model.load()?.weights,
+        None => PointNetWeights::random(PointNetConfig::default(), 1),
+    };
+    let net = FusedPointNet::new(&weights).map_err(anyhow::Error::msg)?;
+    let threads = rayon::current_num_threads();
+    let sizes: &[usize] = if a.quick {
+        &[1000]
+    } else {
+        &[1000, 10_000, 100_000]
+    };
+    let mut register_ms = serde_json::Map::new();
+    for &n in sizes {
+        let (s, t) = bench_pair(n, 1);
+        let reps = if n >= 100_000 {
+            a.repeats.min(3)
+        } else {
+            a.repeats
+        };
+        let ms = median_ms(reps, || register_once(&net, &s, &t));
+        if !a.json {
+            println!(
+                "register N={n:>7}: {ms:9.2} ms  ({:.1} GFLOP/s effective)",
+                17.0 * forward_flops(&net, n) / ms / 1e6
+            );
+        }
+        register_ms.insert(n.to_string(), json!(ms));
+    }
+    let cloud = bench_cloud(1000, 2);
+    let fwd = median_ms(a.repeats * 3, || forward_once(&net, &cloud));
+    let gflops = forward_flops(&net, 1000) / fwd / 1e6;
+    let pairs: Vec<_> = (0..32).map(|i| bench_pair(1000, 10 + i)).collect();
+    let batch = median_ms(a.repeats.min(5), || register_batch_once(&net, &pairs));
+    let per_s = 32.0 / (batch / 1e3);
+    if a.json {
+        print_json(&json!({
+            "register_ms": register_ms,
+            "forward_ms": { "1000": fwd },
+            "forward_gflops": { "1000": gflops },
+            "batch32_ms": batch,
+            "batch32_pairs_per_s": per_s,
+            "threads": threads,
+            "iterations": 10,
+            "model": if a.model.model.is_some() { "loaded" } else { "random" },
+        }));
+    } else {
+        println!("forward  N=   1000: {fwd:9.3} ms  ({gflops:.1} GFLOP/s)");
+        println!("batch of 32 pairs of 1000: {batch:.1} ms ({per_s:.1} pairs/s)");
+        println!("threads: {threads}");
+    }
+    Ok(())
+}

@@ -1,0 +1,343 @@
+//! The inverse-compositional Lucas–Kanade loop of PointNetLK, exactly as the reference
+//! (conventions.md), with what the references lack: a checked solve that reports a singular
+//! Jacobian instead of returning NaN or a silent identity, per-pair convergence in a batch,
+//! and a full result per pair.
+//!
+//! 1. Centre both clouds on their means m0 (template), m1 (source).
+//! 2. f0 = φ(q0); J by backward differences on the template, computed once:
+//!    `J_k = (f0 − φ(exp(−δ·e_k)·q0)) / δ`.
+//! 3. `P = (JᵀJ)⁻¹Jᵀ` by Cholesky.
+//! 4. g = I; each pass: `r = φ(g·q1) − f0`, `Δξ = −P·r`; stop when `|Δξ| < xtol` (that step is
+//!    not applied), else `g ← exp(Δξ)·g`.
+//! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
+
+use crate::model::FeatureExtractor;
+use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
+use pnlk_geom::{GeomError, PointCloud, Se3, Twist};
+
+/// How the Jacobian of φ is obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum JacobianKind {
+    /// Backward finite differences on the template, six extra forwards (the original).
+    #[default]
+    FiniteDifference,
+    /// PointNetLK Revisited's analytic Jacobian: each max-pooled channel differentiated at its
+    /// arg-max point.
+    Analytic,
+}
+
+impl std::str::FromStr for JacobianKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fd" | "finite-difference" => Ok(JacobianKind::FiniteDifference),
+            "analytic" => Ok(JacobianKind::Analytic),
+            _ => Err(format!("unknown Jacobian {s:?} (expected fd or analytic)")),
+        }
+    }
+}
+
+/// Settings of the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LkConfig {
+    /// The most updates to apply (the original uses 10 in training, 20 at test).
+    pub max_iterations: usize,
+    /// Stop when `|Δξ|₂` falls below this; a negative value never stops early.
+    pub xtol: f64,
+    /// The finite-difference step on each twist coordinate.
+    pub delta: f64,
+    /// Finite differences or analytic.
+    pub jacobian: JacobianKind,
+    /// Keep the transform after every update.
+    pub record_trajectory: bool,
+}
+
+impl Default for LkConfig {
+    fn default() -> Self {
+        Self {
+            max_iterations: 20,
+            xtol: 1e-7,
+            delta: 0.01,
+            jacobian: JacobianKind::FiniteDifference,
+            record_trajectory: false,
+        }
+    }
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LkStatus {
+    /// `|Δξ|` fell below `xtol`.
+    Converged,
+    /// The iteration limit was reached first.
+    MaxIterations,
+    /// `JᵀJ` is singular (a degenerate template: all points equal, a line...): no update was
+    /// made and the transform only aligns the centroids.
+    SingularJacobian,
+    /// The features became NaN or infinite.
+    NonFinite,
+}
+
+impl LkStatus {
+    /// A short name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            LkStatus::Converged => "converged",
+            LkStatus::MaxIterations => "max-iterations",
+            LkStatus::SingularJacobian => "singular-jacobian",
+            LkStatus::NonFinite => "non-finite",
+        }
+    }
+}
+
+/// The outcome for one pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LkResult {
+    /// Maps the source onto the template (in the clouds' frame).
+    pub transform: Se3,
+    /// Updates applied.
+    pub iterations: usize,
+    /// Whether `|Δξ| < xtol` ended the loop.
+    pub converged: bool,
+    /// Why the loop ended.
+    pub status: LkStatus,
+    /// `‖φ(G·P_S) − φ(P_T)‖` at the end (centred clouds, as the loop measures it).
+    pub residual: f64,
+    /// The transform before any update and after each one (with `record_trajectory`).
+    pub trajectory: Vec<Se3>,
+}
+
+/// The template's part of the problem, computed once and reused for every source.
+#[derive(Debug, Clone)]
+pub struct Template {
+    /// The template's mean m0.
+    pub mean: Vector3<f64>,
+    /// f0 = φ(q0).
+    pub features: Vec<f32>,
+    /// J, `K × 6` row-major.
+    pub jacobian: Vec<f64>,
+    /// P = (JᵀJ)⁻¹Jᵀ, `6 × K` row-major; `None` when JᵀJ is singular.
+    pub pinv: Option<Vec<f64>>,
+}
+
+/// The mean of the points, and the points minus it.
+fn centred(points: &[[f32; 3]]) -> Result<(Vector3<f64>, Vec<[f32; 3]>), GeomError> {
+    let c = PointCloud::new(points.to_vec());
+    c.validate()?;
+    let m = c.centroid()?;
+    let q = points
+        .iter()
+        .map(|p| std::array::from_fn(|i| (p[i] as f64 - m[i]) as f32))
+        .collect();
+    Ok((Vector3::from(m), q))
+}
+
+fn transformed(points: &[[f32; 3]], g: &Se3, out: &mut Vec<[f32; 3]>) {
+    out.clear();
+    out.extend(points.iter().map(|p| g.apply_f32(*p)));
+}
+
+/// `(JᵀJ)⁻¹Jᵀ` by Cholesky, or `None` when `JᵀJ` is singular or ill-conditioned beyond use.
+pub fn pseudo_inverse(j: &[f64], k: usize) -> Option<Vec<f64>> {
+    let jm = DMatrix::from_row_slice(k, 6, j);
+    let h: Matrix6<f64> = Matrix6::from_iterator((jm.transpose() * &jm).iter().copied());
+    if h.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let eig = h.symmetric_eigenvalues();
+    let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &e| {
+        (a.min(e), b.max(e.abs()))
+    });
+    if !(hi > 0.0) || lo <= hi * 1e-12 {
+        return None;
+    }
+    let chol = h.cholesky()?;
+    let jt = jm.transpose(); // 6 × K
+    let mut p = vec![0.0; 6 * k];
+    for c in 0..k {
+        let col = Vector6::from_iterator(jt.column(c).iter().copied());
+        let x = chol.solve(&col);
+        for r in 0..6 {
+            p[r * k + c] = x[r];
+        }
+    }
+    Some(p)
+}
+
+/// Prepares the template: centring, f0, the Jacobian and its pseudo-inverse.
+pub fn prepare_template<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    template: &[[f32; 3]],
+    cfg: &LkConfig,
+) -> Result<Template, GeomError> {
+    if !(cfg.delta > 0.0 && cfg.delta.is_finite()) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the finite-difference step δ = {} must be positive",
+            cfg.delta
+        )));
+    }
+    let (mean, q0) = centred(template)?;
+    let k = net.dim();
+    let (features, jacobian) = match cfg.jacobian {
+        JacobianKind::Analytic => net.analytic_jacobian(&q0).ok_or_else(|| {
+            GeomError::InvalidParameter(
+                "this model has no analytic Jacobian (it needs max pooling)".into(),
+            )
+        })?,
+        JacobianKind::FiniteDifference => {
+            let perturbed: Vec<Vec<[f32; 3]>> = (0..6)
+                .map(|i| {
+                    let mut e = Twist::zeros();
+                    e[i] = -cfg.delta;
+                    let mut out = Vec::new();
+                    transformed(&q0, &Se3::exp(&e), &mut out);
+                    out
+                })
+                .collect();
+            let mut clouds: Vec<&[[f32; 3]]> = vec![&q0];
+            clouds.extend(perturbed.iter().map(|c| c.as_slice()));
+            let f = net.features(&clouds);
+            let f0 = f[..k].to_vec();
+            let mut j = vec![0.0; k * 6];
+            for i in 0..6 {
+                let fi = &f[(i + 1) * k..(i + 2) * k];
+                for c in 0..k {
+                    j[c * 6 + i] = (f0[c] as f64 - fi[c] as f64) / cfg.delta;
+                }
+            }
+            (f0, j)
+        }
+    };
+    let pinv = pseudo_inverse(&jacobian, k);
+    Ok(Template {
+        mean,
+        features,
+        jacobian,
+        pinv,
+    })
+}
+
+struct Active<'a> {
+    template: &'a Template,
+    mean: Vector3<f64>,
+    q1: Vec<[f32; 3]>,
+    moved: Vec<[f32; 3]>,
+    g: Se3,
+    updates: usize,
+    residual: f64,
+    status: Option<LkStatus>,
+    trajectory: Vec<Se3>,
+}
+
+impl Active<'_> {
+    fn raw(&self, g: &Se3) -> Se3 {
+        Se3::from_translation(self.template.mean) * *g * Se3::from_translation(-self.mean)
+    }
+}
+
+/// Registers many sources, each onto its prepared template. Each pair stops on its own: a
+/// converged pair costs nothing in later passes.
+pub fn register_batch<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    pairs: &[(&Template, &[[f32; 3]])],
+    cfg: &LkConfig,
+) -> Result<Vec<LkResult>, GeomError> {
+    let k = net.dim();
+    let mut state: Vec<Active> = pairs
+        .iter()
+        .map(|(t, src)| {
+            let (mean, q1) = centred(src)?;
+            let singular = t.pinv.is_none();
+            Ok(Active {
+                template: t,
+                mean,
+                moved: q1.clone(),
+                q1,
+                g: Se3::identity(),
+                updates: 0,
+                residual: f64::NAN,
+                status: singular.then_some(LkStatus::SingularJacobian),
+                trajectory: Vec::new(),
+            })
+        })
+        .collect::<Result<_, GeomError>>()?;
+    for a in &mut state {
+        if cfg.record_trajectory {
+            a.trajectory.push(a.raw(&Se3::identity()));
+        }
+    }
+    // Passes: each evaluates r at the current g for every pair still running. One more pass
+    // than updates, so that the final residual is known.
+    for pass in 0..=cfg.max_iterations {
+        let live: Vec<usize> = (0..state.len())
+            .filter(|&i| state[i].status.is_none() || pass == 0)
+            .collect();
+        if live.is_empty() {
+            break;
+        }
+        let clouds: Vec<&[[f32; 3]]> = live.iter().map(|&i| state[i].moved.as_slice()).collect();
+        let f = net.features(&clouds);
+        for (n, &i) in live.iter().enumerate() {
+            let a = &mut state[i];
+            let r: Vec<f64> = (0..k)
+                .map(|c| f[n * k + c] as f64 - a.template.features[c] as f64)
+                .collect();
+            a.residual = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if a.status.is_some() {
+                continue; // singular: only the residual at g = I was wanted
+            }
+            if !a.residual.is_finite() {
+                a.status = Some(LkStatus::NonFinite);
+                continue;
+            }
+            if pass == cfg.max_iterations {
+                a.status = Some(LkStatus::MaxIterations);
+                continue;
+            }
+            let p = a.template.pinv.as_ref().expect("checked above");
+            let dx = Twist::from_fn(|row, _| -(0..k).map(|c| p[row * k + c] * r[c]).sum::<f64>());
+            if dx.iter().any(|v| !v.is_finite()) {
+                a.status = Some(LkStatus::NonFinite);
+                continue;
+            }
+            if dx.norm() < cfg.xtol {
+                a.status = Some(LkStatus::Converged);
+                continue;
+            }
+            a.g = Se3::exp(&dx) * a.g;
+            a.updates += 1;
+            let (q1, g) = (&a.q1, a.g);
+            transformed(q1, &g, &mut a.moved);
+            if cfg.record_trajectory {
+                let raw = a.raw(&a.g);
+                a.trajectory.push(raw);
+            }
+        }
+    }
+    Ok(state
+        .into_iter()
+        .map(|a| {
+            let status = a.status.unwrap_or(LkStatus::MaxIterations);
+            LkResult {
+                transform: a.raw(&a.g),
+                iterations: a.updates,
+                converged: status == LkStatus::Converged,
+                status,
+                residual: a.residual,
+                trajectory: a.trajectory,
+            }
+        })
+        .collect())
+}
+
+/// Registers one source onto one template (points already in a common frame).
+pub fn register_points<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    source: &[[f32; 3]],
+    template: &[[f32; 3]],
+    cfg: &LkConfig,
+) -> Result<LkResult, GeomError> {
+    let t = prepare_template(net, template, cfg)?;
+    let mut r = register_batch(net, &[(&t, source)], cfg)?;
+    Ok(r.remove(0))
+}

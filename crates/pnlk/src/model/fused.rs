@@ -1,0 +1,417 @@
+//! The fused CPU inference path for φ.
+//!
+//! BatchNorm is folded into the weights; points go through all layers in tiles that stay in
+//! cache; the layers are GEMMs (the `gemm` crate, which picks AVX-512/AVX2 kernels at run time)
+//! with the bias pre-filled; ReLU and the pooling of the last layer are fused into one pass over
+//! a tile, so no N×1024 matrix ever exists and memory does not grow with N. Tiles run in
+//! parallel (rayon); the partition depends only on N, so results do not depend on the number
+//! of threads.
+
+use super::{FeatureExtractor, PointNetConfig, PointNetWeights, Pooling};
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+/// Points per tile.
+const TILE: usize = 128;
+/// Output channels of the last layer computed at once.
+const CHUNK: usize = 256;
+
+struct Dense {
+    cin: usize,
+    cout: usize,
+    /// `cin × cout`, row-major: the transposed weight, so `Y = X·Wt`.
+    wt: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+/// PointNet φ evaluated by the fused CPU kernels (inference only, BatchNorm in eval mode).
+pub struct FusedPointNet {
+    config: PointNetConfig,
+    layers: Vec<Dense>,
+    max_hidden: usize,
+}
+
+struct Scratch {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl FusedPointNet {
+    /// Folds BatchNorm and lays the weights out for the kernels.
+    pub fn new(w: &PointNetWeights) -> Result<Self, String> {
+        w.validate()?;
+        let widths = &w.config.widths;
+        let layers: Vec<Dense> = w
+            .folded()
+            .into_iter()
+            .enumerate()
+            .map(|(i, (wo, b))| {
+                let (cin, cout) = (widths[i], widths[i + 1]);
+                let mut wt = vec![0f32; cin * cout];
+                for o in 0..cout {
+                    for k in 0..cin {
+                        wt[k * cout + o] = wo[o * cin + k];
+                    }
+                }
+                Dense {
+                    cin,
+                    cout,
+                    wt,
+                    bias: b,
+                }
+            })
+            .collect();
+        let max_hidden = widths[1..widths.len() - 1]
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(1);
+        Ok(Self {
+            config: w.config.clone(),
+            layers,
+            max_hidden,
+        })
+    }
+
+    /// The architecture.
+    pub fn config(&self) -> &PointNetConfig {
+        &self.config
+    }
+
+    fn scratch(&self) -> Scratch {
+        let h = TILE * self.max_hidden.max(3);
+        Scratch {
+            a: vec![0.0; h],
+            b: vec![0.0; h],
+            c: vec![0.0; TILE * CHUNK],
+        }
+    }
+
+    /// Runs one tile of points through every layer and pools it into `acc` (max: the running
+    /// maximum, starting from 0 as ReLU outputs are ≥ 0; avg: the sum).
+    fn tile(&self, pts: &[[f32; 3]], s: &mut Scratch, acc: &mut [f32]) {
+        let t = pts.len();
+        let n_layers = self.layers.len();
+        let first = &self.layers[0];
+        // Layer 1 (3 inputs): a direct loop is faster than a GEMM of depth 3.
+        if n_layers == 1 {
+            let c = first.cout;
+            for p in pts {
+                let row = &mut s.c[..c];
+                row.copy_from_slice(&first.bias);
+                for k in 0..3 {
+                    axpy(row, p[k], &first.wt[k * c..(k + 1) * c]);
+                }
+                pool_rows(row, c, 1, self.config.pooling, acc);
+            }
+            return;
+        }
+        let c1 = first.cout;
+        for (i, p) in pts.iter().enumerate() {
+            let row = &mut s.a[i * c1..(i + 1) * c1];
+            row.copy_from_slice(&first.bias);
+            for k in 0..3 {
+                axpy(row, p[k], &first.wt[k * c1..(k + 1) * c1]);
+            }
+            relu(row);
+        }
+        // Hidden layers: X (t × cin) · Wt (cin × cout) + bias, ReLU.
+        for l in &self.layers[1..n_layers - 1] {
+            let (x, y) = (&s.a[..t * l.cin], &mut s.b[..t * l.cout]);
+            for r in y.chunks_exact_mut(l.cout) {
+                r.copy_from_slice(&l.bias);
+            }
+            unsafe {
+                gemm_rows(
+                    t,
+                    l.cout,
+                    l.cin,
+                    y.as_mut_ptr(),
+                    l.cout,
+                    x.as_ptr(),
+                    l.cin,
+                    l.wt.as_ptr(),
+                    l.cout,
+                )
+            };
+            relu(y);
+            std::mem::swap(&mut s.a, &mut s.b);
+        }
+        // Last layer, in chunks of output channels, with ReLU and pooling fused.
+        let l = &self.layers[n_layers - 1];
+        let x = &s.a[..t * l.cin];
+        let mut c0 = 0;
+        while c0 < l.cout {
+            let w = CHUNK.min(l.cout - c0);
+            let y = &mut s.c[..t * w];
+            for r in y.chunks_exact_mut(w) {
+                r.copy_from_slice(&l.bias[c0..c0 + w]);
+            }
+            unsafe {
+                gemm_rows(
+                    t,
+                    w,
+                    l.cin,
+                    y.as_mut_ptr(),
+                    w,
+                    x.as_ptr(),
+                    l.cin,
+                    l.wt.as_ptr().add(c0),
+                    l.cout,
+                )
+            };
+            pool_rows(y, w, t, self.config.pooling, &mut acc[c0..c0 + w]);
+            c0 += w;
+        }
+    }
+
+    /// Features of many clouds at once (all their tiles in parallel).
+    pub fn forward(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
+        let k = self.config.dim();
+        let items: Vec<(usize, usize)> = clouds
+            .iter()
+            .enumerate()
+            .flat_map(|(ci, c)| (0..c.len().div_ceil(TILE)).map(move |ti| (ci, ti)))
+            .collect();
+        let partial: Vec<Vec<f32>> = items
+            .par_iter()
+            .map_init(
+                || self.scratch(),
+                |s, &(ci, ti)| {
+                    let pts = &clouds[ci][ti * TILE..((ti + 1) * TILE).min(clouds[ci].len())];
+                    let mut acc = vec![0f32; k];
+                    self.tile(pts, s, &mut acc);
+                    acc
+                },
+            )
+            .collect();
+        let mut out = vec![0f32; clouds.len() * k];
+        let mut sums = vec![0f64; k];
+        let mut at = 0;
+        for (ci, c) in clouds.iter().enumerate() {
+            let n_tiles = c.len().div_ceil(TILE);
+            let f = &mut out[ci * k..(ci + 1) * k];
+            match self.config.pooling {
+                Pooling::Max => {
+                    for p in &partial[at..at + n_tiles] {
+                        for (o, v) in f.iter_mut().zip(p) {
+                            *o = o.max(*v);
+                        }
+                    }
+                }
+                Pooling::Avg => {
+                    sums.iter_mut().for_each(|s| *s = 0.0);
+                    for p in &partial[at..at + n_tiles] {
+                        for (s, v) in sums.iter_mut().zip(p) {
+                            *s += *v as f64;
+                        }
+                    }
+                    let n = c.len().max(1) as f64;
+                    for (o, s) in f.iter_mut().zip(&sums) {
+                        *o = (s / n) as f32;
+                    }
+                }
+            }
+            at += n_tiles;
+        }
+        out
+    }
+}
+
+impl FusedPointNet {
+    /// The pre-activations and ReLU masks of one point through every layer, with the tangents
+    /// of the last layer's outputs with respect to the point (forward-mode differentiation):
+    /// returns `∂y/∂p`, `K × 3` row-major, and the outputs `y`.
+    fn point_tangents(&self, p: [f32; 3]) -> (Vec<f64>, Vec<f64>) {
+        let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        // t[i*3 + d] = ∂h_i/∂p_d
+        let mut t: Vec<f64> = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        for l in &self.layers {
+            let mut z = vec![0f64; l.cout];
+            let mut tz = vec![0f64; l.cout * 3];
+            for k in 0..l.cin {
+                let row = &l.wt[k * l.cout..(k + 1) * l.cout];
+                let (hk, tk) = (h[k], [t[k * 3], t[k * 3 + 1], t[k * 3 + 2]]);
+                for (o, &w) in row.iter().enumerate() {
+                    let w = w as f64;
+                    z[o] += w * hk;
+                    tz[o * 3] += w * tk[0];
+                    tz[o * 3 + 1] += w * tk[1];
+                    tz[o * 3 + 2] += w * tk[2];
+                }
+            }
+            for o in 0..l.cout {
+                z[o] += l.bias[o] as f64;
+                if z[o] <= 0.0 {
+                    z[o] = 0.0;
+                    tz[o * 3..o * 3 + 3].iter_mut().for_each(|v| *v = 0.0);
+                }
+            }
+            h = z;
+            t = tz;
+        }
+        (t, h)
+    }
+
+    /// f0 and the arg-max point of every channel (max pooling).
+    fn argmax_features(&self, points: &[[f32; 3]]) -> (Vec<f32>, Vec<usize>) {
+        let k = self.config.dim();
+        let tiles: Vec<(Vec<f32>, Vec<usize>)> = (0..points.len().div_ceil(TILE))
+            .into_par_iter()
+            .map_init(
+                || self.scratch(),
+                |s, ti| {
+                    let lo = ti * TILE;
+                    let pts = &points[lo..(lo + TILE).min(points.len())];
+                    // Per point, so the arg-max is known: one tile of one point at a time keeps
+                    // the kernels; the cost is only paid when the analytic Jacobian is asked for.
+                    let mut best = vec![0f32; k];
+                    let mut arg = vec![usize::MAX; k];
+                    let mut acc = vec![0f32; k];
+                    for (i, p) in pts.iter().enumerate() {
+                        acc.iter_mut().for_each(|v| *v = 0.0);
+                        self.tile(std::slice::from_ref(p), s, &mut acc);
+                        for c in 0..k {
+                            if acc[c] > best[c] || arg[c] == usize::MAX {
+                                best[c] = acc[c];
+                                arg[c] = lo + i;
+                            }
+                        }
+                    }
+                    (best, arg)
+                },
+            )
+            .collect();
+        let mut f = vec![0f32; k];
+        let mut arg = vec![0usize; k];
+        for (ti, (b, a)) in tiles.iter().enumerate() {
+            for c in 0..k {
+                if ti == 0 || b[c] > f[c] {
+                    f[c] = b[c];
+                    arg[c] = a[c];
+                }
+            }
+        }
+        (f, arg)
+    }
+}
+
+impl FeatureExtractor for FusedPointNet {
+    fn dim(&self) -> usize {
+        self.config.dim()
+    }
+
+    fn features(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
+        self.forward(clouds)
+    }
+
+    /// Revisited's analytic Jacobian: channel k of the max pool is differentiated at its
+    /// arg-max point p, `J_k = ∂φ_k/∂p · [−[p]× | I]` (the derivative of `exp(ξ)·p` at ξ = 0),
+    /// which matches the backward differences of the original up to max-pool switching.
+    fn analytic_jacobian(&self, points: &[[f32; 3]]) -> Option<(Vec<f32>, Vec<f64>)> {
+        if self.config.pooling != Pooling::Max || points.is_empty() {
+            return None;
+        }
+        let k = self.config.dim();
+        let (_, arg) = self.argmax_features(points);
+        let mut unique: Vec<usize> = arg.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        let tangents: Vec<(Vec<f64>, Vec<f64>)> = unique
+            .par_iter()
+            .map(|&i| self.point_tangents(points[i]))
+            .collect();
+        let mut f0 = vec![0f32; k];
+        let mut j = vec![0f64; k * 6];
+        for c in 0..k {
+            let u = unique.binary_search(&arg[c]).unwrap_or(0);
+            let (t, y) = &tangents[u];
+            f0[c] = y[c] as f32;
+            let g = [t[c * 3], t[c * 3 + 1], t[c * 3 + 2]];
+            let p = points[arg[c]].map(|v| v as f64);
+            // g · (−[p]×): the row vector g × p... written out: −(g · hat(p)) = p × g.
+            j[c * 6] = p[1] * g[2] - p[2] * g[1];
+            j[c * 6 + 1] = p[2] * g[0] - p[0] * g[2];
+            j[c * 6 + 2] = p[0] * g[1] - p[1] * g[0];
+            j[c * 6 + 3..c * 6 + 6].copy_from_slice(&g);
+        }
+        Some((f0, j))
+    }
+}
+
+/// `Y (m × n, row stride ldy) += X (m × k, row stride ldx) · W (k × n, row stride ldw)`.
+///
+/// # Safety
+/// The pointers must address matrices of those shapes and strides.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_rows(
+    m: usize,
+    n: usize,
+    k: usize,
+    y: *mut f32,
+    ldy: usize,
+    x: *const f32,
+    ldx: usize,
+    w: *const f32,
+    ldw: usize,
+) {
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            y,
+            1,
+            ldy as isize,
+            true,
+            x,
+            1,
+            ldx as isize,
+            w,
+            1,
+            ldw as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        )
+    }
+}
+
+#[inline]
+fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    for (y, x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+#[inline]
+fn relu(y: &mut [f32]) {
+    for v in y {
+        *v = v.max(0.0);
+    }
+}
+
+/// Pools `rows` rows of width `w` into `acc` (max with ReLU folded in, or the ReLU'd sum).
+#[inline]
+fn pool_rows(y: &[f32], w: usize, rows: usize, pooling: Pooling, acc: &mut [f32]) {
+    match pooling {
+        Pooling::Max => {
+            for r in y[..rows * w].chunks_exact(w) {
+                for (a, v) in acc.iter_mut().zip(r) {
+                    *a = a.max(*v);
+                }
+            }
+        }
+        Pooling::Avg => {
+            for r in y[..rows * w].chunks_exact(w) {
+                for (a, v) in acc.iter_mut().zip(r) {
+                    *a += v.max(0.0);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,137 @@
+//! Registration of two clouds in their own units: one call for the common case.
+//!
+//! Both clouds are divided by ONE scale (the template's largest bounding-box extent, so the
+//! problem stays rigid and the model sees objects of about unit size), subsampled for the
+//! features, registered by the LK loop, and the result is scaled back: the transform applies
+//! to the full clouds in their own units.
+
+use crate::lk::{LkConfig, LkResult, prepare_template, register_batch};
+use crate::model::FeatureExtractor;
+use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use std::time::{Duration, Instant};
+
+/// Settings of [`register`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegisterOptions {
+    /// The LK loop.
+    pub lk: LkConfig,
+    /// Points per cloud used for the features (0: all of them).
+    pub points: usize,
+    /// The seed of the subsampling.
+    pub seed: u64,
+}
+
+impl Default for RegisterOptions {
+    fn default() -> Self {
+        Self {
+            lk: LkConfig::default(),
+            points: 1000,
+            seed: 0,
+        }
+    }
+}
+
+/// The result of [`register`], in the clouds' own units.
+#[derive(Debug, Clone)]
+pub struct Registration {
+    /// Maps the source onto the template.
+    pub transform: Se3,
+    /// The loop's own figures (its residual is in feature units; its trajectory is scaled
+    /// back to the clouds' units).
+    pub lk: LkResult,
+    /// The scale both clouds were divided by.
+    pub scale: f64,
+    /// Wall time of the registration (subsampling, template preparation and loop).
+    pub elapsed: Duration,
+}
+
+fn scaled_subsample(
+    c: &PointCloud,
+    scale: f64,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<[f32; 3]>, GeomError> {
+    c.validate()?;
+    let pts = if n > 0 && c.len() > n {
+        c.resample(n, &mut rng(seed))?
+    } else {
+        c.clone()
+    };
+    Ok(pts
+        .points()
+        .iter()
+        .map(|p| p.map(|v| (v as f64 / scale) as f32))
+        .collect())
+}
+
+fn unscale(g: &Se3, scale: f64) -> Se3 {
+    Se3::new(g.rotation, g.translation * scale)
+}
+
+/// Registers `source` onto `template` with the feature network `net`.
+///
+/// ```no_run
+/// # fn demo(net: &pnlk::model::FusedPointNet, s: &pnlk::geom::PointCloud, t: &pnlk::geom::PointCloud) {
+/// let r = pnlk::register::register(net, s, t, &Default::default()).unwrap();
+/// println!("{:?} after {} iterations", r.transform.to_rows(), r.lk.iterations);
+/// # }
+/// ```
+pub fn register<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    source: &PointCloud,
+    template: &PointCloud,
+    opts: &RegisterOptions,
+) -> Result<Registration, GeomError> {
+    let mut r = register_many(net, &[(source, template)], opts)?;
+    Ok(r.remove(0))
+}
+
+/// Registers many pairs at once (their features are computed together, and each pair stops
+/// on its own).
+pub fn register_many<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    pairs: &[(&PointCloud, &PointCloud)],
+    opts: &RegisterOptions,
+) -> Result<Vec<Registration>, GeomError> {
+    let start = Instant::now();
+    let mut scales = Vec::with_capacity(pairs.len());
+    let mut templates = Vec::with_capacity(pairs.len());
+    let mut sources = Vec::with_capacity(pairs.len());
+    for (i, (s, t)) in pairs.iter().enumerate() {
+        t.validate()?;
+        let scale = t
+            .bounding_box()
+            .map(|b| b.max_extent() as f64)
+            .unwrap_or(0.0);
+        if !(scale > 0.0 && scale.is_finite()) {
+            return Err(GeomError::ZeroExtent);
+        }
+        let seed = opts.seed.wrapping_add(2 * i as u64);
+        let tp = scaled_subsample(t, scale, opts.points, seed)?;
+        templates.push(prepare_template(net, &tp, &opts.lk)?);
+        sources.push(scaled_subsample(s, scale, opts.points, seed + 1)?);
+        scales.push(scale);
+    }
+    let batch: Vec<(&_, &[[f32; 3]])> = templates
+        .iter()
+        .zip(&sources)
+        .map(|(t, s)| (t, s.as_slice()))
+        .collect();
+    let results = register_batch(net, &batch, &opts.lk)?;
+    let elapsed = start.elapsed();
+    Ok(results
+        .into_iter()
+        .zip(scales)
+        .map(|(mut lk, scale)| {
+            lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
+            let transform = unscale(&lk.transform, scale);
+            lk.transform = transform;
+            Registration {
+                transform,
+                lk,
+                scale,
+                elapsed,
+            }
+        })
+        .collect())
+}
