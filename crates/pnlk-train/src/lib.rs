@@ -1,2 +1,7 @@
-//! PointNet and the differentiable LK loop in burn, for training; bound to pnlk's fused
-//! inference path by parity tests.
+//! PointNet in burn, for training and for any burn device (CPU `flex`, GPU `wgpu`), bound to
+//! pnlk's fused inference path by parity tests. Training (the differentiable LK loop, the
+//! classifier, data) builds on this crate.
+
+pub mod pointnet;
+
+pub use pointnet::{BurnFeatures, PointNet, PointNetModelConfig};

@@ -148,7 +148,7 @@ pub fn pseudo_inverse(j: &[f64], k: usize) -> Option<Vec<f64>> {
     let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &e| {
         (a.min(e), b.max(e.abs()))
     });
-    if !(hi > 0.0) || lo <= hi * 1e-12 {
+    if hi <= 0.0 || lo <= hi * 1e-12 {
         return None;
     }
     let chol = h.cholesky()?;

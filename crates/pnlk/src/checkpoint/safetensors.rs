@@ -98,7 +98,7 @@ pub fn write(tensors: &BTreeMap<String, Tensor>, meta: &BTreeMap<String, String>
         );
     }
     let mut h = serde_json::to_vec(&header).unwrap_or_default();
-    while (h.len() + 8) % 8 != 0 {
+    while !h.len().is_multiple_of(8) {
         h.push(b' ');
     }
     let mut out = (h.len() as u64).to_le_bytes().to_vec();

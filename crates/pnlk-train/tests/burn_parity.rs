@@ -1,0 +1,127 @@
+//! The burn PointNet and pnlk's fused CPU path compute the same φ, for max and average pooling,
+//! on random weights and (when ../shared is present) on the imported learning3d checkpoint; the
+//! mask keeps points out of the pooling; weights survive the round trip through burn.
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use pnlk::lk::{LkConfig, register_points};
+use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk_geom::{Se3, Twist, rng, shapes};
+use pnlk_train::{BurnFeatures, PointNet, PointNetModelConfig};
+use std::path::Path;
+
+fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
+    let mut c = shapes::asymmetric_assembly()
+        .sample_surface(n, &mut rng(seed))
+        .unwrap()
+        .without_normals();
+    c.normalize_unit_box().unwrap();
+    c.points().to_vec()
+}
+
+fn rel(a: &[f32], b: &[f32]) -> f64 {
+    let d: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    d / b
+        .iter()
+        .map(|y| (*y as f64).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-30)
+}
+
+fn check(w: &PointNetWeights, what: &str) {
+    let device = Device::flex();
+    let model = PointNet::from_weights(w, &device).unwrap();
+    let burn = BurnFeatures { model, device };
+    let fused = FusedPointNet::new(w).unwrap();
+    let pts = cloud(700, 3);
+    let e = rel(&burn.features(&[&pts]), &fused.features(&[&pts]));
+    assert!(
+        e < 1e-5,
+        "{what}: burn and fused φ differ by {e:e} (relative)"
+    );
+    // The LK loop gives the same transform on either.
+    let src: Vec<[f32; 3]> = pts
+        .iter()
+        .map(|p| Se3::exp(&Twist::new(0.1, -0.05, 0.08, 0.02, 0.01, 0.0)).apply_f32(*p))
+        .collect();
+    let cfg = LkConfig {
+        max_iterations: 5,
+        ..LkConfig::default()
+    };
+    let a = register_points(&burn, &src, &pts, &cfg).unwrap();
+    let b = register_points(&fused, &src, &pts, &cfg).unwrap();
+    let d = (a.transform.to_matrix() - b.transform.to_matrix())
+        .abs()
+        .max();
+    assert!(d < 1e-4, "{what}: LK transforms differ by {d:e}");
+    println!("{what}: φ relative difference {e:.2e}, LK transform difference {d:.2e}");
+}
+
+#[test]
+fn burn_and_fused_agree_on_random_weights() {
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let w = PointNetWeights::random(
+            PointNetConfig {
+                pooling,
+                ..PointNetConfig::default()
+            },
+            7,
+        );
+        check(&w, &format!("random {pooling:?}"));
+    }
+}
+
+#[test]
+fn burn_and_fused_agree_on_the_learning3d_checkpoint() {
+    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
+        println!("skipped: ../shared beside the workspace is absent");
+        return;
+    };
+    let path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let base = PointNetConfig {
+            pooling,
+            ..PointNetConfig::default()
+        };
+        let w = pnlk::checkpoint::load_model(&path, &base).unwrap().weights;
+        check(&w, &format!("learning3d {pooling:?}"));
+    }
+}
+
+#[test]
+fn mask_keeps_points_out_of_the_pooling_and_weights_round_trip() {
+    let device = Device::flex();
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let cfg = PointNetModelConfig::new()
+            .with_widths(vec![3, 16, 32])
+            .with_pooling(pooling);
+        let model = cfg.init(&device);
+        let w = model.to_weights(&cfg);
+        let again = PointNet::from_weights(&w, &device)
+            .unwrap()
+            .to_weights(&cfg);
+        assert_eq!(w, again);
+        let pts = cloud(50, 4);
+        let flat: Vec<f32> = pts.iter().flatten().copied().collect();
+        let x = Tensor::<3>::from_data(TensorData::new(flat, [1, 50, 3]), &device);
+        let mask: Vec<f32> = (0..50).map(|i| if i < 20 { 1.0 } else { 0.0 }).collect();
+        let m = Tensor::<2>::from_data(TensorData::new(mask, [1, 50]), &device);
+        let masked = model
+            .forward(x, Some(m))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let fused = FusedPointNet::new(&w).unwrap();
+        let e = rel(&masked, &fused.features(&[&pts[..20]]));
+        assert!(
+            e < 1e-5,
+            "{pooling:?}: masked pooling differs from pooling the valid points by {e:e}"
+        );
+    }
+}

@@ -1,0 +1,298 @@
+//! The fused forward against a plain reference implementation, the analytic Jacobian against
+//! finite differences, degenerate inputs, batches and scaling. Random weights: no files needed.
+
+use pnlk::lk::{
+    JacobianKind, LkConfig, LkStatus, prepare_template, register_batch, register_points,
+};
+use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk::register::{RegisterOptions, register};
+use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
+
+/// φ computed the plain way, in f64, with BatchNorm unfolded.
+fn naive(w: &PointNetWeights, pts: &[[f32; 3]]) -> Vec<f64> {
+    let k = w.config.dim();
+    let mut pooled = vec![
+        if w.config.pooling == Pooling::Max {
+            f64::NEG_INFINITY
+        } else {
+            0.0
+        };
+        k
+    ];
+    for p in pts {
+        let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        for l in &w.layers {
+            let cout = l.bias.len();
+            let cin = h.len();
+            let mut z: Vec<f64> = (0..cout)
+                .map(|o| {
+                    l.bias[o] as f64
+                        + (0..cin)
+                            .map(|i| l.weight[o * cin + i] as f64 * h[i])
+                            .sum::<f64>()
+                })
+                .collect();
+            if let Some(bn) = &l.bn {
+                for o in 0..cout {
+                    z[o] = (z[o] - bn.mean[o] as f64) / (bn.var[o] as f64 + w.config.bn_eps).sqrt()
+                        * bn.gamma[o] as f64
+                        + bn.beta[o] as f64;
+                }
+            }
+            h = z.into_iter().map(|v| v.max(0.0)).collect();
+        }
+        for c in 0..k {
+            pooled[c] = if w.config.pooling == Pooling::Max {
+                pooled[c].max(h[c])
+            } else {
+                pooled[c] + h[c]
+            };
+        }
+    }
+    if w.config.pooling == Pooling::Avg {
+        pooled.iter_mut().for_each(|v| *v /= pts.len() as f64);
+    }
+    pooled
+}
+
+fn weights(pooling: Pooling, seed: u64) -> PointNetWeights {
+    let mut w = PointNetWeights::random(
+        PointNetConfig {
+            widths: vec![3, 32, 48, 64, 300],
+            pooling,
+            bn_eps: 1e-5,
+        },
+        seed,
+    );
+    // Non-trivial BatchNorm statistics.
+    let mut r = rng(seed + 1);
+    for l in &mut w.layers {
+        let bn = l.bn.as_mut().unwrap();
+        for v in bn.mean.iter_mut() {
+            *v = rand::Rng::random::<f32>(&mut r) * 0.2 - 0.1;
+        }
+        for v in bn.var.iter_mut() {
+            *v = 0.5 + rand::Rng::random::<f32>(&mut r);
+        }
+        for v in bn.gamma.iter_mut() {
+            *v = 0.5 + rand::Rng::random::<f32>(&mut r);
+        }
+    }
+    w
+}
+
+fn cloud(n: usize, seed: u64) -> PointCloud {
+    let mut c = shapes::asymmetric_assembly()
+        .sample_surface(n, &mut rng(seed))
+        .unwrap()
+        .without_normals();
+    c.normalize_unit_box().unwrap();
+    c
+}
+
+#[test]
+fn fused_forward_matches_the_plain_computation() {
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let w = weights(pooling, 3);
+        let net = FusedPointNet::new(&w).unwrap();
+        let big = cloud(2000, 4);
+        let clouds: Vec<PointCloud> = [1usize, 127, 128, 300, 1000]
+            .iter()
+            .map(|&n| big.resample(n, &mut rng(n as u64)).unwrap())
+            .collect();
+        let refs: Vec<&[[f32; 3]]> = clouds.iter().map(|c| c.points()).collect();
+        let f = net.features(&refs);
+        for (i, c) in clouds.iter().enumerate() {
+            let want = naive(&w, c.points());
+            let got = &f[i * 300..(i + 1) * 300];
+            let err = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (*a as f64 - b).abs())
+                .fold(0.0, f64::max);
+            let scale = want.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            assert!(
+                err <= 1e-5 * scale.max(1.0),
+                "{pooling:?}, {} points: max error {err:e}",
+                c.len()
+            );
+        }
+    }
+}
+
+#[test]
+fn analytic_jacobian_agrees_with_finite_differences() {
+    let w = weights(Pooling::Max, 5);
+    let net = FusedPointNet::new(&w).unwrap();
+    let c = cloud(500, 6);
+    let mut q = c.clone();
+    q.centre().unwrap();
+    let fd = prepare_template(
+        &net,
+        q.points(),
+        &LkConfig {
+            delta: 1e-3,
+            ..LkConfig::default()
+        },
+    )
+    .unwrap();
+    let an = prepare_template(
+        &net,
+        q.points(),
+        &LkConfig {
+            jacobian: JacobianKind::Analytic,
+            ..LkConfig::default()
+        },
+    )
+    .unwrap();
+    let f_err = fd
+        .features
+        .iter()
+        .zip(&an.features)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(f_err < 1e-4, "f0 differs by {f_err}");
+    let num: f64 = fd
+        .jacobian
+        .iter()
+        .zip(&an.jacobian)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let den: f64 = fd.jacobian.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let mut per: Vec<f64> = (0..300)
+        .map(|c| {
+            let a = &fd.jacobian[c * 6..c * 6 + 6];
+            let b = &an.jacobian[c * 6..c * 6 + 6];
+            let d: f64 = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            d / b.iter().map(|y| y * y).sum::<f64>().sqrt().max(1e-12)
+        })
+        .collect();
+    per.sort_by(f64::total_cmp);
+    // Most channels agree to O(δ); the rest are channels whose arg-max switches within δ,
+    // where the backward difference jumps (PointNetLK Revisited, Sec. 3).
+    let share_close = per.iter().filter(|&&e| e < 1e-2).count() as f64 / per.len() as f64;
+    assert!(
+        per[per.len() / 2] < 1e-3,
+        "median per-channel relative difference {:e}",
+        per[per.len() / 2]
+    );
+    assert!(
+        share_close > 0.8,
+        "only {share_close} of the channels agree to 1%"
+    );
+    assert!(num / den < 0.5, "overall relative difference {}", num / den);
+    // Average pooling has no analytic Jacobian: a clear error.
+    let avg = FusedPointNet::new(&weights(Pooling::Avg, 5)).unwrap();
+    assert!(
+        prepare_template(
+            &avg,
+            q.points(),
+            &LkConfig {
+                jacobian: JacobianKind::Analytic,
+                ..LkConfig::default()
+            }
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn degenerate_templates_report_a_singular_jacobian() {
+    let net = FusedPointNet::new(&weights(Pooling::Max, 7)).unwrap();
+    let same = vec![[0.3f32, -0.2, 0.1]; 200];
+    let line: Vec<[f32; 3]> = (0..200).map(|i| [i as f32 / 200.0, 0.0, 0.0]).collect();
+    let source = cloud(200, 8);
+    for (name, t) in [("all points equal", &same), ("a line", &line)] {
+        let r = register_points(&net, source.points(), t, &LkConfig::default()).unwrap();
+        assert_eq!(r.status, LkStatus::SingularJacobian, "{name}");
+        assert!(!r.converged && r.iterations == 0, "{name}");
+        assert!(
+            r.transform.to_matrix().iter().all(|v| v.is_finite()),
+            "{name}"
+        );
+        assert!(r.residual.is_finite(), "{name}");
+    }
+    // A plane is not singular for the twist; whatever happens, nothing is NaN.
+    let plane: Vec<[f32; 3]> = (0..400)
+        .map(|i| [(i % 20) as f32 / 20.0, (i / 20) as f32 / 20.0 * 0.7, 0.0])
+        .collect();
+    let r = register_points(&net, source.points(), &plane, &LkConfig::default()).unwrap();
+    assert!(r.transform.to_matrix().iter().all(|v| v.is_finite()) && r.residual.is_finite());
+    // Empty and NaN inputs are errors, not panics.
+    assert!(register_points(&net, &[], &plane, &LkConfig::default()).is_err());
+    assert!(register_points(&net, &[[f32::NAN, 0.0, 0.0]], &plane, &LkConfig::default()).is_err());
+    assert!(
+        prepare_template(
+            &net,
+            &plane,
+            &LkConfig {
+                delta: 0.0,
+                ..LkConfig::default()
+            }
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn a_batch_gives_each_pair_its_own_result_and_stops_each_on_its_own() {
+    let net = FusedPointNet::new(&weights(Pooling::Max, 9)).unwrap();
+    let t = cloud(400, 10);
+    let moved = t.transformed(&Se3::exp(&Twist::new(0.1, 0.05, -0.08, 0.02, 0.0, 0.01)));
+    let cfg = LkConfig {
+        max_iterations: 15,
+        ..LkConfig::default()
+    };
+    let tp = prepare_template(&net, t.points(), &cfg).unwrap();
+    let batch = register_batch(&net, &[(&tp, t.points()), (&tp, moved.points())], &cfg).unwrap();
+    // The identical pair stops at once (Δξ = 0 exactly).
+    assert_eq!(
+        (batch[0].iterations, batch[0].status),
+        (0, LkStatus::Converged)
+    );
+    assert!(batch[0].residual == 0.0);
+    let alone = register_points(&net, moved.points(), t.points(), &cfg).unwrap();
+    assert_eq!(batch[1], alone, "a batch computes what a single call does");
+    assert!(batch[1].iterations > 0);
+    let traj = register_points(
+        &net,
+        moved.points(),
+        t.points(),
+        &LkConfig {
+            record_trajectory: true,
+            ..cfg
+        },
+    )
+    .unwrap();
+    assert_eq!(traj.trajectory.len(), traj.iterations + 1);
+    assert_eq!(*traj.trajectory.last().unwrap(), traj.transform);
+}
+
+#[test]
+fn registration_is_scale_covariant() {
+    let net = FusedPointNet::new(&weights(Pooling::Max, 11)).unwrap();
+    let t = cloud(600, 12);
+    let g = Se3::exp(&Twist::new(0.05, -0.1, 0.07, 0.03, 0.01, -0.02));
+    let s = t.transformed(&g);
+    let big =
+        |c: &PointCloud| PointCloud::new(c.points().iter().map(|p| p.map(|v| v * 250.0)).collect());
+    let opts = RegisterOptions {
+        points: 0,
+        ..RegisterOptions::default()
+    };
+    let a = register(&net, &s, &t, &opts).unwrap();
+    let b = register(&net, &big(&s), &big(&t), &opts).unwrap();
+    assert!((a.transform.rotation - b.transform.rotation).abs().max() < 1e-4);
+    assert!((a.transform.translation * 250.0 - b.transform.translation).norm() < 1e-3 * 250.0);
+    assert!((b.scale / a.scale - 250.0).abs() < 1e-3);
+    assert!(
+        register(&net, &s, &PointCloud::new(vec![[1.0; 3]; 10]), &opts).is_err(),
+        "a zero-extent template"
+    );
+}
