@@ -1,0 +1,168 @@
+//! `pnlk register`, `convert` and `bench` end to end. The registration of real bunny pairs uses
+//! the learning3d checkpoint in ../shared/fixtures and skips, saying why, when it is absent.
+
+use pnlk_geom::Se3;
+use pnlk_geom::metrics::PoseError;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn pnlk(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pnlk"))
+        .args(args)
+        .output()
+        .expect("run pnlk")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = pnlk(args);
+    assert!(
+        o.status.success(),
+        "pnlk {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn shared() -> Option<PathBuf> {
+    let s = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR")));
+    if s.is_none() {
+        println!("skipped: ../shared beside the workspace is absent");
+    }
+    s
+}
+
+fn transform(json: &str) -> Se3 {
+    pnlk_io::transform::parse_transform(json.as_bytes()).unwrap()
+}
+
+#[test]
+fn registers_perturbed_bunny_pairs_with_the_learning3d_checkpoint() {
+    let Some(shared) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let bunny = shared.join("data/stanford_bunny/reconstruction/bun_zipper.ply");
+    let model = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
+    // Our own format, converted from the legacy pickle, gives the same answers.
+    let converted = dir.path().join("l3d.safetensors");
+    ok(&["convert", s(&model), s(&converted)]);
+    for angle in ["30", "60"] {
+        for seed in ["1", "2"] {
+            let moved = dir.path().join(format!("moved{angle}_{seed}.ply"));
+            let truth = transform(&ok(&[
+                "perturb",
+                s(&bunny),
+                "--angle",
+                angle,
+                "--seed",
+                seed,
+                "--out",
+                s(&moved),
+                "--resample",
+                "5000",
+                "--max-translation",
+                "0.05",
+            ]));
+            // 5000 feature points: with 1000 independently drawn points per cloud this model's
+            // max-pooled features carry 2–4° of sampling noise on the bunny.
+            let out = ok(&[
+                "register",
+                s(&moved),
+                s(&bunny),
+                "--model",
+                s(&converted),
+                "--json",
+                "--points",
+                "5000",
+            ]);
+            let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+            let e = PoseError::between(&transform(&out), &truth);
+            println!(
+                "bunny {angle}° seed {seed}: {e:?}, {} iterations, {}",
+                v["iterations"], v["status"]
+            );
+            assert!(
+                e.rotation_deg < 1.0 && e.translation < 0.002,
+                "{angle}°: {e:?}"
+            );
+            for key in [
+                "transform",
+                "iterations",
+                "converged",
+                "residual",
+                "elapsed_ms",
+            ] {
+                assert!(v.get(key).is_some(), "register --json lacks {key}");
+            }
+            let legacy = ok(&[
+                "register",
+                s(&moved),
+                s(&bunny),
+                "--model",
+                s(&model),
+                "--json",
+                "--points",
+                "5000",
+            ]);
+            let d = (transform(&legacy).to_matrix() - transform(&out).to_matrix())
+                .abs()
+                .max();
+            assert!(d < 1e-9, "the converted model differs by {d}");
+        }
+    }
+    // --out writes the source moved onto the template.
+    let moved = dir.path().join("moved30_1.ply");
+    let aligned = dir.path().join("aligned.ply");
+    let out = ok(&[
+        "register",
+        s(&moved),
+        s(&bunny),
+        "--model",
+        s(&model),
+        "--out",
+        s(&aligned),
+        "--trajectory",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(
+        v["trajectory"].as_array().unwrap().len(),
+        v["iterations"].as_u64().unwrap() as usize + 1
+    );
+    let a = pnlk_io::load(&aligned).unwrap().cloud;
+    let b = pnlk_io::load(&bunny).unwrap().cloud;
+    let tree = pnlk_geom::NearestNeighbors::new(b.points()).unwrap();
+    let med =
+        pnlk_geom::knn::median(&pnlk_geom::knn::nearest_distances(&tree, a.points())).unwrap();
+    assert!(med < 0.001, "aligned source median distance {med}");
+}
+
+#[test]
+fn register_without_a_model_or_with_bad_input_fails_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.xyz");
+    std::fs::write(&a, "0 0 0\n1 0 0\n0 1 0\n0 0 1\n").unwrap();
+    let o = pnlk(&["register", s(&a), s(&a)]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--model"), "{e}");
+    let bad = dir.path().join("bad.t7");
+    std::fs::write(&bad, b"\x80\x02garbage").unwrap();
+    let o = pnlk(&["register", s(&a), s(&a), "--model", s(&bad)]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("bad.t7") && e.lines().count() == 1,
+        "{e}"
+    );
+}
+
+#[test]
+fn bench_json_has_the_documented_keys() {
+    let out = ok(&["bench", "--quick", "--json", "--repeats", "1"]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["register_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert!(v["forward_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert!(v["batch32_pairs_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["threads"].as_u64().unwrap() >= 1);
+}
