@@ -75,3 +75,21 @@ put("transform", "bare.json", str(I))
 put("transform", "rows.csv", "0.1,0.2,0.3,0,0,0\n0,0,0,1,2,3\n")
 put("transform", "bun.conf", "camera 0 0 0 0 0 0 1\nbmesh bun000.ply 0 0 0 0 0 0 1\nbmesh bun045.ply -0.05 0 0 0 0.3 0 0.95\n")
 put("transform", "t.npy", npy("<f8", "(4, 4)", b"".join(struct.pack("<4d", *r) for r in I)))
+
+# A tiny pnlk-layout safetensors model (3 → 4, with BatchNorm).
+import json as _json
+tensors = {"layers.0.weight": ([4, 3], [0.1] * 12), "layers.0.bias": ([4], [0.0] * 4)}
+for n in ["weight", "bias", "running_mean", "running_var"]:
+    tensors["layers.0.bn." + n] = ([4], [1.0] * 4)
+header, data = {}, b""
+for name, (shape, vals) in sorted(tensors.items()):
+    start = len(data)
+    data += struct.pack("<%df" % len(vals), *vals)
+    header[name] = {"dtype": "F32", "shape": shape, "data_offsets": [start, len(data)]}
+h = _json.dumps(header).encode()
+h += b" " * ((8 - len(h) % 8) % 8)
+put("model", "tiny.safetensors", struct.pack("<Q", len(h)) + h + data)
+# The reference checkpoint, when the shared fixtures are beside the repository (not committed).
+t7 = os.path.join(here, "..", "..", "shared", "fixtures", "learning3d_exp_pnlk_best_model.t7")
+if os.path.exists(t7):
+    put("model", "learning3d.t7", open(t7, "rb").read())

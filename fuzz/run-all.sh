@@ -5,8 +5,8 @@
 set -u
 cd "$(dirname "$0")"
 secs=${1:-600}
-targets=${TARGETS:-"ply pcd off obj stl xyz npy transform"}
-[ -d seeds ] || python3 make-seeds.py
+targets=${TARGETS:-"ply pcd off obj stl xyz npy transform model"}
+python3 make-seeds.py
 mkdir -p corpus logs
 for t in $targets; do
   mkdir -p "corpus/$t"

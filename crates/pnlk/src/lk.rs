@@ -13,7 +13,7 @@
 
 use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
-use pnlk_geom::{GeomError, PointCloud, Se3, Twist};
+use pnlk_geom::{GeomError, Se3, Twist};
 
 /// How the Jacobian of φ is obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -120,17 +120,32 @@ pub struct Template {
     pub pinv: Option<Vec<f64>>,
 }
 
-/// The mean of the points, and the points minus it.
+/// The mean of the points, and the points minus it. Fails on an empty cloud or a
+/// non-finite coordinate.
 fn centred(points: &[[f32; 3]]) -> Result<(Vector3<f64>, Vec<[f32; 3]>), GeomError> {
-    let c = PointCloud::new(points.to_vec());
-    c.validate()?;
-    let m = c.centroid()?;
+    if points.is_empty() {
+        return Err(GeomError::EmptyCloud);
+    }
+    let mut m = [0f64; 3];
+    for (index, p) in points.iter().enumerate() {
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(GeomError::NonFinite { index, value: *p });
+        }
+        for i in 0..3 {
+            m[i] += p[i] as f64;
+        }
+    }
+    let m = m.map(|v| v / points.len() as f64);
     let q = points
         .iter()
         .map(|p| std::array::from_fn(|i| (p[i] as f64 - m[i]) as f32))
         .collect();
     Ok((Vector3::from(m), q))
 }
+
+/// Above this many points the six perturbed templates are evaluated one at a time, so memory
+/// stays at a few copies of the cloud; below it they go in one call, for parallelism.
+const BATCHED_JACOBIAN_POINTS: usize = 16_384;
 
 fn transformed(points: &[[f32; 3]], g: &Se3, out: &mut Vec<[f32; 3]>) {
     out.clear();
@@ -185,18 +200,31 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
             )
         })?,
         JacobianKind::FiniteDifference => {
-            let perturbed: Vec<Vec<[f32; 3]>> = (0..6)
-                .map(|i| {
-                    let mut e = Twist::zeros();
-                    e[i] = -cfg.delta;
-                    let mut out = Vec::new();
-                    transformed(&q0, &Se3::exp(&e), &mut out);
-                    out
-                })
-                .collect();
-            let mut clouds: Vec<&[[f32; 3]]> = vec![&q0];
-            clouds.extend(perturbed.iter().map(|c| c.as_slice()));
-            let f = net.features(&clouds);
+            let perturb = |i: usize, out: &mut Vec<[f32; 3]>| {
+                let mut e = Twist::zeros();
+                e[i] = -cfg.delta;
+                transformed(&q0, &Se3::exp(&e), out);
+            };
+            let f = if q0.len() <= BATCHED_JACOBIAN_POINTS {
+                let perturbed: Vec<Vec<[f32; 3]>> = (0..6)
+                    .map(|i| {
+                        let mut out = Vec::new();
+                        perturb(i, &mut out);
+                        out
+                    })
+                    .collect();
+                let mut clouds: Vec<&[[f32; 3]]> = vec![&q0];
+                clouds.extend(perturbed.iter().map(|c| c.as_slice()));
+                net.features(&clouds)
+            } else {
+                let mut f = net.features(&[&q0]);
+                let mut buf = Vec::with_capacity(q0.len());
+                for i in 0..6 {
+                    perturb(i, &mut buf);
+                    f.extend(net.features(&[&buf]));
+                }
+                f
+            };
             let f0 = f[..k].to_vec();
             let mut j = vec![0.0; k * 6];
             for i in 0..6 {

@@ -296,3 +296,22 @@ fn registration_is_scale_covariant() {
         "a zero-extent template"
     );
 }
+
+#[test]
+fn large_templates_take_the_sequential_jacobian_path_with_the_same_result() {
+    // 20 000 points exceed the batched threshold; the Jacobian must equal the batched one of
+    // the same cloud split into two halves evaluated... simply: equal to per-column forwards.
+    let net = FusedPointNet::new(&weights(Pooling::Max, 13)).unwrap();
+    let c = cloud(20_000, 14);
+    let t = prepare_template(&net, c.points(), &LkConfig::default()).unwrap();
+    let mut q = c.clone();
+    q.centre().unwrap();
+    let f0 = net.features(&[q.points()]);
+    assert_eq!(t.features, f0);
+    let e = Se3::exp(&Twist::new(0.0, 0.0, -0.01, 0.0, 0.0, 0.0));
+    let f3 = net.features(&[q.transformed(&e).points()]);
+    for ch in 0..300 {
+        let want = (f0[ch] as f64 - f3[ch] as f64) / 0.01;
+        assert!((t.jacobian[ch * 6 + 2] - want).abs() < 1e-9, "channel {ch}");
+    }
+}
