@@ -1,10 +1,12 @@
 //! The demo: registration pairs from built-in shapes (and the shared real data when present),
 //! registered from known initial angles, summarised per angle.
 //!
-//! Until the PointNetLK engine lands, the method demonstrated is the ICP baseline.
+//! Each pair is registered by point-to-point ICP and, when a model is given, by PointNetLK.
 
 use crate::icp::{IcpConfig, icp};
+use crate::model::FeatureExtractor;
 use crate::pairs::{PairSpec, make_pair};
+use crate::register::{RegisterOptions, register};
 use crate::report::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{PointCloud, Se3, TriangleMesh, rng, shapes};
@@ -49,8 +51,10 @@ pub struct DemoRow {
     pub set: String,
     /// The initial angle, degrees.
     pub angle_deg: f64,
-    /// The errors' summary at the paper's thresholds.
-    pub summary: Summary,
+    /// ICP's errors, summarised at the paper's thresholds.
+    pub icp: Summary,
+    /// PointNetLK's, when a model was given.
+    pub lk: Option<Summary>,
 }
 
 fn dense(mesh: &TriangleMesh, seed: u64) -> Result<PointCloud, pnlk_geom::GeomError> {
@@ -102,15 +106,22 @@ pub fn shared_set(data: &Path) -> Option<DemoSet> {
     })
 }
 
-/// Registers every pair of a set at every angle and summarises per angle.
+/// Registers every pair of a set at every angle (by ICP, and by PointNetLK with `model`) and
+/// summarises per angle.
 pub fn run_set(
     set: &DemoSet,
     cfg: &DemoConfig,
+    model: Option<&dyn FeatureExtractor>,
     mut tick: impl FnMut(),
 ) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
     let mut rows = Vec::new();
+    let lk_opts = RegisterOptions {
+        points: 0,
+        ..RegisterOptions::default()
+    };
     for (ai, &angle) in cfg.angles.iter().enumerate() {
-        let mut errors = Vec::new();
+        let mut icp_errors = Vec::new();
+        let mut lk_errors = Vec::new();
         for (ci, cloud) in set.clouds.iter().enumerate() {
             for t in 0..cfg.trials {
                 let seed = cfg.seed ^ ((ai as u64) << 40 | (ci as u64) << 20 | t as u64);
@@ -122,20 +133,25 @@ pub fn run_set(
                     ..PairSpec::default()
                 };
                 let pair = make_pair(cloud, &spec)?;
-                let result = icp(
+                let r = icp(
                     &pair.source,
                     &template,
                     &Se3::identity(),
                     &IcpConfig::default(),
                 )?;
-                errors.push(PoseError::between(&result.transform, &pair.truth));
+                icp_errors.push(PoseError::between(&r.transform, &pair.truth));
+                if let Some(net) = model {
+                    let r = register(net, &pair.source, &template, &lk_opts)?;
+                    lk_errors.push(PoseError::between(&r.transform, &pair.truth));
+                }
                 tick();
             }
         }
         rows.push(DemoRow {
             set: set.name.clone(),
             angle_deg: angle,
-            summary: Summary::of(&errors, PAPER_THRESHOLDS),
+            icp: Summary::of(&icp_errors, PAPER_THRESHOLDS),
+            lk: model.map(|_| Summary::of(&lk_errors, PAPER_THRESHOLDS)),
         });
     }
     Ok(rows)
