@@ -284,6 +284,54 @@ impl PointCloud {
     }
 }
 
+impl PointCloud {
+    /// One point per occupied voxel of side `size`: the mean of the points in it (normals are
+    /// averaged and renormalised). Output order follows the first point of each voxel.
+    pub fn voxel_downsample(&self, size: f64) -> Result<Self, GeomError> {
+        if !(size > 0.0 && size.is_finite()) {
+            return Err(GeomError::InvalidParameter(format!(
+                "voxel size {size} must be positive"
+            )));
+        }
+        self.validate()?;
+        let mut index: std::collections::HashMap<[i64; 3], usize> =
+            std::collections::HashMap::new();
+        let mut sums: Vec<([f64; 3], [f64; 3], usize)> = Vec::new();
+        for (i, p) in self.points.iter().enumerate() {
+            let key = p.map(|v| (v as f64 / size).floor() as i64);
+            let slot = *index.entry(key).or_insert_with(|| {
+                sums.push(([0.0; 3], [0.0; 3], 0));
+                sums.len() - 1
+            });
+            let s = &mut sums[slot];
+            for k in 0..3 {
+                s.0[k] += p[k] as f64;
+            }
+            if let Some(ns) = &self.normals {
+                for k in 0..3 {
+                    s.1[k] += ns[i][k] as f64;
+                }
+            }
+            s.2 += 1;
+        }
+        let points = sums
+            .iter()
+            .map(|s| s.0.map(|v| (v / s.2 as f64) as f32))
+            .collect();
+        let normals = self.normals.as_ref().map(|_| {
+            sums.iter()
+                .map(|s| {
+                    let l = (s.1[0] * s.1[0] + s.1[1] * s.1[1] + s.1[2] * s.1[2])
+                        .sqrt()
+                        .max(f64::MIN_POSITIVE);
+                    s.1.map(|v| (v / l) as f32)
+                })
+                .collect()
+        });
+        Ok(Self { points, normals })
+    }
+}
+
 /// Indices for [`PointCloud::resample`].
 pub fn resample_indices<R: Rng + ?Sized>(
     len: usize,

@@ -11,6 +11,7 @@ pub mod error;
 pub mod knn;
 pub mod mesh;
 pub mod metrics;
+pub mod normals;
 pub mod partial;
 pub mod perturb;
 pub mod se3;

@@ -232,3 +232,24 @@ fn kd_tree_agrees_with_brute_force() {
     assert!(NearestNeighbors::new(&[[f32::INFINITY, 0.0, 0.0]]).is_err());
     assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
 }
+
+#[test]
+fn voxel_downsampling_averages_each_voxel() {
+    let c = PointCloud::new(vec![
+        [0.1, 0.1, 0.1],
+        [0.3, 0.3, 0.3],
+        [1.5, 0.2, 0.2],
+        [-0.5, 0.0, 0.0],
+    ]);
+    let d = c.voxel_downsample(1.0).unwrap();
+    assert_eq!(d.len(), 3);
+    assert!((d.points()[0][0] - 0.2).abs() < 1e-6);
+    assert_eq!(d.points()[1], [1.5, 0.2, 0.2]);
+    assert!(c.voxel_downsample(0.0).is_err());
+    let dense = shapes::cuboid([1.0, 1.0, 1.0])
+        .sample_surface(20000, &mut rng(1))
+        .unwrap();
+    let d = dense.voxel_downsample(0.1).unwrap();
+    assert!(d.len() < 1000 && d.len() > 400, "{}", d.len());
+    assert!(d.normals().is_some());
+}

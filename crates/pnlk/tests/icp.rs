@@ -96,3 +96,200 @@ fn icp_recovers_exact_and_resampled_pairs_at_30_degrees() {
     let e = PoseError::between(&r.transform, &pair.truth);
     assert!(e.within(5.0, 0.01), "{e:?}");
 }
+
+use pnlk::icp::IcpMethod;
+use pnlk_geom::PointCloud;
+
+fn resampled_pair(angle: f64, seed: u64, n: usize) -> (PointCloud, PointCloud, Se3) {
+    let c = shape(6000, 20 + seed);
+    let template = c.resample(n, &mut rng(seed + 100)).unwrap();
+    let pair = make_pair(
+        &c,
+        &PairSpec {
+            angle_deg: angle,
+            seed,
+            resample: Some(n),
+            max_translation: 0.1,
+            ..PairSpec::default()
+        },
+    )
+    .unwrap();
+    (pair.source, template, pair.truth)
+}
+
+#[test]
+fn point_to_plane_recovers_exact_and_resampled_pairs() {
+    let c = shape(3000, 7);
+    let pair = make_pair(
+        &c,
+        &PairSpec {
+            angle_deg: 20.0,
+            seed: 8,
+            ..PairSpec::default()
+        },
+    )
+    .unwrap();
+    let cfg = IcpConfig {
+        method: IcpMethod::PointToPlane,
+        ..IcpConfig::default()
+    };
+    let r = icp(&pair.source, &c, &Se3::identity(), &cfg).unwrap();
+    let e = PoseError::between(&r.transform, &pair.truth);
+    assert!(e.rotation_deg < 1e-3 && e.translation < 1e-4, "{e:?}");
+    let (s, t, truth) = resampled_pair(20.0, 9, 2000);
+    for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
+        let r = icp(
+            &s,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                method,
+                ..IcpConfig::default()
+            },
+        )
+        .unwrap();
+        let e = PoseError::between(&r.transform, &truth);
+        assert!(e.within(2.0, 0.01), "{method:?}: {e:?}");
+        assert!(r.fitness == 1.0 && r.rmse < 0.02, "{method:?}: {r:?}");
+    }
+}
+
+#[test]
+fn noise_and_outliers_with_trimming() {
+    let (mut s, t, truth) = resampled_pair(15.0, 10, 2000);
+    s.add_gaussian_noise(0.005, &mut rng(11)).unwrap();
+    let r = icp(&s, &t, &Se3::identity(), &IcpConfig::default()).unwrap();
+    assert!(PoseError::between(&r.transform, &truth).within(3.0, 0.01));
+    // 25% of the source replaced by far-away clutter: trimming 30% recovers the pose.
+    let mut pts = s.points().to_vec();
+    let mut r2 = rng(12);
+    for p in pts.iter_mut().take(500) {
+        *p = std::array::from_fn(|_| rand::Rng::random::<f32>(&mut r2) * 4.0 - 2.0);
+    }
+    let cluttered = PointCloud::new(pts);
+    let plain = PoseError::between(
+        &icp(&cluttered, &t, &Se3::identity(), &IcpConfig::default())
+            .unwrap()
+            .transform,
+        &truth,
+    );
+    let trimmed = PoseError::between(
+        &icp(
+            &cluttered,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                trim: 0.3,
+                ..IcpConfig::default()
+            },
+        )
+        .unwrap()
+        .transform,
+        &truth,
+    );
+    assert!(trimmed.within(3.0, 0.01), "trimmed: {trimmed:?}");
+    assert!(
+        trimmed.rotation_deg < plain.rotation_deg || trimmed.translation < plain.translation,
+        "plain {plain:?}, trimmed {trimmed:?}"
+    );
+    // A maximum distance also rejects the clutter, and fitness counts what is left.
+    let r = icp(
+        &cluttered,
+        &t,
+        &Se3::identity(),
+        &IcpConfig {
+            max_distance: Some(0.1),
+            ..IcpConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(PoseError::between(&r.transform, &truth).within(3.0, 0.01));
+    assert!(r.fitness > 0.7 && r.fitness < 0.8, "fitness {}", r.fitness);
+}
+
+#[test]
+fn brute_force_and_kd_tree_agree_and_bad_settings_fail() {
+    let (s, t, _) = resampled_pair(25.0, 13, 600);
+    for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
+        let a = icp(
+            &s,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                method,
+                ..IcpConfig::default()
+            },
+        )
+        .unwrap();
+        let b = icp(
+            &s,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                method,
+                brute_force: true,
+                ..IcpConfig::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(a.iterations, b.iterations, "{method:?}");
+        assert!(
+            (a.transform.to_matrix() - b.transform.to_matrix())
+                .abs()
+                .max()
+                < 1e-9,
+            "{method:?}"
+        );
+    }
+    assert!(
+        icp(
+            &s,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                trim: 1.5,
+                ..IcpConfig::default()
+            }
+        )
+        .is_err()
+    );
+    assert!(
+        icp(
+            &s,
+            &t,
+            &Se3::identity(),
+            &IcpConfig {
+                max_distance: Some(0.0),
+                ..IcpConfig::default()
+            }
+        )
+        .is_err()
+    );
+    assert!(
+        icp(
+            &PointCloud::default(),
+            &t,
+            &Se3::identity(),
+            &IcpConfig::default()
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn an_initial_guess_near_the_truth_converges_to_it() {
+    let (s, t, truth) = resampled_pair(120.0, 14, 1500);
+    // From identity a 120° pair is out of reach; from near the truth it is not.
+    let near = Se3::exp(&pnlk_geom::Twist::new(0.05, -0.03, 0.04, 0.02, 0.0, -0.01)) * truth;
+    let r = icp(
+        &s,
+        &t,
+        &near,
+        &IcpConfig {
+            method: IcpMethod::PointToPlane,
+            ..IcpConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(PoseError::between(&r.transform, &truth).within(2.0, 0.01));
+}

@@ -1,0 +1,201 @@
+//! ICP, the classical baseline and the refinement stage: point-to-point (Besl–McKay, closed-form
+//! step by SVD with the reflection fix) and point-to-plane (linearised 6×6 step), with a
+//! maximum correspondence distance, trimming of the worst pairs, an initial transform, and
+//! correspondences by kd-tree or by brute force (the paper's O(n²) timing baseline), in
+//! parallel over the source points.
+//!
+//! The correspondences ([`correspond`]) and the error model of each step ([`step`]) are apart
+//! from the loop here.
+
+pub mod correspond;
+pub mod step;
+
+use correspond::Matcher;
+use pnlk_geom::normals::estimate_normals_with;
+use pnlk_geom::{GeomError, NearestNeighbors, PointCloud, Se3};
+use rayon::prelude::*;
+
+pub use step::best_fit;
+
+/// The error ICP minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IcpMethod {
+    /// Σ |R·p + t − q|² (Besl–McKay).
+    #[default]
+    PointToPoint,
+    /// Σ ((R·p + t − q)·n_q)² (Chen–Medioni), normals of the template.
+    PointToPlane,
+}
+
+impl std::str::FromStr for IcpMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "point-to-point" | "p2p" => Ok(IcpMethod::PointToPoint),
+            "point-to-plane" | "p2l" => Ok(IcpMethod::PointToPlane),
+            _ => Err(format!(
+                "unknown ICP method {s:?} (expected point-to-point or point-to-plane)"
+            )),
+        }
+    }
+}
+
+impl IcpMethod {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            IcpMethod::PointToPoint => "point-to-point",
+            IcpMethod::PointToPlane => "point-to-plane",
+        }
+    }
+}
+
+/// ICP settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpConfig {
+    /// Point-to-point or point-to-plane.
+    pub method: IcpMethod,
+    /// The most iterations to run.
+    pub max_iterations: usize,
+    /// Stop when an update rotates by less than this (radians) and moves by less than this; a
+    /// negative value never stops early.
+    pub tolerance: f64,
+    /// Ignore pairs farther apart than this (`None`: use every pair).
+    pub max_distance: Option<f64>,
+    /// Drop this fraction of the pairs with the largest distances in every iteration (0–0.9).
+    pub trim: f64,
+    /// Nearest neighbours by scanning every template point instead of a kd-tree.
+    pub brute_force: bool,
+    /// Neighbours for the template's PCA normals when it has none (point-to-plane).
+    pub normal_neighbours: usize,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        Self {
+            method: IcpMethod::PointToPoint,
+            max_iterations: 50,
+            tolerance: 1e-6,
+            max_distance: None,
+            trim: 0.0,
+            brute_force: false,
+            normal_neighbours: 20,
+        }
+    }
+}
+
+/// The outcome of a registration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpResult {
+    /// Maps the source onto the template.
+    pub transform: Se3,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Whether the update fell below the tolerance.
+    pub converged: bool,
+    /// Root mean square distance of the inlier pairs at the end.
+    pub rmse: f64,
+    /// The fraction of source points with a pair within the maximum distance at the end (all
+    /// points when there is none), like Open3D's fitness.
+    pub fitness: f64,
+}
+
+/// Registers `source` onto `template` from `init`.
+pub fn icp(
+    source: &PointCloud,
+    template: &PointCloud,
+    init: &Se3,
+    cfg: &IcpConfig,
+) -> Result<IcpResult, GeomError> {
+    source.validate()?;
+    template.validate()?;
+    if !(0.0..=0.9).contains(&cfg.trim) {
+        return Err(GeomError::InvalidParameter(format!(
+            "trim fraction {} must be within [0, 0.9]",
+            cfg.trim
+        )));
+    }
+    if let Some(d) = cfg.max_distance
+        && !(d > 0.0)
+    {
+        return Err(GeomError::InvalidParameter(format!(
+            "maximum correspondence distance {d} must be positive"
+        )));
+    }
+    let tree = if cfg.brute_force && cfg.method == IcpMethod::PointToPoint {
+        None
+    } else {
+        Some(NearestNeighbors::new(template.points())?)
+    };
+    let normals: Option<Vec<[f32; 3]>> = match cfg.method {
+        IcpMethod::PointToPoint => None,
+        IcpMethod::PointToPlane => Some(match template.normals() {
+            Some(n) => n.to_vec(),
+            None => estimate_normals_with(
+                tree.as_ref().expect("built for point-to-plane"),
+                template.points(),
+                cfg.normal_neighbours,
+            ),
+        }),
+    };
+    let matcher = Matcher::new(
+        template.points(),
+        if cfg.brute_force { None } else { tree.as_ref() },
+    );
+    let max_d2 = cfg.max_distance.map_or(f64::INFINITY, |d| d * d);
+    let mut g = *init;
+    let mut converged = false;
+    let mut iterations = 0;
+    let mut moved: Vec<[f32; 3]> = Vec::with_capacity(source.len());
+    for _ in 0..cfg.max_iterations {
+        moved.clear();
+        moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
+        let mut pairs = matcher.pairs(&moved, max_d2);
+        trim(&mut pairs, cfg.trim);
+        let step = match cfg.method {
+            IcpMethod::PointToPoint => step::point_to_point(&moved, template.points(), &pairs),
+            IcpMethod::PointToPlane => step::point_to_plane(
+                &moved,
+                template.points(),
+                normals.as_deref().unwrap_or(&[]),
+                &pairs,
+            ),
+        };
+        let Some(step) = step else { break };
+        iterations += 1;
+        g = step.compose(&g);
+        if pnlk_geom::so3::angle(&step.rotation) < cfg.tolerance
+            && step.translation.norm() < cfg.tolerance
+        {
+            converged = true;
+            break;
+        }
+    }
+    moved.clear();
+    moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
+    let pairs = matcher.pairs(&moved, max_d2);
+    let rmse = if pairs.is_empty() {
+        f64::INFINITY
+    } else {
+        (pairs.par_iter().map(|p| p.2).sum::<f64>() / pairs.len() as f64).sqrt()
+    };
+    Ok(IcpResult {
+        transform: g,
+        iterations,
+        converged,
+        rmse,
+        fitness: pairs.len() as f64 / source.len() as f64,
+    })
+}
+
+/// Keeps the `1 − fraction` pairs with the smallest distances.
+fn trim(pairs: &mut Vec<(usize, usize, f64)>, fraction: f64) {
+    if fraction <= 0.0 || pairs.len() < 4 {
+        return;
+    }
+    let keep = ((1.0 - fraction) * pairs.len() as f64).round().max(3.0) as usize;
+    if keep < pairs.len() {
+        pairs.select_nth_unstable_by(keep - 1, |a, b| a.2.total_cmp(&b.2));
+        pairs.truncate(keep);
+    }
+}
