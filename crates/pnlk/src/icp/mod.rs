@@ -116,7 +116,7 @@ pub fn icp(
         )));
     }
     if let Some(d) = cfg.max_distance
-        && !(d > 0.0)
+        && (d.is_nan() || d <= 0.0)
     {
         return Err(GeomError::InvalidParameter(format!(
             "maximum correspondence distance {d} must be positive"
