@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Register SOURCE onto TEMPLATE with PointNetLK and print the transform.
     Register(commands::register::Args),
+    /// Register SOURCE onto TEMPLATE with ICP (point-to-point or point-to-plane).
+    Icp(commands::icp::Args),
     /// Import a PointNetLK checkpoint into pnlk's model format.
     Convert(commands::convert::Args),
     /// Time registration, batches and the PointNet forward on this machine.
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Register(a) => commands::register::run(a),
+        Command::Icp(a) => commands::icp::run(a),
         Command::Convert(a) => commands::convert::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Info(a) => commands::info::run(a),

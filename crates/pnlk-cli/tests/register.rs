@@ -166,3 +166,94 @@ fn bench_json_has_the_documented_keys() {
     assert!(v["batch32_pairs_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["threads"].as_u64().unwrap() >= 1);
 }
+
+#[test]
+fn icp_command_and_lk_refinement() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = pnlk_geom::shapes::asymmetric_assembly();
+    let cloud = mesh
+        .sample_surface(3000, &mut pnlk_geom::rng(1))
+        .unwrap()
+        .without_normals();
+    let template = dir.path().join("t.ply");
+    pnlk_io::write_ply(&template, &cloud, &[], pnlk_io::PlyEncoding::Binary).unwrap();
+    let moved = dir.path().join("m.ply");
+    let truth = transform(&ok(&[
+        "perturb",
+        s(&template),
+        "--angle",
+        "20",
+        "--seed",
+        "4",
+        "--out",
+        s(&moved),
+        "--resample",
+        "2000",
+        "--max-translation",
+        "0.1",
+    ]));
+    for method in ["point-to-point", "point-to-plane"] {
+        let out = ok(&["icp", s(&moved), s(&template), "--method", method, "--json"]);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for key in [
+            "transform",
+            "iterations",
+            "converged",
+            "residual",
+            "elapsed_ms",
+            "rmse",
+            "fitness",
+        ] {
+            assert!(v.get(key).is_some(), "icp --json lacks {key}");
+        }
+        let e = PoseError::between(&transform(&out), &truth);
+        assert!(
+            e.rotation_deg < 1e-3 && e.translation < 1e-4,
+            "{method}: {e:?}"
+        );
+    }
+    // --init: the output of one command is the next one's start; from the truth ICP stays.
+    let t = dir.path().join("truth.json");
+    pnlk_io::transform::write_transform(&t, &truth).unwrap();
+    let out = ok(&[
+        "icp",
+        s(&moved),
+        s(&template),
+        "--init",
+        s(&t),
+        "--json",
+        "--brute-force",
+        "--max-iter",
+        "3",
+    ]);
+    assert!(PoseError::between(&transform(&out), &truth).rotation_deg < 1e-3);
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"transform\": [[1, 0], [0, 1]]}").unwrap();
+    let o = pnlk(&["icp", s(&moved), s(&template), "--init", s(&bad)]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("bad.json"));
+
+    let Some(shared) = shared() else { return };
+    let model = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
+    let out = ok(&[
+        "register",
+        s(&moved),
+        s(&template),
+        "--model",
+        s(&model),
+        "--refine",
+        "icp",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let refined = PoseError::between(&transform(&out), &truth);
+    let coarse = PoseError::between(
+        &pnlk_io::transform::parse_transform(v["stages"]["lk"].to_string().as_bytes()).unwrap(),
+        &truth,
+    );
+    println!("LK {coarse:?} → LK+ICP {refined:?}");
+    assert!(
+        refined.rotation_deg < 0.01 && refined.translation < 1e-3,
+        "{refined:?}"
+    );
+    assert!(v["stages"]["icp"]["fitness"].as_f64().unwrap() > 0.99);
+}

@@ -135,3 +135,45 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         })
         .collect())
 }
+
+/// PointNetLK followed by ICP from its result: the coarse stage's own figures and the
+/// refinement's.
+#[derive(Debug, Clone)]
+pub struct Refined {
+    /// The PointNetLK stage.
+    pub coarse: Registration,
+    /// The ICP stage; its transform is the final one.
+    pub refinement: crate::icp::IcpResult,
+    /// Wall time of the ICP stage.
+    pub refinement_elapsed: Duration,
+}
+
+/// Registers with PointNetLK, then refines with ICP (`icp_cfg`, usually point-to-plane) from
+/// the PointNetLK transform. ICP uses at most `icp_points` points of each cloud (seeded
+/// subsample; 0: all).
+pub fn register_refined<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    source: &PointCloud,
+    template: &PointCloud,
+    opts: &RegisterOptions,
+    icp_cfg: &crate::icp::IcpConfig,
+    icp_points: usize,
+) -> Result<Refined, GeomError> {
+    let coarse = register(net, source, template, opts)?;
+    let start = Instant::now();
+    let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
+        if icp_points > 0 && c.len() > icp_points {
+            c.resample(icp_points, &mut rng(seed))
+        } else {
+            Ok(c.clone())
+        }
+    };
+    let s = limit(source, opts.seed.wrapping_add(101))?;
+    let t = limit(template, opts.seed.wrapping_add(102))?;
+    let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
+    Ok(Refined {
+        coarse,
+        refinement,
+        refinement_elapsed: start.elapsed(),
+    })
+}

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod convert;
 pub mod demo;
+pub mod icp;
 pub mod info;
 pub mod model_args;
 pub mod perturb;

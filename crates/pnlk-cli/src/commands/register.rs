@@ -2,9 +2,10 @@
 
 use super::model_args::ModelArgs;
 use super::{LoadArgs, print_json};
+use pnlk::icp::{IcpConfig, IcpMethod};
 use pnlk::lk::{JacobianKind, LkConfig};
 use pnlk::model::FusedPointNet;
-use pnlk::register::{RegisterOptions, register};
+use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk_io::transform::to_json_rows;
 use serde_json::json;
 use std::path::PathBuf;
@@ -50,8 +51,35 @@ pub struct Args {
     /// Include the transform after every update (JSON: "trajectory").
     #[arg(long)]
     trajectory: bool,
+    /// Refine the PointNetLK result: `icp` runs ICP from it; "transform" is then the refined
+    /// one and the JSON gives each stage under "stages".
+    #[arg(long, value_name = "icp")]
+    refine: Option<Refine>,
+    /// The refinement's ICP error.
+    #[arg(
+        long,
+        default_value = "point-to-plane",
+        value_name = "point-to-point|point-to-plane"
+    )]
+    refine_method: IcpMethod,
+    /// The refinement's most ICP iterations.
+    #[arg(long, default_value_t = 50)]
+    refine_max_iter: usize,
+    /// The refinement's maximum correspondence distance (the files' units).
+    #[arg(long, value_name = "D")]
+    refine_max_distance: Option<f64>,
+    /// Points per cloud for the refinement (0: all).
+    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    refine_points: usize,
     #[command(flatten)]
     load: LoadArgs,
+}
+
+/// Refinement stages after PointNetLK.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Refine {
+    /// ICP from the PointNetLK result.
+    Icp,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -70,20 +98,46 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         points: a.points,
         seed: a.seed,
     };
-    let r = register(&net, &source, &template, &opts).map_err(|e| {
+    let fail = |e: pnlk_geom::GeomError| {
         anyhow::anyhow!(
             "cannot register {} onto {}: {e}",
             a.source.display(),
             a.template.display()
         )
-    })?;
+    };
+    let refined = match a.refine {
+        Some(Refine::Icp) => {
+            let cfg = IcpConfig {
+                method: a.refine_method,
+                max_iterations: a.refine_max_iter,
+                max_distance: a.refine_max_distance,
+                ..IcpConfig::default()
+            };
+            Some(
+                register_refined(&net, &source, &template, &opts, &cfg, a.refine_points)
+                    .map_err(fail)?,
+            )
+        }
+        None => None,
+    };
+    let r = match &refined {
+        Some(f) => f.coarse.clone(),
+        None => register(&net, &source, &template, &opts).map_err(fail)?,
+    };
+    let final_transform = refined
+        .as_ref()
+        .map_or(r.transform, |f| f.refinement.transform);
     if let Some(out) = &a.out {
-        pnlk_io::save(out, &source.transformed(&r.transform))?;
+        pnlk_io::save(out, &source.transformed(&final_transform))?;
     }
-    let elapsed_ms = r.elapsed.as_secs_f64() * 1e3;
+    let lk_ms = r.elapsed.as_secs_f64() * 1e3;
+    let icp_ms = refined
+        .as_ref()
+        .map_or(0.0, |f| f.refinement_elapsed.as_secs_f64() * 1e3);
+    let elapsed_ms = lk_ms + icp_ms;
     if a.json {
         let mut v = json!({
-            "transform": to_json_rows(&r.transform),
+            "transform": to_json_rows(&final_transform),
             "iterations": r.lk.iterations,
             "converged": r.lk.converged,
             "status": r.lk.status.name(),
@@ -97,20 +151,66 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         if a.trajectory {
             v["trajectory"] = r.lk.trajectory.iter().map(to_json_rows).collect();
         }
+        if let Some(f) = &refined {
+            let i = &f.refinement;
+            v["stages"] = json!({
+                "lk": {
+                    "transform": to_json_rows(&r.transform),
+                    "iterations": r.lk.iterations,
+                    "converged": r.lk.converged,
+                    "status": r.lk.status.name(),
+                    "residual": r.lk.residual,
+                    "elapsed_ms": lk_ms,
+                },
+                "icp": {
+                    "transform": to_json_rows(&i.transform),
+                    "iterations": i.iterations,
+                    "converged": i.converged,
+                    "rmse": i.rmse,
+                    "fitness": i.fitness,
+                    "method": a.refine_method.name(),
+                    "elapsed_ms": icp_ms,
+                },
+            });
+        }
         print_json(&v);
     } else {
-        println!("transform (source → template):");
-        for row in r.transform.to_rows() {
+        println!(
+            "transform (source → template){}:",
+            if refined.is_some() {
+                ", refined by ICP"
+            } else {
+                ""
+            }
+        );
+        for row in final_transform.to_rows() {
             println!(
                 "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
                 row[0], row[1], row[2], row[3]
             );
         }
-        println!("rotation:   {:.3}°", r.transform.angle_deg());
-        println!("translation: {:.6}", r.transform.translation.norm());
-        println!("iterations: {} ({})", r.lk.iterations, r.lk.status.name());
-        println!("residual:   {:.6}", r.lk.residual);
-        println!("time:       {elapsed_ms:.1} ms");
+        println!("rotation:    {:.3}°", final_transform.angle_deg());
+        println!("translation: {:.6}", final_transform.translation.norm());
+        println!(
+            "PointNetLK:  {} iterations ({}), residual {:.6}, {lk_ms:.1} ms",
+            r.lk.iterations,
+            r.lk.status.name(),
+            r.lk.residual
+        );
+        if let Some(f) = &refined {
+            let i = &f.refinement;
+            println!(
+                "ICP:         {} iterations ({}), rmse {:.6}, fitness {:.4}, {icp_ms:.1} ms",
+                i.iterations,
+                if i.converged {
+                    "converged"
+                } else {
+                    "not converged"
+                },
+                i.rmse,
+                i.fitness
+            );
+        }
     }
     Ok(())
 }

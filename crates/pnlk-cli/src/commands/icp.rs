@@ -1,0 +1,134 @@
+//! `pnlk icp`.
+
+use super::{LoadArgs, print_json};
+use pnlk::icp::{IcpConfig, IcpMethod, icp};
+use pnlk_geom::Se3;
+use pnlk_io::transform::{read_transform, to_json_rows};
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// ICP settings on the command line (shared with `register --refine icp`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct IcpArgs {
+    /// The error minimised: point-to-point (Besl–McKay) or point-to-plane (template normals;
+    /// estimated by PCA over 20 neighbours when the file has none).
+    #[arg(
+        long,
+        default_value = "point-to-point",
+        value_name = "point-to-point|point-to-plane"
+    )]
+    pub method: IcpMethod,
+    /// Ignore pairs farther apart than D (the clouds' units); default: use every pair.
+    #[arg(long, value_name = "D")]
+    pub max_distance: Option<f64>,
+    /// Drop this fraction of the worst pairs in every iteration (0–0.9), against outliers.
+    #[arg(long, default_value_t = 0.0, value_name = "F")]
+    pub trim: f64,
+    /// Find neighbours by scanning every point (O(n²), the paper's timing baseline) instead of
+    /// a kd-tree.
+    #[arg(long)]
+    pub brute_force: bool,
+    /// Stop when an update rotates by less than this (radians) and moves by less than this.
+    #[arg(long, default_value_t = 1e-6)]
+    pub tolerance: f64,
+}
+
+impl IcpArgs {
+    /// The library settings.
+    pub fn config(&self, max_iterations: usize) -> IcpConfig {
+        IcpConfig {
+            method: self.method,
+            max_iterations,
+            tolerance: self.tolerance,
+            max_distance: self.max_distance,
+            trim: self.trim,
+            brute_force: self.brute_force,
+            ..IcpConfig::default()
+        }
+    }
+}
+
+#[derive(clap::Args)]
+#[command(
+    after_help = "Prints the 4×4 transform that maps SOURCE onto TEMPLATE. With --json: {\"transform\", \
+\"iterations\", \"converged\", \"residual\", \"elapsed_ms\", \"rmse\", \"fitness\", ...}; fitness is the fraction \
+of source points with a partner within --max-distance (all of them without it), rmse their RMS distance."
+)]
+pub struct Args {
+    /// The cloud to move.
+    source: PathBuf,
+    /// The cloud to align it to.
+    template: PathBuf,
+    #[command(flatten)]
+    icp: IcpArgs,
+    /// The most iterations.
+    #[arg(long, default_value_t = 50)]
+    max_iter: usize,
+    /// Start from this transform (JSON as `pnlk register --json` prints, or 4 rows of text).
+    #[arg(long, value_name = "T.json")]
+    init: Option<PathBuf>,
+    /// Write the source, moved onto the template, here.
+    #[arg(long, value_name = "ALIGNED")]
+    out: Option<PathBuf>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    load: LoadArgs,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let source = a.load.load(&a.source)?.cloud;
+    let template = a.load.load(&a.template)?.cloud;
+    let init = match &a.init {
+        Some(p) => read_transform(p)?,
+        None => Se3::identity(),
+    };
+    let start = Instant::now();
+    let r = icp(&source, &template, &init, &a.icp.config(a.max_iter)).map_err(|e| {
+        anyhow::anyhow!(
+            "cannot register {} onto {}: {e}",
+            a.source.display(),
+            a.template.display()
+        )
+    })?;
+    let elapsed_ms = start.elapsed().as_secs_f64() * 1e3;
+    if let Some(out) = &a.out {
+        pnlk_io::save(out, &source.transformed(&r.transform))?;
+    }
+    if a.json {
+        print_json(&json!({
+            "transform": to_json_rows(&r.transform),
+            "iterations": r.iterations,
+            "converged": r.converged,
+            "status": if r.converged { "converged" } else { "max-iterations" },
+            "residual": r.rmse,
+            "elapsed_ms": elapsed_ms,
+            "rmse": r.rmse,
+            "fitness": r.fitness,
+            "method": a.icp.method.name(),
+        }));
+    } else {
+        println!("transform (source → template):");
+        for row in r.transform.to_rows() {
+            println!(
+                "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
+                row[0], row[1], row[2], row[3]
+            );
+        }
+        println!(
+            "iterations: {} ({})",
+            r.iterations,
+            if r.converged {
+                "converged"
+            } else {
+                "not converged"
+            }
+        );
+        println!("rmse:       {:.6}", r.rmse);
+        println!("fitness:    {:.4}", r.fitness);
+        println!("time:       {elapsed_ms:.1} ms");
+    }
+    Ok(())
+}
