@@ -165,6 +165,12 @@ fn bench_json_has_the_documented_keys() {
     assert!(v["forward_ms"]["1000"].as_f64().unwrap() > 0.0);
     assert!(v["batch32_pairs_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["threads"].as_u64().unwrap() >= 1);
+    for key in ["kdtree/point-to-point/10", "brute_force/point-to-plane/50"] {
+        assert!(
+            v["icp_ms"][key]["1000"].as_f64().unwrap() > 0.0,
+            "bench lacks ICP row {key}"
+        );
+    }
 }
 
 #[test]

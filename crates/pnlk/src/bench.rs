@@ -69,6 +69,28 @@ pub fn register_batch_once(net: &FusedPointNet, pairs: &[(PointCloud, PointCloud
     std::hint::black_box(register_batch(net, &batch, &cfg).expect("valid sources"));
 }
 
+/// ICP settings of the benches: `iterations` with early stop off.
+pub fn bench_icp(
+    method: crate::icp::IcpMethod,
+    brute_force: bool,
+    iterations: usize,
+) -> crate::icp::IcpConfig {
+    crate::icp::IcpConfig {
+        method,
+        brute_force,
+        max_iterations: iterations,
+        tolerance: -1.0,
+        ..Default::default()
+    }
+}
+
+/// One ICP registration.
+pub fn icp_once(source: &PointCloud, template: &PointCloud, cfg: &crate::icp::IcpConfig) {
+    std::hint::black_box(
+        crate::icp::icp(source, template, &Se3::identity(), cfg).expect("valid clouds"),
+    );
+}
+
 /// One forward of φ on a cloud.
 pub fn forward_once(net: &FusedPointNet, cloud: &PointCloud) {
     std::hint::black_box(net.features(&[cloud.points()]));

@@ -3,9 +3,10 @@
 use super::model_args::ModelArgs;
 use super::print_json;
 use pnlk::bench::{
-    bench_cloud, bench_pair, forward_flops, forward_once, median_ms, register_batch_once,
-    register_once,
+    bench_cloud, bench_icp, bench_pair, forward_flops, forward_once, icp_once, median_ms,
+    register_batch_once, register_once,
 };
+use pnlk::icp::IcpMethod;
 use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
 use serde_json::json;
 
@@ -26,6 +27,9 @@ pub struct Args {
     /// Only N = 1000 (a quick check).
     #[arg(long)]
     quick: bool,
+    /// Leave out the ICP rows.
+    #[arg(long)]
+    no_icp: bool,
     #[command(flatten)]
     model: ModelArgs,
 }
@@ -65,8 +69,42 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let pairs: Vec<_> = (0..32).map(|i| bench_pair(1000, 10 + i)).collect();
     let batch = median_ms(a.repeats.min(5), || register_batch_once(&net, &pairs));
     let per_s = 32.0 / (batch / 1e3);
+    // ICP: kd-tree and brute force, both error models, 10 and 50 iterations, early stop off.
+    let mut icp_ms = serde_json::Map::new();
+    if !a.no_icp {
+        for (search, brute) in [("kdtree", false), ("brute_force", true)] {
+            for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
+                for iters in [10usize, 50] {
+                    for &n in sizes {
+                        // Brute force is O(N²) per iteration: 100k points would take minutes.
+                        if brute && n > 10_000 {
+                            continue;
+                        }
+                        let (s, t) = bench_pair(n, 5);
+                        let cfg = bench_icp(method, brute, iters);
+                        let reps = if n >= 100_000 || (brute && n >= 10_000) {
+                            1
+                        } else {
+                            a.repeats.min(5)
+                        };
+                        let ms = median_ms(reps, || icp_once(&s, &t, &cfg));
+                        if !a.json {
+                            println!(
+                                "icp {search:>11} {:>14} {iters:>2} it N={n:>7}: {ms:9.2} ms",
+                                method.name()
+                            );
+                        }
+                        let key = format!("{search}/{}/{iters}", method.name());
+                        let entry = icp_ms.entry(key).or_insert_with(|| json!({}));
+                        entry[n.to_string()] = json!(ms);
+                    }
+                }
+            }
+        }
+    }
     if a.json {
         print_json(&json!({
+            "icp_ms": icp_ms,
             "register_ms": register_ms,
             "forward_ms": { "1000": fwd },
             "forward_gflops": { "1000": gflops },
@@ -80,6 +118,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("forward  N=   1000: {fwd:9.3} ms  ({gflops:.1} GFLOP/s)");
         println!("batch of 32 pairs of 1000: {batch:.1} ms ({per_s:.1} pairs/s)");
         println!("threads: {threads}");
+        if !a.no_icp {
+            println!("(ICP brute force is skipped above N = 10000: O(N²) per iteration.)");
+        }
     }
     Ok(())
 }
