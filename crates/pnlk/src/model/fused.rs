@@ -79,13 +79,25 @@ impl FusedPointNet {
         &self.config
     }
 
-    fn scratch(&self) -> Scratch {
-        let h = TILE * self.max_hidden.max(3);
-        Scratch {
-            a: vec![0.0; h],
-            b: vec![0.0; h],
-            c: vec![0.0; TILE * CHUNK],
+    /// Runs `f` with this thread's scratch buffers, grown to this model's sizes. The buffers
+    /// live as long as the thread, so a forward allocates nothing per tile (fresh pages per
+    /// call cost more than the arithmetic of a small tile).
+    fn with_scratch<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<Scratch> =
+                const { std::cell::RefCell::new(Scratch { a: Vec::new(), b: Vec::new(), c: Vec::new() }) };
         }
+        SCRATCH.with(|cell| {
+            let mut guard = cell.borrow_mut();
+            let s = &mut *guard;
+            let h = TILE * self.max_hidden.max(3);
+            for (buf, n) in [(&mut s.a, h), (&mut s.b, h), (&mut s.c, TILE * CHUNK)] {
+                if buf.len() < n {
+                    buf.resize(n, 0.0);
+                }
+            }
+            f(s)
+        })
     }
 
     /// Runs one tile of points through every layer and pools it into `acc` (max: the running
@@ -176,15 +188,12 @@ impl FusedPointNet {
             .collect();
         let partial: Vec<Vec<f32>> = items
             .par_iter()
-            .map_init(
-                || self.scratch(),
-                |s, &(ci, ti)| {
-                    let pts = &clouds[ci][ti * TILE..((ti + 1) * TILE).min(clouds[ci].len())];
-                    let mut acc = vec![0f32; k];
-                    self.tile(pts, s, &mut acc);
-                    acc
-                },
-            )
+            .map(|&(ci, ti)| {
+                let pts = &clouds[ci][ti * TILE..((ti + 1) * TILE).min(clouds[ci].len())];
+                let mut acc = vec![0f32; k];
+                self.with_scratch(|s| self.tile(pts, s, &mut acc));
+                acc
+            })
             .collect();
         let mut out = vec![0f32; clouds.len() * k];
         let mut sums = vec![0f64; k];
@@ -259,9 +268,8 @@ impl FusedPointNet {
         let k = self.config.dim();
         let tiles: Vec<(Vec<f32>, Vec<usize>)> = (0..points.len().div_ceil(TILE))
             .into_par_iter()
-            .map_init(
-                || self.scratch(),
-                |s, ti| {
+            .map(|ti| {
+                self.with_scratch(|s| {
                     let lo = ti * TILE;
                     let pts = &points[lo..(lo + TILE).min(points.len())];
                     // Per point, so the arg-max is known: one tile of one point at a time keeps
@@ -280,8 +288,8 @@ impl FusedPointNet {
                         }
                     }
                     (best, arg)
-                },
-            )
+                })
+            })
             .collect();
         let mut f = vec![0f32; k];
         let mut arg = vec![0usize; k];
