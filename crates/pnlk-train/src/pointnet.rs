@@ -125,7 +125,7 @@ impl PointNet {
 
     /// A model holding `w` (BatchNorm statistics included) on `device`.
     pub fn from_weights(w: &PointNetWeights, device: &Device) -> Result<Self, String> {
-        w.validate()?;
+        w.validate().map_err(|e| e.0)?;
         let cfg = PointNetModelConfig::from_pnlk(&w.config);
         let mut model = cfg.init(device);
         for (i, l) in w.layers.iter().enumerate() {

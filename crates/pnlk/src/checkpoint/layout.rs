@@ -182,7 +182,7 @@ pub fn weights_from_tensors(
         },
     };
     let w = PointNetWeights { config, layers };
-    w.validate().map_err(CheckpointError::Format)?;
+    w.validate().map_err(|e| CheckpointError::Format(e.0))?;
     Ok((w, layout))
 }
 

@@ -163,6 +163,6 @@ pub fn model_bytes(w: &PointNetWeights) -> Vec<u8> {
 
 /// Saves a model in pnlk's format, atomically.
 pub fn save_model(path: &Path, w: &PointNetWeights) -> Result<(), CheckpointError> {
-    w.validate().map_err(CheckpointError::Format)?;
+    w.validate().map_err(|e| CheckpointError::Format(e.0))?;
     Ok(pnlk_io::write_atomic(path, &model_bytes(w))?)
 }

@@ -39,7 +39,7 @@ struct Scratch {
 
 impl FusedPointNet {
     /// Folds BatchNorm and lays the weights out for the kernels.
-    pub fn new(w: &PointNetWeights) -> Result<Self, String> {
+    pub fn new(w: &PointNetWeights) -> Result<Self, super::InvalidModel> {
         w.validate()?;
         let widths = &w.config.widths;
         let layers: Vec<Dense> = w
@@ -72,6 +72,13 @@ impl FusedPointNet {
             layers,
             max_hidden,
         })
+    }
+
+    /// Loads a model file (pnlk's own, or a reference checkpoint with max pooling) and
+    /// prepares it for inference.
+    pub fn load(path: &std::path::Path) -> Result<Self, crate::checkpoint::CheckpointError> {
+        let m = crate::checkpoint::load_model(path, &PointNetConfig::default())?;
+        Self::new(&m.weights).map_err(|e| crate::checkpoint::CheckpointError::Format(e.0))
     }
 
     /// The architecture.

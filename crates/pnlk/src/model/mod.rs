@@ -9,6 +9,11 @@ pub use config::{PointNetConfig, Pooling};
 pub use fused::FusedPointNet;
 pub use weights::{BatchNorm, Layer, PointNetWeights};
 
+/// Weights or a config that do not describe a usable PointNet (wrong sizes, NaN, bad widths).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidModel(pub String);
+
 /// Anything that maps point clouds to global feature vectors: the fused CPU path, or a burn
 /// model on any backend. The LK loop is generic over it.
 pub trait FeatureExtractor: Sync {

@@ -1,6 +1,6 @@
 //! PointNet weights in plain arrays, with BatchNorm folding for inference.
 
-use super::PointNetConfig;
+use super::{InvalidModel, PointNetConfig};
 
 /// BatchNorm parameters and running statistics of one layer.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,7 +37,11 @@ pub struct PointNetWeights {
 
 impl PointNetWeights {
     /// Checks that every array has the size the config implies and every value is finite.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidModel> {
+        self.check().map_err(InvalidModel)
+    }
+
+    fn check(&self) -> Result<(), String> {
         self.config.validate()?;
         let w = &self.config.widths;
         if self.layers.len() != w.len() - 1 {
