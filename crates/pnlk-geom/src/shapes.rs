@@ -103,7 +103,52 @@ pub fn torus(major: f32, minor: f32, rings: usize, segments: usize) -> TriangleM
     revolve(&profile, segments)
 }
 
+/// A prism: the polygon `outline` (counter-clockwise in the xy plane, star-shaped about its
+/// centroid) extruded from z = −height/2 to height/2, with both caps.
+pub fn extrude(outline: &[[f32; 2]], height: f32) -> TriangleMesh {
+    let n = outline.len();
+    let h = height / 2.0;
+    let c = outline.iter().fold([0f32; 2], |a, p| {
+        [a[0] + p[0] / n as f32, a[1] + p[1] / n as f32]
+    });
+    let mut vertices: Vec<[f32; 3]> = Vec::with_capacity(2 * n + 2);
+    for z in [-h, h] {
+        vertices.extend(outline.iter().map(|p| [p[0], p[1], z]));
+    }
+    vertices.push([c[0], c[1], -h]);
+    vertices.push([c[0], c[1], h]);
+    let (cb, ct) = ((2 * n) as u32, (2 * n + 1) as u32);
+    let mut triangles = Vec::with_capacity(4 * n);
+    for i in 0..n {
+        let (a, b) = (i as u32, ((i + 1) % n) as u32);
+        let (a2, b2) = (a + n as u32, b + n as u32);
+        triangles.extend([[a, b, b2], [a, b2, a2], [cb, b, a], [ct, a2, b2]]);
+    }
+    TriangleMesh {
+        vertices,
+        triangles,
+    }
+}
+
 impl TriangleMesh {
+    /// Applies a rigid transform to every vertex.
+    pub fn transformed(mut self, g: &crate::Se3) -> Self {
+        for v in &mut self.vertices {
+            *v = g.apply_f32(*v);
+        }
+        self
+    }
+
+    /// Scales every vertex per axis.
+    pub fn scaled(mut self, s: [f32; 3]) -> Self {
+        for v in &mut self.vertices {
+            for i in 0..3 {
+                v[i] *= s[i];
+            }
+        }
+        self
+    }
+
     /// Moves every vertex by `d`.
     pub fn translated(mut self, d: [f32; 3]) -> Self {
         for v in &mut self.vertices {

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod checkpoint;
+pub mod data;
 pub mod demo;
 pub mod icp;
 pub mod lk;

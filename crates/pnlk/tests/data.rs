@@ -1,0 +1,191 @@
+//! The procedural data set and the ModelNet40 reader, on trees the tests write (and on the
+//! shared ModelNet meshes when present).
+
+use pnlk::data::Dataset;
+use pnlk::data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
+use pnlk::data::procedural::{Family, ProceduralSet};
+use std::path::Path;
+
+fn unit_box(c: &pnlk_geom::PointCloud) {
+    let b = c.bounding_box().unwrap();
+    assert!(
+        (b.max_extent() - 1.0).abs() < 1e-4,
+        "extent {}",
+        b.max_extent()
+    );
+    assert!(c.centroid().unwrap().iter().all(|v| v.abs() < 1e-4));
+}
+
+#[test]
+fn every_family_makes_valid_varied_shapes() {
+    for f in Family::ALL {
+        let set = ProceduralSet {
+            families: vec![f],
+            per_family: 3,
+            points: 500,
+            seed: 1,
+        };
+        let a = set.get(0).unwrap();
+        assert_eq!((a.label, a.class.as_str()), (f.label(), f.name()));
+        assert_eq!(a.cloud.len(), 500);
+        unit_box(&a.cloud);
+        let (_, m0) = set.mesh(0);
+        let (_, m1) = set.mesh(1);
+        assert!(m0.validate().is_ok() && m0.area() > 0.0, "{f:?}");
+        assert_ne!(
+            m0.vertices, m1.vertices,
+            "{f:?}: instances differ in proportions"
+        );
+        // Deterministic.
+        assert_eq!(set.get(2).unwrap().cloud, set.get(2).unwrap().cloud);
+        assert_eq!(Family::from_name(f.name()), Some(f));
+    }
+    let seen = ProceduralSet::seen(2, 100, 3);
+    let unseen = ProceduralSet::unseen(2, 100, 3);
+    assert!(
+        seen.families.iter().all(|f| !unseen.families.contains(f)),
+        "the split is disjoint"
+    );
+    assert_eq!(
+        seen.families.len() + unseen.families.len(),
+        Family::ALL.len()
+    );
+    assert_eq!(seen.len(), 16);
+    assert!(seen.get(16).is_err());
+    assert_eq!(seen.classes().len(), Family::ALL.len());
+}
+
+fn off(n: usize, glued: bool) -> String {
+    let mut s = if glued {
+        format!("OFF{n} 1 0\n")
+    } else {
+        format!("OFF\n{n} 1 0\n")
+    };
+    for i in 0..n {
+        s += &format!(
+            "{} {} {}\n",
+            i as f32 * 10.0,
+            (i * i) as f32,
+            (i % 3) as f32 * 5.0
+        );
+    }
+    s + "3 0 1 2\n"
+}
+
+#[test]
+fn modelnet_tree_is_read_in_place() {
+    let dir = tempfile::tempdir().unwrap();
+    for (cat, split, name, glued) in [
+        ("airplane", "train", "airplane_0001.off", false),
+        ("airplane", "train", "airplane_0002.off", true),
+        ("airplane", "test", "airplane_0627.off", false),
+        ("toilet", "train", "toilet_0001.off", false),
+    ] {
+        let d = dir.path().join(cat).join(split);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join(name), off(40, glued)).unwrap();
+    }
+    let before: Vec<_> = walk(dir.path());
+    let train = ModelNetSet::open(
+        dir.path(),
+        Split::Train,
+        &["airplane", "bathtub", "toilet"],
+        64,
+        PointSource::Vertices,
+        1,
+    )
+    .unwrap();
+    assert_eq!(train.len(), 3);
+    assert_eq!(
+        train.files().iter().map(|f| f.1).collect::<Vec<_>>(),
+        vec![0, 0, 2]
+    );
+    for i in 0..3 {
+        let s = train.get(i).unwrap();
+        assert_eq!(s.cloud.len(), 64, "resampled with repeats from 40 vertices");
+        // Every vertex is kept (64 ≥ 40), so the unit box shows whole; repeats move the mean.
+        let b = s.cloud.bounding_box().unwrap();
+        assert!((b.max_extent() - 1.0).abs() < 1e-5);
+    }
+    let surface = ModelNetSet::open(
+        dir.path(),
+        Split::Train,
+        &["toilet"],
+        200,
+        PointSource::Surface,
+        1,
+    )
+    .unwrap();
+    assert_eq!(surface.get(0).unwrap().cloud.len(), 200);
+    let test = ModelNetSet::open(
+        dir.path(),
+        Split::Test,
+        &HALF1,
+        32,
+        PointSource::Vertices,
+        1,
+    )
+    .unwrap();
+    assert_eq!(
+        (test.len(), test.get(0).unwrap().class.as_str()),
+        (1, "airplane")
+    );
+    assert!(
+        ModelNetSet::open(
+            dir.path(),
+            Split::Test,
+            &HALF2,
+            32,
+            PointSource::Vertices,
+            1
+        )
+        .is_err()
+    );
+    assert!(
+        ModelNetSet::open(
+            &dir.path().join("nope"),
+            Split::Train,
+            &HALF1,
+            32,
+            PointSource::Vertices,
+            1
+        )
+        .is_err()
+    );
+    assert_eq!(walk(dir.path()), before, "the data set is never written to");
+}
+
+fn walk(p: &Path) -> Vec<(std::path::PathBuf, u64)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(p).unwrap() {
+        let e = e.unwrap();
+        if e.path().is_dir() {
+            out.extend(walk(&e.path()));
+        } else {
+            out.push((e.path(), e.metadata().unwrap().len()));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn shared_modelnet_meshes_load_as_a_flat_tree() {
+    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
+        println!("skipped: ../shared beside the workspace is absent");
+        return;
+    };
+    let root = shared.join("data/modelnet");
+    let seen =
+        ModelNetSet::open(&root, Split::Flat, &HALF1, 1024, PointSource::Surface, 1).unwrap();
+    let unseen =
+        ModelNetSet::open(&root, Split::Flat, &HALF2, 1024, PointSource::Vertices, 1).unwrap();
+    // README: airplane 2, bathtub 6, bed 2, chair 3, flower_pot 1 (half1); stool 1, toilet 2 (half2).
+    assert_eq!((seen.len(), unseen.len()), (14, 3));
+    for set in [&seen, &unseen] {
+        for i in 0..set.len() {
+            let s = set.get(i).unwrap();
+            assert_eq!(s.cloud.len(), 1024);
+        }
+    }
+}
