@@ -189,3 +189,30 @@ fn shared_modelnet_meshes_load_as_a_flat_tree() {
         }
     }
 }
+
+#[test]
+fn batches_come_in_order_from_worker_threads_and_cover_the_epoch() {
+    use pnlk::data::loader::BatchLoader;
+    use std::sync::Arc;
+    let set = Arc::new(ProceduralSet::seen(5, 64, 9)); // 40 samples
+    let collect = |epoch: u64, workers: usize| -> Vec<Vec<usize>> {
+        BatchLoader::new(set.clone(), 6, epoch, 1, workers, false)
+            .map(|b| b.unwrap().iter().map(|s| s.label).collect())
+            .collect()
+    };
+    let a = collect(0, 3);
+    assert_eq!(a.len(), 7);
+    assert_eq!(a.iter().map(|b| b.len()).sum::<usize>(), 40);
+    assert_eq!(
+        a,
+        collect(0, 1),
+        "the same batches whatever the number of workers"
+    );
+    assert_ne!(a, collect(1, 3), "each epoch is shuffled anew");
+    let dropped = BatchLoader::new(set.clone(), 6, 0, 1, 2, true);
+    assert_eq!(dropped.batches(), 6);
+    // Dropping a loader part-way stops its workers.
+    let mut early = BatchLoader::new(set, 6, 0, 1, 2, false);
+    assert!(early.next().unwrap().is_ok());
+    drop(early);
+}

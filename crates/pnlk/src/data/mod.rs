@@ -1,6 +1,7 @@
 //! Training and evaluation data: procedural CAD-like shapes made by pnlk itself (no download),
 //! and ModelNet40 for those who have it.
 
+pub mod loader;
 pub mod modelnet;
 pub mod procedural;
 
