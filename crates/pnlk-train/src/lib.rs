@@ -2,6 +2,8 @@
 //! pnlk's fused inference path by parity tests. Training (the differentiable LK loop, the
 //! classifier, data) builds on this crate.
 
+pub mod lk;
 pub mod pointnet;
+pub mod se3;
 
 pub use pointnet::{BurnFeatures, PointNet, PointNetModelConfig};

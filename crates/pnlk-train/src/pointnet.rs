@@ -102,12 +102,49 @@ impl PointNet {
         h.reshape([b, n, k])
     }
 
-    /// Global features `[B, K]` of clouds `[B, N, 3]`; `mask` `[B, N]` (1 valid, 0 not) keeps
-    /// invalid points out of the pooling.
-    pub fn forward(&self, points: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
+    /// Per-point features `[B, N, K]` with BatchNorm on its running statistics even where
+    /// gradients are recorded: the LK loop's "eval mode" during training. Gradients still reach
+    /// the weights, γ and β.
+    pub fn per_point_running_stats(&self, points: Tensor<3>) -> Tensor<3> {
         let [b, n, _] = points.dims();
+        let mut h = points.reshape([b * n, 3]);
+        for (l, bn) in self.layers.iter().zip(&self.norms) {
+            let z = l.forward(h);
+            let mean = bn.running_mean.value().detach();
+            let var = bn.running_var.value().detach();
+            h = relu(burn::tensor::module::batch_norm(
+                z,
+                bn.gamma.val(),
+                bn.beta.val(),
+                mean,
+                var,
+                bn.epsilon,
+            ));
+        }
+        let k = h.dims()[1];
+        h.reshape([b, n, k])
+    }
+
+    /// Global features with BatchNorm on its running statistics (see
+    /// [`PointNet::per_point_running_stats`]).
+    pub fn forward_running_stats(&self, points: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
+        let h = self.per_point_running_stats(points);
+        self.pool(h, mask)
+    }
+
+    /// Global features `[B, K]` of clouds `[B, N, 3]`; `mask` `[B, N]` (1 valid, 0 not) keeps
+    /// invalid points out of the pooling. On an autodiff device with training enabled,
+    /// BatchNorm uses the batch statistics and updates its running ones.
+    pub fn forward(&self, points: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
+        let h = self.per_point(points);
+        self.pool(h, mask)
+    }
+
+    /// Pools per-point features `[B, N, K]` into `[B, K]`.
+    fn pool(&self, h: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
+        let [b, n, _] = h.dims();
         // Channels first, so the pooling runs over the last dimension.
-        let h = self.per_point(points).swap_dims(1, 2); // [B, K, N]
+        let h = h.swap_dims(1, 2); // [B, K, N]
         let k = h.dims()[1];
         let pooled = match (self.pooling, mask) {
             // Features are ≥ 0 after ReLU, so zeroing invalid points leaves the maximum of the
