@@ -5,5 +5,6 @@
 pub mod lk;
 pub mod pointnet;
 pub mod se3;
+pub mod train;
 
 pub use pointnet::{BurnFeatures, PointNet, PointNetModelConfig};

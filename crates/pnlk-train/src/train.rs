@@ -1,0 +1,466 @@
+//! `pnlk train lk`: training the PointNetLK loop end to end on the procedural shapes (or
+//! ModelNet40), with validation, atomic best/last checkpoints every epoch, and resumption with
+//! the optimizer state.
+
+use crate::lk::{TrainLkConfig, lk_forward, lk_loss};
+use crate::pointnet::{PointNet, PointNetModelConfig};
+use burn::module::Module;
+use burn::optim::grad_clipping::GradientClippingConfig;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::store::ModuleRecord;
+use burn::tensor::TensorData;
+use pnlk::data::loader::BatchLoader;
+use pnlk::data::procedural::ProceduralSet;
+use pnlk::data::{Dataset, Sample};
+use pnlk::lk::{LkConfig, prepare_template, register_batch};
+use pnlk::model::FusedPointNet;
+use pnlk::report::{PAPER_THRESHOLDS, Summary};
+use pnlk_geom::metrics::PoseError;
+use pnlk_geom::perturb::{TestPerturbation, training_twist};
+use pnlk_geom::{Se3, rng};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Everything a PointNetLK training run depends on; written next to the outputs so the run
+/// can be repeated exactly.
+#[derive(Config, Debug)]
+pub struct TrainLkSettings {
+    /// Epochs to run in all.
+    #[config(default = 30)]
+    pub epochs: usize,
+    /// Pairs per batch.
+    #[config(default = 16)]
+    pub batch_size: usize,
+    /// Points per cloud.
+    #[config(default = 256)]
+    pub points: usize,
+    /// Training shapes per seen family.
+    #[config(default = 64)]
+    pub shapes_per_family: usize,
+    /// Validation shapes per seen family (fresh instances).
+    #[config(default = 6)]
+    pub val_shapes_per_family: usize,
+    /// Unrolled LK updates per pair.
+    #[config(default = 5)]
+    pub iterations: usize,
+    /// The Jacobian's finite-difference step.
+    #[config(default = 0.01)]
+    pub delta: f64,
+    /// Adam's learning rate.
+    #[config(default = 1e-3)]
+    pub learning_rate: f64,
+    /// Halve the learning rate every this many epochs (0: constant).
+    #[config(default = 0)]
+    pub halve_every: usize,
+    /// Twist magnitudes are uniform in [0, this] (the reference: 0.8).
+    #[config(default = 0.8)]
+    pub max_perturbation: f64,
+    /// Stop gradients at the Jacobian (Revisited).
+    #[config(default = false)]
+    pub detach_jacobian: bool,
+    /// Feature term as a mean per channel and sample instead of the reference's sum.
+    #[config(default = true)]
+    pub normalise_features: bool,
+    /// The source is an exact moved copy of the template (the references' protocol) instead
+    /// of an independent sample of the same surface.
+    #[config(default = false)]
+    pub exact_copy: bool,
+    /// Clip the gradient norm (0: off).
+    #[config(default = 10.0)]
+    pub clip_norm: f64,
+    /// Data worker threads.
+    #[config(default = 1)]
+    pub workers: usize,
+    /// The seed of the data, the perturbations and the initialisation.
+    #[config(default = 1)]
+    pub seed: u64,
+    /// The architecture.
+    #[config(default = "PointNetModelConfig::new()")]
+    pub model: PointNetModelConfig,
+}
+
+/// A training failure.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Reading or writing the run's files.
+    #[error("{0}")]
+    Io(String),
+    /// Bad settings or data.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+fn io<E: std::fmt::Display>(what: &Path) -> impl Fn(E) -> TrainError + '_ {
+    move |e| TrainError::Io(format!("{}: {e}", what.display()))
+}
+
+/// One epoch's figures, as logged.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct EpochLog {
+    /// The epoch (1-based).
+    pub epoch: usize,
+    /// Mean training loss, feature term and pose term.
+    pub loss: f64,
+    pub loss_features: f64,
+    pub loss_pose: f64,
+    /// Batches skipped for a non-finite loss.
+    pub skipped: usize,
+    /// Validation: success rate at 5°/0.01 and median errors.
+    pub val_success: f64,
+    pub val_rotation_deg: f64,
+    pub val_translation: f64,
+    /// Seconds of the epoch and seconds per training step.
+    pub seconds: f64,
+    pub step_seconds: f64,
+}
+
+/// What is kept between epochs.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, Default)]
+struct RunState {
+    epochs_done: usize,
+    best_val_success: f64,
+    best_val_rotation_deg: f64,
+    log: Vec<EpochLog>,
+}
+
+/// Paths of a run folder.
+pub struct RunFiles {
+    dir: PathBuf,
+}
+
+impl RunFiles {
+    fn new(dir: &Path) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+        }
+    }
+    /// The run's settings, as used.
+    pub fn settings(&self) -> PathBuf {
+        self.dir.join("config.json")
+    }
+    /// The best model (pnlk format, for `pnlk register --model`).
+    pub fn best(&self) -> PathBuf {
+        self.dir.join("best.safetensors")
+    }
+    /// The last model (pnlk format).
+    pub fn last(&self) -> PathBuf {
+        self.dir.join("last.safetensors")
+    }
+    fn module(&self) -> PathBuf {
+        self.dir.join("last.module.bpk")
+    }
+    fn optimizer(&self) -> PathBuf {
+        self.dir.join("last.optimizer.bpk")
+    }
+    fn state(&self) -> PathBuf {
+        self.dir.join("state.json")
+    }
+    /// The per-epoch log as CSV.
+    pub fn log_csv(&self) -> PathBuf {
+        self.dir.join("log.csv")
+    }
+}
+
+/// Writes with a temporary file and a rename.
+fn atomic(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), TrainError> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    write(&tmp).map_err(|e| TrainError::Io(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+fn tensor3(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
+    let n = clouds[0].len();
+    let flat: Vec<f32> = clouds
+        .iter()
+        .flat_map(|c| c.iter().flatten().copied())
+        .collect();
+    Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
+}
+
+/// A training pair from a sample of 2·points: template and source are its two halves
+/// (independent samples of the surface), or the source is an exact copy.
+fn pair(
+    sample: &Sample,
+    points: usize,
+    exact: bool,
+    twist_seed: u64,
+    max_mag: f64,
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Se3) {
+    let pts = sample.cloud.points();
+    let template = pts[..points].to_vec();
+    let other = if exact {
+        &pts[..points]
+    } else {
+        &pts[points..2 * points]
+    };
+    let igt = Se3::exp(&training_twist(max_mag, &mut rng(twist_seed)));
+    let source = other.iter().map(|p| igt.apply_f32(*p)).collect();
+    (template, source, igt)
+}
+
+/// Validation: the inference loop (fused CPU path, 10 updates) on fresh seen shapes, with the
+/// test perturbations at 0°–45°.
+fn validate(
+    model: &PointNet,
+    cfg: &PointNetModelConfig,
+    val: &ProceduralSet,
+    points: usize,
+) -> Result<Summary, TrainError> {
+    let net =
+        FusedPointNet::new(&model.valid().to_weights(cfg)).map_err(|e| TrainError::Invalid(e.0))?;
+    let lk = LkConfig {
+        max_iterations: 10,
+        ..LkConfig::default()
+    };
+    let mut errors = Vec::new();
+    for i in 0..val.len() {
+        let s = val.get(i).map_err(|e| TrainError::Invalid(e.to_string()))?;
+        let pts = s.cloud.points();
+        let template = &pts[..points];
+        let angle = 45.0 * (i % 10) as f64 / 9.0;
+        let p = TestPerturbation::sample(angle, 0.3, &mut rng(9000 + i as u64))
+            .map_err(|e| TrainError::Invalid(e.to_string()))?;
+        let igt = p.transform();
+        let source: Vec<[f32; 3]> = pts[points..2 * points]
+            .iter()
+            .map(|q| igt.apply_f32(*q))
+            .collect();
+        let t = prepare_template(&net, template, &lk)
+            .map_err(|e| TrainError::Invalid(e.to_string()))?;
+        let r = register_batch(&net, &[(&t, &source)], &lk)
+            .map_err(|e| TrainError::Invalid(e.to_string()))?;
+        errors.push(PoseError::between(&r[0].transform, &igt.inverse()));
+    }
+    Ok(Summary::of(&errors, PAPER_THRESHOLDS))
+}
+
+/// Runs (or resumes) training into `dir`; `progress` gets a line per step. Returns the log.
+pub fn train_lk(
+    settings: &TrainLkSettings,
+    dir: &Path,
+    resume: bool,
+    device: &Device,
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<EpochLog>, TrainError> {
+    if settings.batch_size == 0 || settings.points < 8 || settings.epochs == 0 {
+        return Err(TrainError::Invalid(
+            "batch_size, epochs must be ≥ 1 and points ≥ 8".into(),
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let files = RunFiles::new(dir);
+    let mut state = RunState::default();
+    // A seeded initialisation, so a run is repeatable from its settings alone.
+    let init = pnlk::model::PointNetWeights::random(settings.model.to_pnlk(), settings.seed);
+    let mut model = PointNet::from_weights(&init, device).map_err(TrainError::Invalid)?;
+    let adam = AdamConfig::new().with_grad_clipping(
+        (settings.clip_norm > 0.0).then(|| GradientClippingConfig::Norm(settings.clip_norm as f32)),
+    );
+    let mut optim: ModuleOptimizer = adam.init();
+    if resume && files.state().exists() {
+        let text = std::fs::read_to_string(files.state()).map_err(io(&files.state()))?;
+        state = serde_json::from_str(&text).map_err(io(&files.state()))?;
+        let record = ModuleRecord::load(files.module()).map_err(io(&files.module()))?;
+        model = model.try_load_record(record).map_err(io(&files.module()))?;
+        optim = optim
+            .load(files.optimizer())
+            .map_err(io(&files.optimizer()))?;
+        progress(&format!("resuming after epoch {}", state.epochs_done));
+    }
+    atomic(&files.settings(), |p| {
+        settings.save(p).map_err(|e| e.to_string())
+    })?;
+    let train_set = Arc::new(ProceduralSet::seen(
+        settings.shapes_per_family,
+        2 * settings.points,
+        settings.seed,
+    ));
+    let val_set = ProceduralSet::seen(
+        settings.val_shapes_per_family,
+        2 * settings.points,
+        settings.seed ^ 0x5EED_0F_7A11,
+    );
+    let lk = TrainLkConfig {
+        iterations: settings.iterations,
+        delta: settings.delta,
+        detach_jacobian: settings.detach_jacobian,
+        update_batch_norm: true,
+    };
+    for epoch in state.epochs_done..settings.epochs {
+        let start = Instant::now();
+        let lr = if settings.halve_every > 0 {
+            settings.learning_rate * 0.5f64.powi((epoch / settings.halve_every) as i32)
+        } else {
+            settings.learning_rate
+        };
+        let loader = BatchLoader::new(
+            train_set.clone(),
+            settings.batch_size,
+            epoch as u64,
+            settings.seed,
+            settings.workers.max(1),
+            true,
+        );
+        let batches = loader.batches();
+        let (mut sum, mut sum_f, mut sum_p, mut steps, mut skipped) =
+            (0.0, 0.0, 0.0, 0usize, 0usize);
+        for (bi, batch) in loader.enumerate() {
+            let batch = batch.map_err(|e| TrainError::Invalid(e.to_string()))?;
+            let mut p0s = Vec::new();
+            let mut p1s = Vec::new();
+            let mut igts = Vec::new();
+            for (k, s) in batch.iter().enumerate() {
+                let seed = settings.seed.wrapping_mul(1_000_003)
+                    ^ ((epoch as u64) << 32)
+                    ^ (bi * settings.batch_size + k) as u64;
+                let (t, src, igt) = pair(
+                    s,
+                    settings.points,
+                    settings.exact_copy,
+                    seed,
+                    settings.max_perturbation,
+                );
+                p0s.push(t);
+                p1s.push(src);
+                igts.extend(igt.to_rows().iter().flatten().map(|&v| v as f32));
+            }
+            let b = batch.len();
+            let igt = Tensor::<3>::from_data(TensorData::new(igts, [b, 4, 4]), device);
+            let out = lk_forward(&model, tensor3(&p0s, device), tensor3(&p1s, device), &lk);
+            let (loss, lf, lp) = lk_loss(&out, igt, settings.normalise_features);
+            let values: Vec<f32> = Tensor::cat(vec![loss.clone(), lf, lp], 0)
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap_or_default();
+            if values.len() != 3 || values.iter().any(|v| !v.is_finite()) {
+                skipped += 1;
+                progress(&format!(
+                    "epoch {}: batch {bi} skipped, non-finite loss {values:?}",
+                    epoch + 1
+                ));
+                continue;
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(lr, model, grads);
+            sum += values[0] as f64;
+            sum_f += values[1] as f64;
+            sum_p += values[2] as f64;
+            steps += 1;
+            let el = start.elapsed().as_secs_f64();
+            let rate = (bi + 1) as f64 / el;
+            progress(&format!(
+                "epoch {}/{} batch {}/{batches} loss {:.4} ({:.2} s/step, ETA {:.0} s)",
+                epoch + 1,
+                settings.epochs,
+                bi + 1,
+                sum / steps as f64,
+                1.0 / rate,
+                (batches - bi - 1) as f64 / rate
+            ));
+        }
+        let train_seconds = start.elapsed().as_secs_f64();
+        let v = validate(&model, &settings.model, &val_set, settings.points)?;
+        let n = steps.max(1) as f64;
+        let entry = EpochLog {
+            epoch: epoch + 1,
+            loss: sum / n,
+            loss_features: sum_f / n,
+            loss_pose: sum_p / n,
+            skipped,
+            val_success: v.success_rate,
+            val_rotation_deg: v.median_rotation_deg,
+            val_translation: v.median_translation,
+            seconds: start.elapsed().as_secs_f64(),
+            step_seconds: train_seconds / n,
+        };
+        progress(&format!(
+            "epoch {}: loss {:.4}, validation success {:.0}%, median rotation error {:.2}°",
+            entry.epoch,
+            entry.loss,
+            100.0 * entry.val_success,
+            entry.val_rotation_deg
+        ));
+        // Checkpoints: the burn records (for --resume, optimizer state included), the pnlk
+        // models (for register), then the state, each atomically; the state goes last, so an
+        // interruption at any moment leaves a consistent last epoch.
+        let weights = model.valid().to_weights(&settings.model);
+        let better = entry.val_success > state.best_val_success
+            || (entry.val_success == state.best_val_success
+                && entry.val_rotation_deg < state.best_val_rotation_deg)
+            || state.log.is_empty();
+        atomic(&files.module(), |p| {
+            model
+                .clone()
+                .into_record()
+                .save(p)
+                .map_err(|e| e.to_string())
+        })?;
+        atomic(&files.optimizer(), |p| {
+            optim.save(p).map_err(|e| e.to_string())
+        })?;
+        atomic(&files.last(), |p| {
+            pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())
+        })?;
+        if better {
+            atomic(&files.best(), |p| {
+                pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())
+            })?;
+            state.best_val_success = entry.val_success;
+            state.best_val_rotation_deg = entry.val_rotation_deg;
+        }
+        state.log.push(entry);
+        state.epochs_done = epoch + 1;
+        let csv = std::iter::once("epoch,loss,loss_features,loss_pose,skipped,val_success,val_rotation_deg,val_translation,seconds,step_seconds".to_string())
+            .chain(state.log.iter().map(|e| {
+                format!(
+                    "{},{},{},{},{},{},{},{},{},{}",
+                    e.epoch, e.loss, e.loss_features, e.loss_pose, e.skipped, e.val_success, e.val_rotation_deg, e.val_translation, e.seconds, e.step_seconds
+                )
+            }))
+            .collect::<Vec<_>>()
+            .join("\n")
+            + "\n";
+        atomic(&files.log_csv(), |p| {
+            std::fs::write(p, &csv).map_err(|e| e.to_string())
+        })?;
+        let json = serde_json::to_string_pretty(&state).unwrap_or_default();
+        atomic(&files.state(), |p| {
+            std::fs::write(p, &json).map_err(|e| e.to_string())
+        })?;
+    }
+    Ok(state.log)
+}
+
+/// Reads settings from a TOML or JSON file (by extension), as written to a run's folder.
+pub fn read_settings(path: &Path) -> Result<TrainLkSettings, TrainError> {
+    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let is_toml = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let value: serde_json::Value = if is_toml {
+        let v: toml::Value = toml::from_str(&text).map_err(io(path))?;
+        serde_json::to_value(v).map_err(io(path))?
+    } else {
+        serde_json::from_str(&text).map_err(io(path))?
+    };
+    // Start from the defaults so a file may name only what it changes.
+    let mut base = serde_json::to_value(TrainLkSettings::new()).map_err(io(path))?;
+    merge(&mut base, value);
+    serde_json::from_value(base).map_err(io(path))
+}
+
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                merge(b.entry(k).or_insert(serde_json::Value::Null), v);
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
