@@ -20,6 +20,9 @@ enum Command {
     Register(commands::register::Args),
     /// Register SOURCE onto TEMPLATE with ICP (point-to-point or point-to-plane).
     Icp(commands::icp::Args),
+    /// Train a model (PointNetLK end to end) on the built-in procedural shapes.
+    #[command(subcommand)]
+    Train(commands::train::What),
     /// Import a PointNetLK checkpoint into pnlk's model format.
     Convert(commands::convert::Args),
     /// Time registration, batches and the PointNet forward on this machine.
@@ -40,6 +43,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Register(a) => commands::register::run(a),
         Command::Icp(a) => commands::icp::run(a),
+        Command::Train(w) => commands::train::run(w),
         Command::Convert(a) => commands::convert::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Info(a) => commands::info::run(a),

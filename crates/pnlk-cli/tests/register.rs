@@ -263,3 +263,57 @@ fn icp_command_and_lk_refinement() {
     );
     assert!(v["stages"]["icp"]["fitness"].as_f64().unwrap() > 0.99);
 }
+
+#[test]
+fn train_lk_runs_resumes_and_its_model_registers() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tiny.toml");
+    std::fs::write(&cfg, "epochs = 1\nbatch_size = 4\npoints = 32\nshapes_per_family = 1\nval_shapes_per_family = 1\niterations = 2\n[model]\nwidths = [3, 8, 16]\n").unwrap();
+    let out = dir.path().join("run");
+    let said = ok(&["train", "lk", "--config", s(&cfg), "--out", s(&out)]);
+    assert!(said.contains("trained 1 epochs"), "{said}");
+    let said = ok(&["train", "lk", "--out", s(&out), "--resume", "--epochs", "2"]);
+    assert!(said.contains("trained 2 epochs"), "{said}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("log.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        3
+    );
+    // The trained model is a pnlk model that register reads.
+    let a = dir.path().join("a.xyz");
+    std::fs::write(
+        &a,
+        (0..50)
+            .map(|i| {
+                format!(
+                    "{} {} {}\n",
+                    (i % 7) as f32 * 0.1,
+                    (i % 5) as f32 * 0.13,
+                    (i % 3) as f32 * 0.2
+                )
+            })
+            .collect::<String>(),
+    )
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&ok(&[
+        "register",
+        s(&a),
+        s(&a),
+        "--model",
+        s(&out.join("best.safetensors")),
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(v["model"], "pnlk");
+    let o = pnlk(&[
+        "train",
+        "lk",
+        "--out",
+        s(&dir.path().join("x")),
+        "--config",
+        s(&dir.path().join("missing.toml")),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
+}

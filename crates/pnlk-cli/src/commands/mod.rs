@@ -9,6 +9,7 @@ pub mod model_args;
 pub mod perturb;
 pub mod register;
 pub mod sample;
+pub mod train;
 
 use pnlk_io::{LoadOptions, Loaded};
 use std::path::Path;

@@ -1,0 +1,115 @@
+//! `pnlk train`.
+
+use burn::prelude::*;
+use pnlk_train::train::{TrainLkSettings, read_settings, train_lk};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+
+#[derive(clap::Subcommand)]
+pub enum What {
+    /// Train PointNetLK end to end (the unrolled LK loop) on the procedural shapes.
+    Lk(LkArgs),
+}
+
+#[derive(clap::Args)]
+#[command(
+    after_help = "Writes into --out: config.json (the settings used, to repeat the run), best.safetensors \
+and last.safetensors (pnlk models for `pnlk register --model`), log.csv (loss terms and validation per epoch), and \
+the burn records of the last epoch with the optimizer state, so --resume continues an interrupted run; a run killed \
+at any moment loses at most the epoch in progress. Every file is written atomically."
+)]
+pub struct LkArgs {
+    /// Settings (TOML or JSON; keys of config.json, only those that change the defaults).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The run's folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Continue the run in --out from its last finished epoch.
+    #[arg(long)]
+    resume: bool,
+    /// Override: epochs in all.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Override: pairs per batch.
+    #[arg(long)]
+    batch_size: Option<usize>,
+    /// Override: points per cloud.
+    #[arg(long)]
+    points: Option<usize>,
+    /// Override: unrolled LK updates.
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Override: training shapes per family.
+    #[arg(long)]
+    shapes_per_family: Option<usize>,
+    /// Override: Adam's learning rate.
+    #[arg(long)]
+    learning_rate: Option<f64>,
+    /// Override: the seed.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+pub fn run(w: What) -> anyhow::Result<()> {
+    match w {
+        What::Lk(a) => lk(a),
+    }
+}
+
+fn lk(a: LkArgs) -> anyhow::Result<()> {
+    let previous = a.out.join("config.json");
+    let mut s = match (&a.config, a.resume && previous.is_file()) {
+        (Some(p), _) => read_settings(p)?,
+        (None, true) => read_settings(&previous)?,
+        (None, false) => TrainLkSettings::new(),
+    };
+    if let Some(v) = a.epochs {
+        s.epochs = v;
+    }
+    if let Some(v) = a.batch_size {
+        s.batch_size = v;
+    }
+    if let Some(v) = a.points {
+        s.points = v;
+    }
+    if let Some(v) = a.iterations {
+        s.iterations = v;
+    }
+    if let Some(v) = a.shapes_per_family {
+        s.shapes_per_family = v;
+    }
+    if let Some(v) = a.learning_rate {
+        s.learning_rate = v;
+    }
+    if let Some(v) = a.seed {
+        s.seed = v;
+    }
+    let device = Device::flex().autodiff();
+    let tty = std::io::stderr().is_terminal();
+    let log = train_lk(&s, &a.out, a.resume, &device, |line| {
+        if line.starts_with("epoch") && line.contains(" batch ") {
+            if tty {
+                eprint!("\r{line}\x1b[K");
+                let _ = std::io::stderr().flush();
+            }
+        } else {
+            if tty {
+                eprintln!();
+            }
+            eprintln!("{line}");
+        }
+    })?;
+    if let Some(last) = log.last() {
+        println!(
+            "trained {} epochs: loss {:.4}, validation success {:.0}%, median rotation error {:.2}°, {:.2} s per step; best model: {}",
+            last.epoch,
+            last.loss,
+            100.0 * last.val_success,
+            last.val_rotation_deg,
+            last.step_seconds,
+            a.out.join("best.safetensors").display()
+        );
+    }
+    Ok(())
+}
