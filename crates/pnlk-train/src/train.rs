@@ -259,7 +259,8 @@ pub fn train_lk(
     let init = pnlk::model::PointNetWeights::random(settings.model.to_pnlk(), settings.seed);
     let mut model = PointNet::from_weights(&init, device).map_err(TrainError::Invalid)?;
     let adam = AdamConfig::new().with_grad_clipping(
-        (settings.clip_norm > 0.0).then(|| GradientClippingConfig::Norm(settings.clip_norm as f32)),
+        (settings.clip_norm > 0.0)
+            .then_some(GradientClippingConfig::Norm(settings.clip_norm as f32)),
     );
     let mut optim: ModuleOptimizer = adam.init();
     if resume && files.state().exists() {
@@ -283,7 +284,7 @@ pub fn train_lk(
     let val_set = ProceduralSet::seen(
         settings.val_shapes_per_family,
         2 * settings.points,
-        settings.seed ^ 0x5EED_0F_7A11,
+        settings.seed ^ 0x5EED_0F7A_11,
     );
     let lk = TrainLkConfig {
         iterations: settings.iterations,
@@ -293,11 +294,8 @@ pub fn train_lk(
     };
     for epoch in state.epochs_done..settings.epochs {
         let start = Instant::now();
-        let lr = if settings.halve_every > 0 {
-            settings.learning_rate * 0.5f64.powi((epoch / settings.halve_every) as i32)
-        } else {
-            settings.learning_rate
-        };
+        let halvings = epoch.checked_div(settings.halve_every).unwrap_or(0);
+        let lr = settings.learning_rate * 0.5f64.powi(halvings as i32);
         let loader = BatchLoader::new(
             train_set.clone(),
             settings.batch_size,
