@@ -284,7 +284,7 @@ pub fn train_lk(
     let val_set = ProceduralSet::seen(
         settings.val_shapes_per_family,
         2 * settings.points,
-        settings.seed ^ 0x5EED_0F7A_11,
+        settings.seed ^ 0x005E_ED0F_7A11,
     );
     let lk = TrainLkConfig {
         iterations: settings.iterations,
