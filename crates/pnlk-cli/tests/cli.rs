@@ -1,26 +1,11 @@
 //! The `pnlk` binary end to end, on files the tests write themselves.
 
+mod common;
+
+use common::{ok, pnlk, s};
 use pnlk_geom::{PointCloud, Se3, rng, shapes};
 use pnlk_io::PlyEncoding;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn pnlk(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pnlk"))
-        .args(args)
-        .output()
-        .expect("run pnlk")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = pnlk(args);
-    assert!(
-        o.status.success(),
-        "pnlk {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
-}
 
 /// Runs a command that must fail; returns its stderr, checked to be one line.
 fn fails(args: &[&str]) -> String {
@@ -30,10 +15,6 @@ fn fails(args: &[&str]) -> String {
     assert_eq!(e.trim_end().lines().count(), 1, "one line of error: {e}");
     assert!(e.starts_with("error: "), "{e}");
     e
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 fn write_box(dir: &Path) -> (PathBuf, PointCloud) {

@@ -1,31 +1,12 @@
 //! `pnlk register`, `convert` and `bench` end to end. The registration of real bunny pairs uses
 //! the learning3d checkpoint in ../shared/fixtures and skips, saying why, when it is absent.
 
+mod common;
+
+use common::{ok, pnlk, s};
 use pnlk_geom::Se3;
 use pnlk_geom::metrics::PoseError;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn pnlk(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pnlk"))
-        .args(args)
-        .output()
-        .expect("run pnlk")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = pnlk(args);
-    assert!(
-        o.status.success(),
-        "pnlk {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 fn shared() -> Option<PathBuf> {
     let s = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR")));
