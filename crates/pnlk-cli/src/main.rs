@@ -4,6 +4,11 @@
 mod commands;
 
 use clap::{Parser, Subcommand};
+
+/// mimalloc: the burn training step and the fused forward allocate short-lived buffers often;
+/// the system allocator's fresh pages and faults cost up to a third of the time there.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use std::process::ExitCode;
 
 /// pnlk: learned, correspondence-free rigid point-cloud registration (PointNetLK).

@@ -91,44 +91,54 @@ fn to_vec(t: Tensor<1>) -> Vec<f32> {
 }
 
 impl PointNet {
+    /// Per-point features channels first, `[B, K, N]`, of clouds `[B, N, 3]`. Each layer is a
+    /// batched `W·X` on `[B, C, N]` (no reshapes of the large activations), BatchNorm over
+    /// batch and points; with `running_stats` BatchNorm uses its running statistics even where
+    /// gradients are recorded (the LK loop's "eval mode" in training; gradients still reach the
+    /// weights, γ and β), otherwise it follows the device and the training flag.
+    fn channels_first(&self, points: Tensor<3>, running_stats: bool) -> Tensor<3> {
+        let [b, _, _] = points.dims();
+        let mut h = points.swap_dims(1, 2); // [B, 3, N]
+        for (l, bn) in self.layers.iter().zip(&self.norms) {
+            let [cin, cout] = l.weight.dims();
+            let w = l
+                .weight
+                .val()
+                .transpose()
+                .unsqueeze_dim::<3>(0)
+                .expand([b, cout, cin]);
+            let mut z = w.matmul(h); // [B, out, N]
+            if let Some(bias) = &l.bias {
+                z = z + bias.val().reshape([1, cout, 1]);
+            }
+            let z = if running_stats {
+                let mean = bn.running_mean.value().detach();
+                let var = bn.running_var.value().detach();
+                burn::tensor::module::batch_norm(
+                    z,
+                    bn.gamma.val(),
+                    bn.beta.val(),
+                    mean,
+                    var,
+                    bn.epsilon,
+                )
+            } else {
+                bn.forward(z)
+            };
+            h = relu(z);
+        }
+        h
+    }
+
     /// Per-point features `[B, N, K]` of clouds `[B, N, 3]`.
     pub fn per_point(&self, points: Tensor<3>) -> Tensor<3> {
-        let [b, n, _] = points.dims();
-        let mut h = points.reshape([b * n, 3]);
-        for (l, bn) in self.layers.iter().zip(&self.norms) {
-            h = relu(bn.forward(l.forward(h)));
-        }
-        let k = h.dims()[1];
-        h.reshape([b, n, k])
+        self.channels_first(points, false).swap_dims(1, 2)
     }
 
-    /// Per-point features `[B, N, K]` with BatchNorm on its running statistics even where
-    /// gradients are recorded: the LK loop's "eval mode" during training. Gradients still reach
-    /// the weights, γ and β.
-    pub fn per_point_running_stats(&self, points: Tensor<3>) -> Tensor<3> {
-        let [b, n, _] = points.dims();
-        let mut h = points.reshape([b * n, 3]);
-        for (l, bn) in self.layers.iter().zip(&self.norms) {
-            let z = l.forward(h);
-            let mean = bn.running_mean.value().detach();
-            let var = bn.running_var.value().detach();
-            h = relu(burn::tensor::module::batch_norm(
-                z,
-                bn.gamma.val(),
-                bn.beta.val(),
-                mean,
-                var,
-                bn.epsilon,
-            ));
-        }
-        let k = h.dims()[1];
-        h.reshape([b, n, k])
-    }
-
-    /// Global features with BatchNorm on its running statistics (see
-    /// [`PointNet::per_point_running_stats`]).
+    /// Global features with BatchNorm on its running statistics even where gradients are
+    /// recorded (see [`PointNet::forward`]).
     pub fn forward_running_stats(&self, points: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
-        let h = self.per_point_running_stats(points);
+        let h = self.channels_first(points, true);
         self.pool(h, mask)
     }
 
@@ -136,16 +146,13 @@ impl PointNet {
     /// invalid points out of the pooling. On an autodiff device with training enabled,
     /// BatchNorm uses the batch statistics and updates its running ones.
     pub fn forward(&self, points: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
-        let h = self.per_point(points);
+        let h = self.channels_first(points, false);
         self.pool(h, mask)
     }
 
-    /// Pools per-point features `[B, N, K]` into `[B, K]`.
+    /// Pools features `[B, K, N]` over the points (the last dimension) into `[B, K]`.
     fn pool(&self, h: Tensor<3>, mask: Option<Tensor<2>>) -> Tensor<2> {
-        let [b, n, _] = h.dims();
-        // Channels first, so the pooling runs over the last dimension.
-        let h = h.swap_dims(1, 2); // [B, K, N]
-        let k = h.dims()[1];
+        let [b, k, n] = h.dims();
         let pooled = match (self.pooling, mask) {
             // Features are ≥ 0 after ReLU, so zeroing invalid points leaves the maximum of the
             // valid ones (a cloud with no valid point pools to 0).

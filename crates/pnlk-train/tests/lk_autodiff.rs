@@ -60,12 +60,16 @@ fn exp_inverse_and_transform_match_the_f64_geometry() {
 }
 
 fn clouds(n: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Se3) {
+    clouds_moved(n, Twist::new(0.2, -0.1, 0.15, 0.05, 0.02, -0.04))
+}
+
+fn clouds_moved(n: usize, xi: Twist) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Se3) {
     let mut c = shapes::asymmetric_assembly()
         .sample_surface(n, &mut rng(3))
         .unwrap()
         .without_normals();
     c.normalize_unit_box().unwrap();
-    let igt = Se3::exp(&Twist::new(0.2, -0.1, 0.15, 0.05, 0.02, -0.04));
+    let igt = Se3::exp(&xi);
     let p1 = c.transformed(&igt);
     (c.points().to_vec(), p1.points().to_vec(), igt)
 }
@@ -124,7 +128,8 @@ fn gradients_flow_through_the_unrolled_loop_and_training_lowers_the_loss() {
     let device = Device::flex().autodiff();
     let cfg = PointNetModelConfig::new().with_widths(vec![3, 16, 32, 64]);
     let mut model = cfg.init(&device);
-    let (p0, p1, igt) = clouds(128);
+    // A large motion, which the untrained network does not undo in 3 updates.
+    let (p0, p1, igt) = clouds_moved(128, Twist::new(0.6, -0.5, 0.4, 0.1, 0.05, -0.1));
     let igt_t = Tensor::<3>::from_data(
         TensorData::new(
             igt.to_rows()
@@ -142,7 +147,7 @@ fn gradients_flow_through_the_unrolled_loop_and_training_lowers_the_loss() {
     };
     let mut opt = AdamConfig::new().init();
     let mut losses = Vec::new();
-    for step in 0..15 {
+    for step in 0..20 {
         let out = lk_forward(&model, batch(&p0, &device), batch(&p1, &device), &lk);
         let (loss, _, pose) = lk_loss(&out, igt_t.clone(), true);
         losses.push(to_vec(pose.clone())[0]);
