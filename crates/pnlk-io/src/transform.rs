@@ -50,20 +50,7 @@ fn parse_text(text: &str) -> Result<Matrix4<f64>, ReadError> {
         if l.is_empty() || l.starts_with('#') {
             continue;
         }
-        let row = l
-            .split(|c: char| {
-                c == ',' || c.is_ascii_whitespace() || c == '[' || c == ']' || c == ';'
-            })
-            .filter(|s| !s.is_empty())
-            .map(|s| {
-                s.parse::<f64>().map_err(|_| {
-                    ReadError::new(
-                        Location::Line(ln),
-                        format!("expected a number, found {s:?}"),
-                    )
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let row = numbers(l, ln)?;
         if row.is_empty() {
             continue;
         }
@@ -204,18 +191,7 @@ pub fn parse_rows(bytes: &[u8]) -> Result<Vec<[f64; 6]>, ReadError> {
         if l.is_empty() || l.starts_with('#') {
             continue;
         }
-        let v = l
-            .split(|c: char| c == ',' || c.is_ascii_whitespace())
-            .filter(|s| !s.is_empty())
-            .map(|s| {
-                s.parse::<f64>().map_err(|_| {
-                    ReadError::new(
-                        Location::Line(ln),
-                        format!("expected a number, found {s:?}"),
-                    )
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let v = numbers(l, ln)?;
         let row: [f64; 6] = v.try_into().map_err(|v: Vec<f64>| {
             ReadError::new(
                 Location::Line(ln),
@@ -243,4 +219,19 @@ pub fn write_rows(path: &Path, rows: &[[f64; 6]]) -> Result<(), Error> {
         })
         .collect();
     write_atomic(path, s.as_bytes())
+}
+
+/// The numbers of a line, separated by spaces, commas, semicolons or brackets.
+fn numbers(line: &str, ln: usize) -> Result<Vec<f64>, ReadError> {
+    line.split(|c: char| c == ',' || c.is_ascii_whitespace() || c == '[' || c == ']' || c == ';')
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<f64>().map_err(|_| {
+                ReadError::new(
+                    Location::Line(ln),
+                    format!("expected a number, found {s:?}"),
+                )
+            })
+        })
+        .collect()
 }
