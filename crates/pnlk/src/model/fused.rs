@@ -35,6 +35,7 @@ struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
     c: Vec<f32>,
+    colmax: Vec<f32>,
 }
 
 impl FusedPointNet {
@@ -92,13 +93,18 @@ impl FusedPointNet {
     fn with_scratch<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
         thread_local! {
             static SCRATCH: std::cell::RefCell<Scratch> =
-                const { std::cell::RefCell::new(Scratch { a: Vec::new(), b: Vec::new(), c: Vec::new() }) };
+                const { std::cell::RefCell::new(Scratch { a: Vec::new(), b: Vec::new(), c: Vec::new(), colmax: Vec::new() }) };
         }
         SCRATCH.with(|cell| {
             let mut guard = cell.borrow_mut();
             let s = &mut *guard;
             let h = TILE * self.max_hidden.max(3);
-            for (buf, n) in [(&mut s.a, h), (&mut s.b, h), (&mut s.c, TILE * CHUNK)] {
+            for (buf, n) in [
+                (&mut s.a, h),
+                (&mut s.b, h),
+                (&mut s.c, TILE * CHUNK),
+                (&mut s.colmax, CHUNK),
+            ] {
                 if buf.len() < n {
                     buf.resize(n, 0.0);
                 }
@@ -152,6 +158,7 @@ impl FusedPointNet {
                     l.cin,
                     l.wt.as_ptr(),
                     l.cout,
+                    true,
                 )
             };
             relu(y);
@@ -164,8 +171,14 @@ impl FusedPointNet {
         while c0 < l.cout {
             let w = CHUNK.min(l.cout - c0);
             let y = &mut s.c[..t * w];
-            for r in y.chunks_exact_mut(w) {
-                r.copy_from_slice(&l.bias[c0..c0 + w]);
+            let bias = &l.bias[c0..c0 + w];
+            // Max pooling: max over points of (v + b) is (max over points of v) + b, so the
+            // bias is added once per channel after the pooling, not to every point.
+            let max_pool = self.config.pooling == Pooling::Max;
+            if !max_pool {
+                for r in y.chunks_exact_mut(w) {
+                    r.copy_from_slice(bias);
+                }
             }
             unsafe {
                 gemm_rows(
@@ -178,9 +191,24 @@ impl FusedPointNet {
                     l.cin,
                     l.wt.as_ptr().add(c0),
                     l.cout,
+                    !max_pool,
                 )
             };
-            pool_rows(y, w, t, self.config.pooling, &mut acc[c0..c0 + w]);
+            let out = &mut acc[c0..c0 + w];
+            if max_pool {
+                let m = &mut s.colmax[..w];
+                m.copy_from_slice(&y[..w]);
+                for r in y[w..t * w].chunks_exact(w) {
+                    for (a, v) in m.iter_mut().zip(r) {
+                        *a = a.max(*v);
+                    }
+                }
+                for ((a, v), b) in out.iter_mut().zip(m.iter()).zip(bias) {
+                    *a = a.max(v + b); // acc starts at 0: ReLU folded in
+                }
+            } else {
+                pool_rows(y, w, t, self.config.pooling, out);
+            }
             c0 += w;
         }
     }
@@ -355,7 +383,8 @@ impl FeatureExtractor for FusedPointNet {
     }
 }
 
-/// `Y (m × n, row stride ldy) += X (m × k, row stride ldx) · W (k × n, row stride ldw)`.
+/// `Y (m × n, row stride ldy) (+)= X (m × k, row stride ldx) · W (k × n, row stride ldw)`;
+/// with `accumulate` false, Y's old content is ignored.
 ///
 /// # Safety
 /// The pointers must address matrices of those shapes and strides.
@@ -370,6 +399,7 @@ unsafe fn gemm_rows(
     ldx: usize,
     w: *const f32,
     ldw: usize,
+    accumulate: bool,
 ) {
     unsafe {
         gemm::gemm(
@@ -379,7 +409,7 @@ unsafe fn gemm_rows(
             y,
             1,
             ldy as isize,
-            true,
+            accumulate,
             x,
             1,
             ldx as isize,
