@@ -9,6 +9,7 @@ use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
 use pnlk::model::{
     BatchNorm as BnWeights, FeatureExtractor, Layer, PointNetConfig, PointNetWeights, Pooling,
+    transpose,
 };
 
 /// Describes a burn PointNet.
@@ -174,12 +175,7 @@ impl PointNet {
         let mut model = cfg.init(device);
         for (i, l) in w.layers.iter().enumerate() {
             let (cin, cout) = (w.config.widths[i], w.config.widths[i + 1]);
-            let mut wt = vec![0f32; cin * cout];
-            for o in 0..cout {
-                for k in 0..cin {
-                    wt[k * cout + o] = l.weight[o * cin + k];
-                }
-            }
+            let wt = transpose(&l.weight, cout, cin);
             model.layers[i].weight =
                 Param::from_tensor(Tensor::from_data(TensorData::new(wt, [cin, cout]), device));
             model.layers[i].bias = Some(Param::from_tensor(tensor1(&l.bias, device)));
@@ -216,12 +212,7 @@ impl PointNet {
                     .into_data()
                     .try_to_vec::<f32>()
                     .unwrap_or_default();
-                let mut weight = vec![0f32; cin * cout];
-                for o in 0..cout {
-                    for k in 0..cin {
-                        weight[o * cin + k] = wt[k * cout + o];
-                    }
-                }
+                let weight = transpose(&wt, cin, cout);
                 Layer {
                     weight,
                     bias: l

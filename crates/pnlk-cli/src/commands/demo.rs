@@ -80,6 +80,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             Some(s) => sets.push(s),
             None => eprintln!("note: no usable shapes in {}", data.display()),
         }
+    } else {
+        println!(
+            "({} is absent: no real data, only shapes pnlk makes; pass --data DIR to add some)",
+            data.display()
+        );
     }
     let tty = std::io::stderr().is_terminal();
     let model = net.as_ref().map(|n| n as &dyn FeatureExtractor);

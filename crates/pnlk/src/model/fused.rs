@@ -49,12 +49,7 @@ impl FusedPointNet {
             .enumerate()
             .map(|(i, (wo, b))| {
                 let (cin, cout) = (widths[i], widths[i + 1]);
-                let mut wt = vec![0f32; cin * cout];
-                for o in 0..cout {
-                    for k in 0..cin {
-                        wt[k * cout + o] = wo[o * cin + k];
-                    }
-                }
+                let wt = super::transpose(&wo, cout, cin);
                 Dense {
                     cin,
                     cout,

@@ -7,7 +7,7 @@ mod weights;
 
 pub use config::{PointNetConfig, Pooling};
 pub use fused::FusedPointNet;
-pub use weights::{BatchNorm, Layer, PointNetWeights};
+pub use weights::{BatchNorm, Layer, PointNetWeights, transpose};
 
 /// Weights or a config that do not describe a usable PointNet (wrong sizes, NaN, bad widths).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

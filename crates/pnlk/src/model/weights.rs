@@ -141,3 +141,14 @@ impl PointNetWeights {
             .collect()
     }
 }
+
+/// The transpose of a `rows × cols` row-major matrix (weights `out × in` ↔ `in × out`).
+pub fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0f32; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = m[r * cols + c];
+        }
+    }
+    t
+}
