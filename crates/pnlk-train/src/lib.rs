@@ -2,6 +2,8 @@
 //! pnlk's fused inference path by parity tests. Training (the differentiable LK loop, the
 //! classifier, data) builds on this crate.
 
+pub mod engine;
+pub mod fused;
 pub mod lk;
 pub mod pointnet;
 pub mod se3;

@@ -2,23 +2,19 @@
 //! ModelNet40), with validation, atomic best/last checkpoints every epoch, and resumption with
 //! the optimizer state.
 
-use crate::lk::{TrainLkConfig, lk_forward, lk_loss};
-use crate::pointnet::{PointNet, PointNetModelConfig};
-use burn::module::Module;
-use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use crate::engine::{BurnEngine, Engine, FusedEngine, Pair};
+use crate::pointnet::PointNetModelConfig;
 use burn::prelude::*;
-use burn::store::ModuleRecord;
-use burn::tensor::TensorData;
 use pnlk::data::loader::BatchLoader;
 use pnlk::data::procedural::ProceduralSet;
 use pnlk::data::{Dataset, Sample};
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
-use pnlk::model::FusedPointNet;
+use pnlk::model::{FusedPointNet, PointNetWeights};
 use pnlk::report::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{Se3, rng};
+use rand::Rng;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -57,6 +53,17 @@ pub struct TrainLkSettings {
     /// Twist magnitudes are uniform in [0, this] (the reference: 0.8).
     #[config(default = 0.8)]
     pub max_perturbation: f64,
+    /// When > 0, perturbations are a rotation of an angle uniform in [0, this] degrees about a
+    /// uniform axis plus a translation uniform in [0, 0.3]³ (the test protocol's form) instead
+    /// of the reference's twist generator.
+    #[config(default = 0.0)]
+    pub max_angle_deg: f64,
+    /// Points per cloud in validation (the evaluation's 1000 by default).
+    #[config(default = 1000)]
+    pub val_points: usize,
+    /// Validation angles run from 0° to this in ten steps.
+    #[config(default = 90.0)]
+    pub val_max_angle_deg: f64,
     /// Stop gradients at the Jacobian (Revisited).
     #[config(default = false)]
     pub detach_jacobian: bool,
@@ -76,6 +83,16 @@ pub struct TrainLkSettings {
     /// The seed of the data, the perturbations and the initialisation.
     #[config(default = 1)]
     pub seed: u64,
+    /// The weight of the feature term in the loss (the reference: 1).
+    #[config(default = 1.0)]
+    pub feature_weight: f64,
+    /// The training engine: `fused` (pnlk's CPU kernels with a hand-written reverse pass,
+    /// BatchNorm folded) or `burn` (burn's autodiff, BatchNorm as the reference handles it).
+    #[config(default = "String::from(\"fused\")")]
+    pub engine: String,
+    /// Start from this model (a classifier's or a PointNetLK checkpoint) instead of the
+    /// seeded initialisation.
+    pub init: Option<String>,
     /// The architecture.
     #[config(default = "PointNetModelConfig::new()")]
     pub model: PointNetModelConfig,
@@ -92,7 +109,7 @@ pub enum TrainError {
     Invalid(String),
 }
 
-fn io<E: std::fmt::Display>(what: &Path) -> impl Fn(E) -> TrainError + '_ {
+pub(crate) fn io<E: std::fmt::Display>(what: &Path) -> impl Fn(E) -> TrainError + '_ {
     move |e| TrainError::Io(format!("{}: {e}", what.display()))
 }
 
@@ -148,11 +165,14 @@ impl RunFiles {
     pub fn last(&self) -> PathBuf {
         self.dir.join("last.safetensors")
     }
-    fn module(&self) -> PathBuf {
+    pub(crate) fn module(&self) -> PathBuf {
         self.dir.join("last.module.bpk")
     }
-    fn optimizer(&self) -> PathBuf {
+    pub(crate) fn optimizer(&self) -> PathBuf {
         self.dir.join("last.optimizer.bpk")
+    }
+    pub(crate) fn adam(&self) -> PathBuf {
+        self.dir.join("last.adam.safetensors")
     }
     fn state(&self) -> PathBuf {
         self.dir.join("state.json")
@@ -164,7 +184,10 @@ impl RunFiles {
 }
 
 /// Writes with a temporary file and a rename.
-fn atomic(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Result<(), TrainError> {
+pub(crate) fn atomic(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), String>,
+) -> Result<(), TrainError> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("")
@@ -173,24 +196,9 @@ fn atomic(path: &Path, write: impl FnOnce(&Path) -> Result<(), String>) -> Resul
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
-fn tensor3(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
-    let n = clouds[0].len();
-    let flat: Vec<f32> = clouds
-        .iter()
-        .flat_map(|c| c.iter().flatten().copied())
-        .collect();
-    Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
-}
-
 /// A training pair from a sample of 2·points: template and source are its two halves
 /// (independent samples of the surface), or the source is an exact copy.
-fn pair(
-    sample: &Sample,
-    points: usize,
-    exact: bool,
-    twist_seed: u64,
-    max_mag: f64,
-) -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Se3) {
+fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainLkSettings) -> Pair {
     let pts = sample.cloud.points();
     let template = pts[..points].to_vec();
     let other = if exact {
@@ -198,21 +206,28 @@ fn pair(
     } else {
         &pts[points..2 * points]
     };
-    let igt = Se3::exp(&training_twist(max_mag, &mut rng(twist_seed)));
+    let mut r = rng(twist_seed);
+    let igt = if s.max_angle_deg > 0.0 {
+        let angle = r.random::<f64>() * s.max_angle_deg.min(180.0);
+        TestPerturbation::sample(angle, 0.3, &mut r)
+            .map(|p| p.transform())
+            .unwrap_or_else(|_| Se3::identity())
+    } else {
+        Se3::exp(&training_twist(s.max_perturbation, &mut r))
+    };
     let source = other.iter().map(|p| igt.apply_f32(*p)).collect();
     (template, source, igt)
 }
 
 /// Validation: the inference loop (fused CPU path, 10 updates) on fresh seen shapes, with the
-/// test perturbations at 0°–45°.
+/// test perturbations at ten angles from 0° to `max_angle`.
 fn validate(
-    model: &PointNet,
-    cfg: &PointNetModelConfig,
+    weights: &PointNetWeights,
     val: &ProceduralSet,
     points: usize,
+    max_angle: f64,
 ) -> Result<Summary, TrainError> {
-    let net =
-        FusedPointNet::new(&model.valid().to_weights(cfg)).map_err(|e| TrainError::Invalid(e.0))?;
+    let net = FusedPointNet::new(weights).map_err(|e| TrainError::Invalid(e.0))?;
     let lk = LkConfig {
         max_iterations: 10,
         ..LkConfig::default()
@@ -222,7 +237,7 @@ fn validate(
         let s = val.get(i).map_err(|e| TrainError::Invalid(e.to_string()))?;
         let pts = s.cloud.points();
         let template = &pts[..points];
-        let angle = 45.0 * (i % 10) as f64 / 9.0;
+        let angle = max_angle.clamp(0.0, 180.0) * (i % 10) as f64 / 9.0;
         let p = TestPerturbation::sample(angle, 0.3, &mut rng(9000 + i as u64))
             .map_err(|e| TrainError::Invalid(e.to_string()))?;
         let igt = p.transform();
@@ -230,13 +245,44 @@ fn validate(
             .iter()
             .map(|q| igt.apply_f32(*q))
             .collect();
-        let t = prepare_template(&net, template, &lk)
-            .map_err(|e| TrainError::Invalid(e.to_string()))?;
-        let r = register_batch(&net, &[(&t, &source)], &lk)
-            .map_err(|e| TrainError::Invalid(e.to_string()))?;
-        errors.push(PoseError::between(&r[0].transform, &igt.inverse()));
+        let r = prepare_template(&net, template, &lk)
+            .and_then(|t| register_batch(&net, &[(&t, &source)], &lk));
+        match r {
+            Ok(r) => errors.push(PoseError::between(&r[0].transform, &igt.inverse())),
+            // A model that collapses some shape to a singular Jacobian fails that trial.
+            Err(_) => errors.push(PoseError {
+                rotation_deg: 180.0,
+                translation: f64::INFINITY,
+            }),
+        }
     }
     Ok(Summary::of(&errors, PAPER_THRESHOLDS))
+}
+
+/// The starting model: `settings.init` when given, else the seeded random initialisation.
+fn initial_weights(settings: &TrainLkSettings) -> Result<(PointNetWeights, bool), TrainError> {
+    match &settings.init {
+        Some(path) => {
+            let path = Path::new(path);
+            let m = pnlk::checkpoint::load_model(path, &settings.model.to_pnlk())
+                .map_err(io(path))?;
+            if m.weights.config.widths != settings.model.widths {
+                return Err(TrainError::Invalid(format!(
+                    "{}: layer widths {:?}, the settings ask for {:?}",
+                    path.display(),
+                    m.weights.config.widths,
+                    settings.model.widths
+                )));
+            }
+            let mut w = m.weights;
+            w.config.pooling = settings.model.pooling;
+            Ok((w, false))
+        }
+        None => Ok((
+            PointNetWeights::random(settings.model.to_pnlk(), settings.seed),
+            true,
+        )),
+    }
 }
 
 /// Runs (or resumes) training into `dir`; `progress` gets a line per step. Returns the log.
@@ -255,27 +301,6 @@ pub fn train_lk(
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let files = RunFiles::new(dir);
     let mut state = RunState::default();
-    // A seeded initialisation, so a run is repeatable from its settings alone.
-    let init = pnlk::model::PointNetWeights::random(settings.model.to_pnlk(), settings.seed);
-    let mut model = PointNet::from_weights(&init, device).map_err(TrainError::Invalid)?;
-    let adam = AdamConfig::new().with_grad_clipping(
-        (settings.clip_norm > 0.0)
-            .then_some(GradientClippingConfig::Norm(settings.clip_norm as f32)),
-    );
-    let mut optim: ModuleOptimizer = adam.init();
-    if resume && files.state().exists() {
-        let text = std::fs::read_to_string(files.state()).map_err(io(&files.state()))?;
-        state = serde_json::from_str(&text).map_err(io(&files.state()))?;
-        let record = ModuleRecord::load(files.module()).map_err(io(&files.module()))?;
-        model = model.try_load_record(record).map_err(io(&files.module()))?;
-        optim = optim
-            .load(files.optimizer())
-            .map_err(io(&files.optimizer()))?;
-        progress(&format!("resuming after epoch {}", state.epochs_done));
-    }
-    atomic(&files.settings(), |p| {
-        settings.save(p).map_err(|e| e.to_string())
-    })?;
     let train_set = Arc::new(ProceduralSet::seen(
         settings.shapes_per_family,
         2 * settings.points,
@@ -283,15 +308,42 @@ pub fn train_lk(
     ));
     let val_set = ProceduralSet::seen(
         settings.val_shapes_per_family,
-        2 * settings.points,
+        2 * settings.val_points.max(8),
         settings.seed ^ 0x005E_ED0F_7A11,
     );
-    let lk = TrainLkConfig {
-        iterations: settings.iterations,
-        delta: settings.delta,
-        detach_jacobian: settings.detach_jacobian,
-        update_batch_norm: true,
+    let (init, random) = initial_weights(settings)?;
+    let mut engine: Box<dyn Engine> = match settings.engine.as_str() {
+        "burn" => Box::new(BurnEngine::new(&init, settings, device)?),
+        "fused" => {
+            let mut e = FusedEngine::new(&init, settings)?;
+            if random {
+                // BatchNorm's start for the folded layers: normalise on training shapes.
+                let mut pts = Vec::new();
+                for i in 0..train_set.len().min(16) {
+                    let s = train_set
+                        .get(i * train_set.len() / train_set.len().min(16))
+                        .map_err(|e| TrainError::Invalid(e.to_string()))?;
+                    pts.extend_from_slice(&s.cloud.points()[..settings.points]);
+                }
+                e.normalise(&pts);
+            }
+            Box::new(e)
+        }
+        other => {
+            return Err(TrainError::Invalid(format!(
+                "unknown engine {other:?} (expected fused or burn)"
+            )));
+        }
     };
+    if resume && files.state().exists() {
+        let text = std::fs::read_to_string(files.state()).map_err(io(&files.state()))?;
+        state = serde_json::from_str(&text).map_err(io(&files.state()))?;
+        engine.load(&files)?;
+        progress(&format!("resuming after epoch {}", state.epochs_done));
+    }
+    atomic(&files.settings(), |p| {
+        settings.save(p).map_err(|e| e.to_string())
+    })?;
     for epoch in state.epochs_done..settings.epochs {
         let start = Instant::now();
         let halvings = epoch.checked_div(settings.halve_every).unwrap_or(0);
@@ -309,45 +361,27 @@ pub fn train_lk(
             (0.0, 0.0, 0.0, 0usize, 0usize);
         for (bi, batch) in loader.enumerate() {
             let batch = batch.map_err(|e| TrainError::Invalid(e.to_string()))?;
-            let mut p0s = Vec::new();
-            let mut p1s = Vec::new();
-            let mut igts = Vec::new();
-            for (k, s) in batch.iter().enumerate() {
-                let seed = settings.seed.wrapping_mul(1_000_003)
-                    ^ ((epoch as u64) << 32)
-                    ^ (bi * settings.batch_size + k) as u64;
-                let (t, src, igt) = pair(
-                    s,
-                    settings.points,
-                    settings.exact_copy,
-                    seed,
-                    settings.max_perturbation,
-                );
-                p0s.push(t);
-                p1s.push(src);
-                igts.extend(igt.to_rows().iter().flatten().map(|&v| v as f32));
-            }
-            let b = batch.len();
-            let igt = Tensor::<3>::from_data(TensorData::new(igts, [b, 4, 4]), device);
-            let out = lk_forward(&model, tensor3(&p0s, device), tensor3(&p1s, device), &lk);
-            let (loss, lf, lp) = lk_loss(&out, igt, settings.normalise_features);
-            let values: Vec<f32> = Tensor::cat(vec![loss.clone(), lf, lp], 0)
-                .into_data()
-                .try_to_vec::<f32>()
-                .unwrap_or_default();
-            if values.len() != 3 || values.iter().any(|v| !v.is_finite()) {
+            let pairs: Vec<Pair> = batch
+                .iter()
+                .enumerate()
+                .map(|(k, s)| {
+                    let seed = settings.seed.wrapping_mul(1_000_003)
+                        ^ ((epoch as u64) << 32)
+                        ^ (bi * settings.batch_size + k) as u64;
+                    pair(s, settings.points, settings.exact_copy, seed, settings)
+                })
+                .collect();
+            let Some(values) = engine.step(&pairs, lr)? else {
                 skipped += 1;
                 progress(&format!(
-                    "epoch {}: batch {bi} skipped, non-finite loss {values:?}",
+                    "epoch {}: batch {bi} skipped (a non-finite loss or gradient, or a singular Jacobian)",
                     epoch + 1
                 ));
                 continue;
-            }
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(lr, model, grads);
-            sum += values[0] as f64;
-            sum_f += values[1] as f64;
-            sum_p += values[2] as f64;
+            };
+            sum += values[0];
+            sum_f += values[1];
+            sum_p += values[2];
             steps += 1;
             let el = start.elapsed().as_secs_f64();
             let rate = (bi + 1) as f64 / el;
@@ -362,7 +396,13 @@ pub fn train_lk(
             ));
         }
         let train_seconds = start.elapsed().as_secs_f64();
-        let v = validate(&model, &settings.model, &val_set, settings.points)?;
+        let weights = engine.weights();
+        let v = validate(
+            &weights,
+            &val_set,
+            settings.val_points.max(8),
+            settings.val_max_angle_deg,
+        )?;
         let n = steps.max(1) as f64;
         let entry = EpochLog {
             epoch: epoch + 1,
@@ -377,33 +417,26 @@ pub fn train_lk(
             step_seconds: train_seconds / n,
         };
         progress(&format!(
-            "epoch {}: loss {:.4}, validation success {:.0}%, median rotation error {:.2}°",
+            "epoch {}: loss {:.4} (features {:.4}, pose {:.4}), validation success {:.0}%, median errors {:.2}° / {:.4}",
             entry.epoch,
             entry.loss,
+            entry.loss_features,
+            entry.loss_pose,
             100.0 * entry.val_success,
-            entry.val_rotation_deg
+            entry.val_rotation_deg,
+            entry.val_translation
         ));
-        // Checkpoints: the burn records (for --resume, optimizer state included), the pnlk
-        // models (for register), then the state, each atomically; the state goes last, so an
-        // interruption at any moment leaves a consistent last epoch.
-        let weights = model.valid().to_weights(&settings.model);
+        // Checkpoints: the engine's resume state, the pnlk models (for register), then the
+        // state, each atomically; the state goes last, so an interruption at any moment
+        // leaves a consistent last epoch.
         let better = entry.val_success > state.best_val_success
             || (entry.val_success == state.best_val_success
                 && entry.val_rotation_deg < state.best_val_rotation_deg)
             || state.log.is_empty();
-        atomic(&files.module(), |p| {
-            model
-                .clone()
-                .into_record()
-                .save(p)
-                .map_err(|e| e.to_string())
-        })?;
-        atomic(&files.optimizer(), |p| {
-            optim.save(p).map_err(|e| e.to_string())
-        })?;
         atomic(&files.last(), |p| {
             pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())
         })?;
+        engine.save(&files)?;
         if better {
             atomic(&files.best(), |p| {
                 pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())

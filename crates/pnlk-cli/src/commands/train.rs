@@ -15,7 +15,7 @@ pub enum What {
 #[command(
     after_help = "Writes into --out: config.json (the settings used, to repeat the run), best.safetensors \
 and last.safetensors (pnlk models for `pnlk register --model`), log.csv (loss terms and validation per epoch), and \
-the burn records of the last epoch with the optimizer state, so --resume continues an interrupted run; a run killed \
+the engine's state of the last epoch (the optimizer's moments), so --resume continues an interrupted run; a run killed \
 at any moment loses at most the epoch in progress. Every file is written atomically."
 )]
 pub struct LkArgs {
@@ -49,6 +49,25 @@ pub struct LkArgs {
     /// Override: the seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Override: the engine, `fused` (pnlk's CPU kernels, fast) or `burn` (burn autodiff,
+    /// BatchNorm as the reference).
+    #[arg(long)]
+    engine: Option<String>,
+    /// Override: start from this model (a classifier or PointNetLK checkpoint).
+    #[arg(long, value_name = "FILE")]
+    init: Option<PathBuf>,
+    /// Override: stop gradients at the Jacobian (PointNetLK Revisited).
+    #[arg(long)]
+    detach_jacobian: Option<bool>,
+    /// Override: the weight of the feature term.
+    #[arg(long)]
+    feature_weight: Option<f64>,
+    /// Override: train on rotations of up to this many degrees (0: the reference's twists).
+    #[arg(long)]
+    max_angle_deg: Option<f64>,
+    /// Override: halve the learning rate every this many epochs (0: never).
+    #[arg(long)]
+    halve_every: Option<usize>,
 }
 
 pub fn run(w: What) -> anyhow::Result<()> {
@@ -84,6 +103,24 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.seed {
         s.seed = v;
+    }
+    if let Some(v) = a.engine {
+        s.engine = v;
+    }
+    if let Some(v) = a.init {
+        s.init = Some(v.display().to_string());
+    }
+    if let Some(v) = a.detach_jacobian {
+        s.detach_jacobian = v;
+    }
+    if let Some(v) = a.feature_weight {
+        s.feature_weight = v;
+    }
+    if let Some(v) = a.max_angle_deg {
+        s.max_angle_deg = v;
+    }
+    if let Some(v) = a.halve_every {
+        s.halve_every = v;
     }
     let device = Device::flex().autodiff();
     let tty = std::io::stderr().is_terminal();

@@ -111,6 +111,19 @@ impl FusedPointNet {
     /// Runs one tile of points through every layer and pools it into `acc` (max: the running
     /// maximum, starting from 0 as ReLU outputs are ≥ 0; avg: the sum).
     fn tile(&self, pts: &[[f32; 3]], s: &mut Scratch, acc: &mut [f32]) {
+        self.tile_arg(pts, s, acc, None)
+    }
+
+    /// [`Self::tile`], also tracking (max pooling) the index of the point that sets each
+    /// channel: `arg` holds `base + i` for point `i` of the tile, or `u32::MAX` where the
+    /// channel is 0 (ReLU inactive at every point).
+    fn tile_arg(
+        &self,
+        pts: &[[f32; 3]],
+        s: &mut Scratch,
+        acc: &mut [f32],
+        mut arg: Option<(&mut [u32], u32)>,
+    ) {
         let t = pts.len();
         let n_layers = self.layers.len();
         let first = &self.layers[0];
@@ -190,7 +203,18 @@ impl FusedPointNet {
                 )
             };
             let out = &mut acc[c0..c0 + w];
-            if max_pool {
+            if let (true, Some((arg, base))) = (max_pool, arg.as_mut()) {
+                let arg = &mut arg[c0..c0 + w];
+                for (i, r) in y[..t * w].chunks_exact(w).enumerate() {
+                    for (((a, v), b), g) in out.iter_mut().zip(r).zip(bias).zip(arg.iter_mut()) {
+                        let v = v + b;
+                        if v > *a {
+                            *a = v;
+                            *g = *base + i as u32;
+                        }
+                    }
+                }
+            } else if max_pool {
                 let m = &mut s.colmax[..w];
                 m.copy_from_slice(&y[..w]);
                 for r in y[w..t * w].chunks_exact(w) {
@@ -293,45 +317,50 @@ impl FusedPointNet {
         (t, h)
     }
 
-    /// f0 and the arg-max point of every channel (max pooling).
-    fn argmax_features(&self, points: &[[f32; 3]]) -> (Vec<f32>, Vec<usize>) {
+    /// Max-pooled features of many clouds and, per cloud and channel, the index of the point
+    /// that sets it (`u32::MAX` where the channel is 0, so no point does). Both
+    /// `clouds.len() × K`, row by row. For max pooling only.
+    pub fn forward_argmax(&self, clouds: &[&[[f32; 3]]]) -> (Vec<f32>, Vec<u32>) {
+        assert_eq!(self.config.pooling, Pooling::Max, "arg-max needs max pooling");
         let k = self.config.dim();
-        let tiles: Vec<(Vec<f32>, Vec<usize>)> = (0..points.len().div_ceil(TILE))
-            .into_par_iter()
-            .map(|ti| {
+        let items: Vec<(usize, usize)> = clouds
+            .iter()
+            .enumerate()
+            .flat_map(|(ci, c)| (0..c.len().div_ceil(TILE)).map(move |ti| (ci, ti)))
+            .collect();
+        let partial: Vec<(Vec<f32>, Vec<u32>)> = items
+            .par_iter()
+            .map(|&(ci, ti)| {
+                let lo = ti * TILE;
+                let pts = &clouds[ci][lo..(lo + TILE).min(clouds[ci].len())];
+                let mut acc = vec![0f32; k];
+                let mut arg = vec![u32::MAX; k];
                 self.with_scratch(|s| {
-                    let lo = ti * TILE;
-                    let pts = &points[lo..(lo + TILE).min(points.len())];
-                    // Per point, so the arg-max is known: one tile of one point at a time keeps
-                    // the kernels; the cost is only paid when the analytic Jacobian is asked for.
-                    let mut best = vec![0f32; k];
-                    let mut arg = vec![usize::MAX; k];
-                    let mut acc = vec![0f32; k];
-                    for (i, p) in pts.iter().enumerate() {
-                        acc.iter_mut().for_each(|v| *v = 0.0);
-                        self.tile(std::slice::from_ref(p), s, &mut acc);
-                        for c in 0..k {
-                            if acc[c] > best[c] || arg[c] == usize::MAX {
-                                best[c] = acc[c];
-                                arg[c] = lo + i;
-                            }
-                        }
-                    }
-                    (best, arg)
-                })
+                    self.tile_arg(pts, s, &mut acc, Some((&mut arg, lo as u32)))
+                });
+                (acc, arg)
             })
             .collect();
-        let mut f = vec![0f32; k];
-        let mut arg = vec![0usize; k];
-        for (ti, (b, a)) in tiles.iter().enumerate() {
+        let mut f = vec![0f32; clouds.len() * k];
+        let mut a = vec![u32::MAX; clouds.len() * k];
+        for (&(ci, _), (pf, pa)) in items.iter().zip(&partial) {
+            let (fo, ao) = (&mut f[ci * k..(ci + 1) * k], &mut a[ci * k..(ci + 1) * k]);
             for c in 0..k {
-                if ti == 0 || b[c] > f[c] {
-                    f[c] = b[c];
-                    arg[c] = a[c];
+                if pf[c] > fo[c] {
+                    fo[c] = pf[c];
+                    ao[c] = pa[c];
                 }
             }
         }
-        (f, arg)
+        (f, a)
+    }
+
+    /// The folded layers `(W out×in row-major, b)`, as the kernels use them.
+    pub fn folded_layers(&self) -> Vec<(Vec<f32>, Vec<f32>)> {
+        self.layers
+            .iter()
+            .map(|l| (super::transpose(&l.wt, l.cin, l.cout), l.bias.clone()))
+            .collect()
     }
 }
 
@@ -352,7 +381,9 @@ impl FeatureExtractor for FusedPointNet {
             return None;
         }
         let k = self.config.dim();
-        let (_, arg) = self.argmax_features(points);
+        // A channel that is 0 everywhere has a zero tangent at any point: use point 0.
+        let (_, arg) = self.forward_argmax(&[points]);
+        let arg: Vec<usize> = arg.iter().map(|&a| if a == u32::MAX { 0 } else { a as usize }).collect();
         let mut unique: Vec<usize> = arg.clone();
         unique.sort_unstable();
         unique.dedup();

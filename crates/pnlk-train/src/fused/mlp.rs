@@ -1,0 +1,328 @@
+//! The shared per-point MLP as trainable parameters, with reverse-mode differentiation for the
+//! points that carry a gradient (the arg-max points of a max pool, or every point of an
+//! average pool). BatchNorm is folded into each layer's affine map, as at inference.
+
+use gemm::Parallelism;
+use pnlk::model::{Layer, PointNetConfig, PointNetWeights};
+
+/// `W` (`out × in`, row-major) and `b` of every layer, input first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    /// The architecture (widths, pooling).
+    pub config: PointNetConfig,
+    /// Per layer, the weight `out × in` row-major.
+    pub w: Vec<Vec<f32>>,
+    /// Per layer, the bias.
+    pub b: Vec<Vec<f32>>,
+}
+
+/// Gradients of a loss with respect to every parameter of an [`Mlp`], same layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MlpGrads {
+    /// Weight gradients.
+    pub w: Vec<Vec<f32>>,
+    /// Bias gradients.
+    pub b: Vec<Vec<f32>>,
+}
+
+impl MlpGrads {
+    /// All zeros, shaped like `m`.
+    pub fn zeros(m: &Mlp) -> Self {
+        Self {
+            w: m.w.iter().map(|v| vec![0.0; v.len()]).collect(),
+            b: m.b.iter().map(|v| vec![0.0; v.len()]).collect(),
+        }
+    }
+
+    /// The global L2 norm.
+    pub fn norm(&self) -> f64 {
+        self.w
+            .iter()
+            .chain(&self.b)
+            .flat_map(|v| v.iter())
+            .map(|&g| (g as f64) * (g as f64))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// Multiplies every gradient by `s`.
+    pub fn scale(&mut self, s: f32) {
+        for v in self.w.iter_mut().chain(self.b.iter_mut()) {
+            v.iter_mut().for_each(|g| *g *= s);
+        }
+    }
+
+    /// Whether every gradient is finite.
+    pub fn is_finite(&self) -> bool {
+        self.w
+            .iter()
+            .chain(&self.b)
+            .all(|v| v.iter().all(|g| g.is_finite()))
+    }
+}
+
+impl Mlp {
+    /// The BatchNorm-folded layers of a model.
+    pub fn from_weights(weights: &PointNetWeights) -> Result<Self, String> {
+        weights.validate().map_err(|e| e.0)?;
+        let (w, b) = weights.folded().into_iter().unzip();
+        Ok(Self {
+            config: weights.config.clone(),
+            w,
+            b,
+        })
+    }
+
+    /// As a BatchNorm-free model for inference and saving.
+    pub fn to_weights(&self) -> PointNetWeights {
+        PointNetWeights {
+            config: self.config.clone(),
+            layers: self
+                .w
+                .iter()
+                .zip(&self.b)
+                .map(|(w, b)| Layer {
+                    weight: w.clone(),
+                    bias: b.clone(),
+                    bn: None,
+                })
+                .collect(),
+        }
+    }
+
+    fn dims(&self, l: usize) -> (usize, usize) {
+        (self.config.widths[l], self.config.widths[l + 1])
+    }
+
+    /// The ReLU outputs of the first `layers` layers for `pts` (`rows × width` each), input
+    /// first.
+    fn activations(&self, pts: &[[f32; 3]], layers: usize) -> Vec<Vec<f32>> {
+        let u = pts.len();
+        let mut acts = vec![pts.iter().flatten().copied().collect::<Vec<f32>>()];
+        for l in 0..layers {
+            let (cin, cout) = self.dims(l);
+            let mut z = vec![0f32; u * cout];
+            for r in z.chunks_exact_mut(cout) {
+                r.copy_from_slice(&self.b[l]);
+            }
+            // Z (u × cout) += A (u × cin) · Wᵀ (cin × cout).
+            unsafe {
+                gemm::gemm(
+                    u,
+                    cout,
+                    cin,
+                    z.as_mut_ptr(),
+                    1,
+                    cout as isize,
+                    true,
+                    acts[l].as_ptr(),
+                    1,
+                    cin as isize,
+                    self.w[l].as_ptr(),
+                    cin as isize,
+                    1,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    Parallelism::Rayon(0),
+                )
+            };
+            z.iter_mut().for_each(|v| *v = v.max(0.0));
+            acts.push(z);
+        }
+        acts
+    }
+
+    /// Accumulates into `grads` the gradient of a loss whose derivative with respect to the
+    /// last layer's ReLU outputs at `pts` is `grad_y` (`pts.len() × K`); returns the gradient
+    /// with respect to each point when `want_points`.
+    pub fn backward(
+        &self,
+        pts: &[[f32; 3]],
+        grad_y: &[f32],
+        grads: &mut MlpGrads,
+        want_points: bool,
+    ) -> Vec<[f32; 3]> {
+        let u = pts.len();
+        if u == 0 {
+            return Vec::new();
+        }
+        let n = self.w.len();
+        let acts = self.activations(pts, n);
+        let delta: Vec<f32> = grad_y
+            .iter()
+            .zip(&acts[n])
+            .map(|(&g, &a)| if a > 0.0 { g } else { 0.0 })
+            .collect();
+        self.backward_from(&acts, delta, n, grads, want_points)
+    }
+
+    /// [`Self::backward`] for a max pool, where each output channel takes its gradient from
+    /// one point: `entries` are `(point, channel, gradient)` with the channel active (> 0) at
+    /// that point. The last layer is done sparsely, as a handful of channels per point carry
+    /// a gradient.
+    pub fn backward_sparse(
+        &self,
+        pts: &[[f32; 3]],
+        entries: &[(usize, usize, f32)],
+        grads: &mut MlpGrads,
+        want_points: bool,
+    ) -> Vec<[f32; 3]> {
+        let u = pts.len();
+        if u == 0 {
+            return Vec::new();
+        }
+        let n = self.w.len();
+        let acts = self.activations(pts, n - 1);
+        let (cin, _) = self.dims(n - 1);
+        let a = &acts[n - 1];
+        let mut delta = vec![0f32; u * cin];
+        for &(r, c, g) in entries {
+            let w = &self.w[n - 1][c * cin..(c + 1) * cin];
+            let x = &a[r * cin..(r + 1) * cin];
+            let dw = &mut grads.w[n - 1][c * cin..(c + 1) * cin];
+            for ((d, &xv), (dd, &wv)) in dw
+                .iter_mut()
+                .zip(x)
+                .zip(delta[r * cin..(r + 1) * cin].iter_mut().zip(w))
+            {
+                *d += g * xv;
+                *dd += g * wv;
+            }
+            grads.b[n - 1][c] += g;
+        }
+        if n == 1 {
+            return if want_points {
+                delta.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+            } else {
+                Vec::new()
+            };
+        }
+        for (d, &x) in delta.iter_mut().zip(a) {
+            if x <= 0.0 {
+                *d = 0.0;
+            }
+        }
+        self.backward_from(&acts, delta, n - 1, grads, want_points)
+    }
+
+    /// The reverse pass from `delta`, the gradient at the pre-activations of layer
+    /// `top − 1`, down through layers `top − 1 … 0`.
+    fn backward_from(
+        &self,
+        acts: &[Vec<f32>],
+        mut delta: Vec<f32>,
+        top: usize,
+        grads: &mut MlpGrads,
+        want_points: bool,
+    ) -> Vec<[f32; 3]> {
+        let u = acts[0].len() / 3;
+        let mut points = Vec::new();
+        for l in (0..top).rev() {
+            let (cin, cout) = self.dims(l);
+            // dW (cout × cin) += Δᵀ (cout × u) · A (u × cin).
+            unsafe {
+                gemm::gemm(
+                    cout,
+                    cin,
+                    u,
+                    grads.w[l].as_mut_ptr(),
+                    1,
+                    cin as isize,
+                    true,
+                    delta.as_ptr(),
+                    cout as isize,
+                    1,
+                    acts[l].as_ptr(),
+                    1,
+                    cin as isize,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    Parallelism::Rayon(0),
+                )
+            };
+            let db = &mut grads.b[l];
+            for r in delta.chunks_exact(cout) {
+                for (g, d) in db.iter_mut().zip(r) {
+                    *g += d;
+                }
+            }
+            if l == 0 && !want_points {
+                break;
+            }
+            // Δ_prev (u × cin) = Δ (u × cout) · W (cout × cin).
+            let mut prev = vec![0f32; u * cin];
+            unsafe {
+                gemm::gemm(
+                    u,
+                    cin,
+                    cout,
+                    prev.as_mut_ptr(),
+                    1,
+                    cin as isize,
+                    false,
+                    delta.as_ptr(),
+                    1,
+                    cout as isize,
+                    self.w[l].as_ptr(),
+                    1,
+                    cin as isize,
+                    1.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    Parallelism::Rayon(0),
+                )
+            };
+            if l == 0 {
+                points = prev.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+                break;
+            }
+            for (d, &a) in prev.iter_mut().zip(&acts[l]) {
+                if a <= 0.0 {
+                    *d = 0.0;
+                }
+            }
+            delta = prev;
+        }
+        points
+    }
+
+    /// Data-dependent initialisation: scales and shifts each layer in turn so that its
+    /// pre-activations over `pts` have zero mean and unit variance per channel, which is what
+    /// BatchNorm does at the start of training.
+    pub fn normalise_layers(&mut self, pts: &[[f32; 3]]) {
+        for l in 0..self.w.len() {
+            let (cin, cout) = self.dims(l);
+            let acts = self.activations(pts, l);
+            let a = &acts[l];
+            let u = pts.len().max(1) as f64;
+            for o in 0..cout {
+                let row = &self.w[l][o * cin..(o + 1) * cin];
+                let (mut s, mut s2) = (0f64, 0f64);
+                for x in a.chunks_exact(cin) {
+                    let z: f64 = row
+                        .iter()
+                        .zip(x)
+                        .map(|(&w, &v)| w as f64 * v as f64)
+                        .sum::<f64>()
+                        + self.b[l][o] as f64;
+                    s += z;
+                    s2 += z * z;
+                }
+                let mean = s / u;
+                let sd = (s2 / u - mean * mean).max(0.0).sqrt().max(1e-6);
+                for w in &mut self.w[l][o * cin..(o + 1) * cin] {
+                    *w = (*w as f64 / sd) as f32;
+                }
+                self.b[l][o] = ((self.b[l][o] as f64 - mean) / sd) as f32;
+            }
+        }
+    }
+}
