@@ -121,13 +121,46 @@ fn registers_perturbed_bunny_pairs_with_the_learning3d_checkpoint() {
 }
 
 #[test]
-fn register_without_a_model_or_with_bad_input_fails_clearly() {
+fn register_uses_the_built_in_model_by_default() {
+    // A shape of a family training never saw (a chair), sampled twice independently; the
+    // source turned by 30°.
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = pnlk::data::procedural::Family::Chair.make(&mut pnlk_geom::rng(5));
+    let mut dense = mesh
+        .sample_surface(20_000, &mut pnlk_geom::rng(6))
+        .unwrap()
+        .without_normals();
+    dense.normalize_unit_box().unwrap();
+    let template = dir.path().join("t.ply");
+    pnlk_io::write_ply(&template, &dense.resample(1000, &mut pnlk_geom::rng(7)).unwrap()).unwrap();
+    let mut successes = 0;
+    for seed in 0..4 {
+        let spec = pnlk::pairs::PairSpec {
+            angle_deg: 30.0,
+            resample: Some(1000),
+            seed,
+            ..Default::default()
+        };
+        let pair = pnlk::pairs::make_pair(&dense, &spec).unwrap();
+        let source = dir.path().join(format!("s{seed}.ply"));
+        pnlk_io::write_ply(&source, &pair.source).unwrap();
+        let out = ok(&["register", s(&source), s(&template), "--json"]);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["model"], "pnlk", "{out}");
+        let est = pnlk_io::transform::parse_transform(v["transform"].to_string().as_bytes()).unwrap();
+        let e = PoseError::between(&est, &pair.truth);
+        if e.rotation_deg < 5.0 && e.translation < 0.02 {
+            successes += 1;
+        }
+    }
+    assert!(successes >= 3, "{successes}/4 pairs registered within 5°");
+}
+
+#[test]
+fn register_with_bad_input_fails_clearly() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.xyz");
     std::fs::write(&a, "0 0 0\n1 0 0\n0 1 0\n0 0 1\n").unwrap();
-    let o = pnlk(&["register", s(&a), s(&a)]);
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("--model"), "{e}");
     let bad = dir.path().join("bad.t7");
     std::fs::write(&bad, b"\x80\x02garbage").unwrap();
     let o = pnlk(&["register", s(&a), s(&a), "--model", s(&bad)]);

@@ -2,6 +2,7 @@
 //! pnlk's fused inference path by parity tests. Training (the differentiable LK loop, the
 //! classifier, data) builds on this crate.
 
+pub mod classifier;
 pub mod engine;
 pub mod fused;
 pub mod lk;

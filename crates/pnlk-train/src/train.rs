@@ -469,6 +469,15 @@ pub fn train_lk(
 
 /// Reads settings from a TOML or JSON file (by extension), as written to a run's folder.
 pub fn read_settings(path: &Path) -> Result<TrainLkSettings, TrainError> {
+    read_json_or_toml(path, &TrainLkSettings::new())
+}
+
+/// Reads settings of any kind from a TOML or JSON file (by extension), merged over `defaults`
+/// so a file may name only what it changes.
+pub fn read_json_or_toml<T: serde::Serialize + serde::de::DeserializeOwned>(
+    path: &Path,
+    defaults: &T,
+) -> Result<T, TrainError> {
     let text = std::fs::read_to_string(path).map_err(io(path))?;
     let is_toml = path
         .extension()
@@ -479,8 +488,7 @@ pub fn read_settings(path: &Path) -> Result<TrainLkSettings, TrainError> {
     } else {
         serde_json::from_str(&text).map_err(io(path))?
     };
-    // Start from the defaults so a file may name only what it changes.
-    let mut base = serde_json::to_value(TrainLkSettings::new()).map_err(io(path))?;
+    let mut base = serde_json::to_value(defaults).map_err(io(path))?;
     merge(&mut base, value);
     serde_json::from_value(base).map_err(io(path))
 }

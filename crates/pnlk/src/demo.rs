@@ -1,7 +1,8 @@
 //! The demo: registration pairs from built-in shapes (and the shared real data when present),
 //! registered from known initial angles, summarised per angle.
 //!
-//! Each pair is registered by point-to-point ICP and, when a model is given, by PointNetLK.
+//! Each pair is registered by every [`Method`] asked for: point-to-point ICP, PointNetLK with
+//! a model, and PointNetLK refined by ICP.
 
 use crate::icp::{IcpConfig, icp};
 use crate::model::FeatureExtractor;
@@ -23,6 +24,10 @@ pub struct DemoConfig {
     pub points: usize,
     /// The seed of every random choice.
     pub seed: u64,
+    /// PointNetLK updates (the paper's protocol: 10).
+    pub lk_iterations: usize,
+    /// ICP iterations at most (ICP starts from the centroid alignment, as LK does).
+    pub icp_iterations: usize,
 }
 
 impl Default for DemoConfig {
@@ -32,8 +37,21 @@ impl Default for DemoConfig {
             trials: 4,
             points: 1000,
             seed: 1,
+            lk_iterations: 10,
+            icp_iterations: 50,
         }
     }
+}
+
+/// A registration method of the demo.
+#[derive(Clone, Copy)]
+pub enum Method<'a> {
+    /// Point-to-point ICP from the centroid alignment.
+    Icp,
+    /// PointNetLK with this model.
+    Lk(&'a dyn FeatureExtractor),
+    /// PointNetLK, then point-to-point ICP from its estimate.
+    LkIcp(&'a dyn FeatureExtractor),
 }
 
 /// One dataset of the demo: named template clouds, dense and normalised to the unit box.
@@ -51,10 +69,8 @@ pub struct DemoRow {
     pub set: String,
     /// The initial angle, degrees.
     pub angle_deg: f64,
-    /// ICP's errors, summarised at the paper's thresholds.
-    pub icp: Summary,
-    /// PointNetLK's, when a model was given.
-    pub lk: Option<Summary>,
+    /// Each method's errors (in the order asked for), summarised at the paper's thresholds.
+    pub results: Vec<Summary>,
 }
 
 fn dense(mesh: &TriangleMesh, seed: u64) -> Result<PointCloud, pnlk_geom::GeomError> {
@@ -86,42 +102,96 @@ pub fn builtin_set() -> Result<DemoSet, pnlk_geom::GeomError> {
     })
 }
 
-/// Real scans and meshes from a `shared/data` folder, where they are present.
-pub fn shared_set(data: &Path) -> Option<DemoSet> {
-    let files = [
-        "stanford_bunny/reconstruction/bun_zipper_res2.ply",
-        "stanford_dragon/dragon_vrip_res4.ply",
-        "modelnet/toilet/toilet_0001.off",
-    ];
-    let clouds: Vec<PointCloud> = files
-        .iter()
-        .filter_map(|f| {
-            let mesh = pnlk_io::load_mesh(data.join(f)).ok()?;
-            dense(&mesh, 7).ok()
-        })
-        .collect();
-    (!clouds.is_empty()).then(|| DemoSet {
-        name: "shared real data".into(),
+/// Shapes of the procedural families that training never sees ([`Family::UNSEEN`]), `per_family`
+/// of each, dense and in the unit box.
+///
+/// [`Family::UNSEEN`]: crate::data::procedural::Family::UNSEEN
+pub fn unseen_set(per_family: usize, seed: u64) -> Result<DemoSet, crate::data::DataError> {
+    use crate::data::Dataset;
+    let set = crate::data::procedural::ProceduralSet::unseen(per_family, 10_000, seed);
+    let clouds = (0..set.len())
+        .map(|i| set.get(i).map(|s| s.cloud))
+        .collect::<Result<_, _>>()?;
+    Ok(DemoSet {
+        name: "unseen procedural families".into(),
         clouds,
     })
 }
 
-/// Registers every pair of a set at every angle (by ICP, and by PointNetLK with `model`) and
-/// summarises per angle.
+/// Real shapes from a `shared/data` folder, where present: the ModelNet40 meshes under
+/// `modelnet/` (sorted), and the Stanford bunny and dragon reconstructions; one set each.
+pub fn shared_sets(data: &Path) -> Vec<DemoSet> {
+    let load = |p: &Path| -> Option<PointCloud> {
+        let mesh = pnlk_io::load_mesh(p).ok()?;
+        dense(&mesh, 7).ok()
+    };
+    let mut meshes: Vec<std::path::PathBuf> = std::fs::read_dir(data.join("modelnet"))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten())
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("off")))
+        .collect();
+    meshes.sort();
+    let scans = [
+        "stanford_bunny/reconstruction/bun_zipper_res2.ply",
+        "stanford_dragon/dragon_vrip_res4.ply",
+    ];
+    let sets = [
+        ("ModelNet40 meshes", meshes),
+        (
+            "bunny and dragon",
+            scans.iter().map(|f| data.join(f)).collect(),
+        ),
+    ];
+    sets.into_iter()
+        .filter_map(|(name, files)| {
+            let clouds: Vec<PointCloud> = files.iter().filter_map(|f| load(f)).collect();
+            (!clouds.is_empty()).then(|| DemoSet {
+                name: name.into(),
+                clouds,
+            })
+        })
+        .collect()
+}
+
+/// The translation that moves the source's centroid onto the template's.
+pub fn centroid_alignment(
+    source: &PointCloud,
+    template: &PointCloud,
+) -> Result<Se3, pnlk_geom::GeomError> {
+    let (s, t) = (source.centroid()?, template.centroid()?);
+    Ok(Se3::from_translation(nalgebra::Vector3::new(
+        t[0] - s[0],
+        t[1] - s[1],
+        t[2] - s[2],
+    )))
+}
+
+/// Registers every pair of a set at every angle by every method and summarises per angle.
 pub fn run_set(
     set: &DemoSet,
     cfg: &DemoConfig,
-    model: Option<&dyn FeatureExtractor>,
+    methods: &[Method],
     mut tick: impl FnMut(),
 ) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
     let mut rows = Vec::new();
     let lk_opts = RegisterOptions {
         points: 0,
+        lk: crate::lk::LkConfig {
+            max_iterations: cfg.lk_iterations,
+            ..Default::default()
+        },
         ..RegisterOptions::default()
     };
+    let icp_cfg = IcpConfig {
+        max_iterations: cfg.icp_iterations,
+        ..IcpConfig::default()
+    };
     for (ai, &angle) in cfg.angles.iter().enumerate() {
-        let mut icp_errors = Vec::new();
-        let mut lk_errors = Vec::new();
+        let mut errors = vec![Vec::new(); methods.len()];
         for (ci, cloud) in set.clouds.iter().enumerate() {
             for t in 0..cfg.trials {
                 let seed = cfg.seed ^ ((ai as u64) << 40 | (ci as u64) << 20 | t as u64);
@@ -133,16 +203,21 @@ pub fn run_set(
                     ..PairSpec::default()
                 };
                 let pair = make_pair(cloud, &spec)?;
-                let r = icp(
-                    &pair.source,
-                    &template,
-                    &Se3::identity(),
-                    &IcpConfig::default(),
-                )?;
-                icp_errors.push(PoseError::between(&r.transform, &pair.truth));
-                if let Some(net) = model {
-                    let r = register(net, &pair.source, &template, &lk_opts)?;
-                    lk_errors.push(PoseError::between(&r.transform, &pair.truth));
+                for (m, e) in methods.iter().zip(errors.iter_mut()) {
+                    let estimate = match m {
+                        Method::Icp => {
+                            let init = centroid_alignment(&pair.source, &template)?;
+                            icp(&pair.source, &template, &init, &icp_cfg)?.transform
+                        }
+                        Method::Lk(net) => {
+                            register(*net, &pair.source, &template, &lk_opts)?.transform
+                        }
+                        Method::LkIcp(net) => {
+                            let coarse = register(*net, &pair.source, &template, &lk_opts)?;
+                            icp(&pair.source, &template, &coarse.transform, &icp_cfg)?.transform
+                        }
+                    };
+                    e.push(PoseError::between(&estimate, &pair.truth));
                 }
                 tick();
             }
@@ -150,8 +225,10 @@ pub fn run_set(
         rows.push(DemoRow {
             set: set.name.clone(),
             angle_deg: angle,
-            icp: Summary::of(&icp_errors, PAPER_THRESHOLDS),
-            lk: model.map(|_| Summary::of(&lk_errors, PAPER_THRESHOLDS)),
+            results: errors
+                .iter()
+                .map(|e| Summary::of(e, PAPER_THRESHOLDS))
+                .collect(),
         });
     }
     Ok(rows)

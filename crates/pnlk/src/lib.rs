@@ -6,6 +6,7 @@
 //! [`checkpoint`] reads and writes model files.
 
 pub mod bench;
+pub mod builtin;
 pub mod checkpoint;
 pub mod data;
 pub mod demo;

@@ -1,7 +1,7 @@
 //! `pnlk demo`.
 
 use super::model_args::ModelArgs;
-use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_set};
+use pnlk::demo::{DemoConfig, Method, builtin_set, run_set, shared_sets, unseen_set};
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::report::table;
 use std::io::{IsTerminal, Write};
@@ -11,8 +11,9 @@ use std::path::PathBuf;
 #[command(
     after_help = "Each pair: a template of --points points sampled from a shape in the unit box, and a \
 source resampled independently from the same surface, rotated by the initial angle about a random axis and \
-translated by up to 0.3 per axis. Success: rotation error < 5° and translation error < 0.01 (the paper's \
-thresholds)."
+translated by up to 0.3 per axis. Methods: point-to-point ICP from the centroid alignment, PointNetLK with the model \
+(the built-in one unless --model), PointNetLK followed by ICP, and the learning3d checkpoint when \
+../shared/fixtures has it. Success: rotation error < 5° and translation error < 0.01 (the paper's thresholds)."
 )]
 pub struct Args {
     /// Pairs per shape and angle.
@@ -21,65 +22,73 @@ pub struct Args {
     /// Points per cloud.
     #[arg(long, default_value_t = 1000)]
     points: usize,
+    /// PointNetLK updates.
+    #[arg(long, default_value_t = 10)]
+    iterations: usize,
+    /// ICP iterations at most (alone, and after PointNetLK).
+    #[arg(long, default_value_t = 50)]
+    icp_iterations: usize,
+    /// Shapes per unseen procedural family.
+    #[arg(long, default_value_t = 2)]
+    shapes: usize,
     /// The seed of every random choice.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// A shared data folder to add real shapes from (default: ../shared/data when it exists).
     #[arg(long, value_name = "DIR")]
     data: Option<PathBuf>,
-    /// Also register with PointNetLK (default model: the learning3d checkpoint in
-    /// ../shared/fixtures when it exists).
     #[command(flatten)]
     model: ModelArgs,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.points < 10 || a.trials == 0 {
-        anyhow::bail!("--points must be at least 10 and --trials at least 1");
+    if a.points < 10 || a.trials == 0 || a.iterations == 0 || a.shapes == 0 {
+        anyhow::bail!(
+            "--points must be at least 10, and --trials, --iterations and --shapes at least 1"
+        );
     }
     let cfg = DemoConfig {
         trials: a.trials,
         points: a.points,
         seed: a.seed,
+        lk_iterations: a.iterations,
+        icp_iterations: a.icp_iterations,
         ..DemoConfig::default()
     };
     let shared = PathBuf::from("../shared");
-    let mut model_args = a.model.clone();
-    let fallback = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
-    if model_args.model.is_none() && fallback.is_file() {
-        model_args.model = Some(fallback);
-    }
-    let net = match &model_args.model {
-        Some(p) => {
-            let m = model_args.load()?;
-            println!(
-                "PointNetLK model: {} ({} layout)",
-                p.display(),
-                m.layout.name()
-            );
-            Some(FusedPointNet::new(&m.weights).map_err(anyhow::Error::msg)?)
-        }
-        None => None,
+    let model = a.model.load()?;
+    let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
+    let reference_path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
+    let reference = if reference_path.is_file() {
+        let m = pnlk::checkpoint::load_model(&reference_path, &Default::default())?;
+        Some(FusedPointNet::new(&m.weights).map_err(anyhow::Error::msg)?)
+    } else {
+        None
     };
     println!(
-        "pnlk demo: registration from initial angles 0°–90°, {} points per cloud.",
-        cfg.points
+        "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates, \
+         point-to-point ICP up to {} iterations from the centroid alignment.",
+        cfg.points, cfg.lk_iterations, cfg.icp_iterations
     );
-    println!("ICP: point-to-point, kd-tree, 50 iterations. PointNetLK: 20 iterations, all points.");
-    if net.is_none() {
-        println!("No PointNetLK model here: the built-in model ships with the training work. Pass");
-        println!(
-            "--model PATH (e.g. learning3d's best_model.t7) to add PointNetLK; this table is ICP only."
-        );
+    println!("PointNetLK model: {}.", a.model.name());
+    let mut methods = vec![
+        ("ICP", Method::Icp),
+        ("LK", Method::Lk(&net as &dyn FeatureExtractor)),
+        ("LK+ICP", Method::LkIcp(&net as &dyn FeatureExtractor)),
+    ];
+    if let Some(r) = &reference {
+        println!("learning3d: {} (for comparison).", reference_path.display());
+        methods.push(("learning3d", Method::Lk(r as &dyn FeatureExtractor)));
     }
     println!();
-    let mut sets = vec![builtin_set()?];
+    let mut sets = vec![unseen_set(a.shapes, a.seed)?, builtin_set()?];
     let data = a.data.clone().unwrap_or_else(|| shared.join("data"));
     if data.is_dir() {
-        match shared_set(&data) {
-            Some(s) => sets.push(s),
-            None => eprintln!("note: no usable shapes in {}", data.display()),
+        let found = shared_sets(&data);
+        if found.is_empty() {
+            eprintln!("note: no usable shapes in {}", data.display());
         }
+        sets.extend(found);
     } else {
         println!(
             "({} is absent: no real data, only shapes pnlk makes; pass --data DIR to add some)",
@@ -87,33 +96,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     let tty = std::io::stderr().is_terminal();
-    let model = net.as_ref().map(|n| n as &dyn FeatureExtractor);
+    let kinds: Vec<Method> = methods.iter().map(|m| m.1).collect();
     let mut rows = Vec::new();
     for set in &sets {
         let total = cfg.angles.len() * set.clouds.len() * cfg.trials;
         let mut done = 0;
-        for r in run_set(set, &cfg, model, || {
+        for r in run_set(set, &cfg, &kinds, || {
             done += 1;
             if tty {
                 eprint!("\r{}: {done}/{total} pairs", set.name);
                 let _ = std::io::stderr().flush();
             }
         })? {
-            let s = r.icp;
             let mut row = vec![
                 r.set,
                 format!("{:.0}°", r.angle_deg),
-                s.count.to_string(),
-                format!("{:.0}%", 100.0 * s.success_rate),
-                format!("{:.3}°", s.median_rotation_deg),
-                format!("{:.4}", s.median_translation),
+                r.results.first().map_or(0, |s| s.count).to_string(),
             ];
-            if let Some(l) = r.lk {
-                row.extend([
-                    format!("{:.0}%", 100.0 * l.success_rate),
-                    format!("{:.3}°", l.median_rotation_deg),
-                    format!("{:.4}", l.median_translation),
-                ]);
+            for s in &r.results {
+                row.push(format!(
+                    "{:>4.0}% {:>6.2}°",
+                    100.0 * s.success_rate,
+                    s.median_rotation_deg
+                ));
             }
             rows.push(row);
         }
@@ -121,20 +126,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             eprintln!();
         }
     }
-    let mut header = vec![
-        "data",
-        "angle",
-        "pairs",
-        "ICP success",
-        "ICP rot err",
-        "ICP trans err",
-    ];
-    if net.is_some() {
-        header.extend(["LK success", "LK rot err", "LK trans err"]);
-    }
+    let mut header = vec!["data", "angle", "pairs"];
+    header.extend(methods.iter().map(|m| m.0));
     print!("{}", table(&header, &rows));
     println!(
-        "\nSuccess: rotation error < 5° and translation error < 0.01 (unit box); errors are medians."
+        "\nEach method: success rate (rotation error < 5° and translation error < 0.01 in the unit box) and the median rotation error."
     );
     Ok(())
 }

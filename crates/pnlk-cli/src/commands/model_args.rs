@@ -10,6 +10,7 @@ use std::path::PathBuf;
 pub struct ModelArgs {
     /// The model: a pnlk model file, or a PointNetLK checkpoint (learning3d / original /
     /// Revisited; safetensors or a legacy PyTorch .t7/.pth, read without executing anything).
+    /// Default: the built-in model, trained by `pnlk train lk` on pnlk's procedural shapes.
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
     /// Pooling of a reference checkpoint, which does not record it (pnlk models carry theirs).
@@ -18,14 +19,18 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// Loads the model, or says how to get one.
+    /// The name to report: the file, or "built-in".
+    pub fn name(&self) -> String {
+        self.model
+            .as_ref()
+            .map_or_else(|| "built-in".to_string(), |p| p.display().to_string())
+    }
+
+    /// Loads the model given, or the built-in one.
     pub fn load(&self) -> anyhow::Result<LoadedModel> {
-        let path = self.model.as_ref().ok_or_else(|| {
-            anyhow::anyhow!(
-                "no model given: pass --model PATH (a pnlk model, or a PointNetLK checkpoint such as learning3d's best_model.t7); \
-                 a built-in model ships once training lands"
-            )
-        })?;
+        let Some(path) = self.model.as_ref() else {
+            return pnlk::builtin::model().context("the built-in model does not load");
+        };
         let base = PointNetConfig {
             pooling: self.pooling,
             ..PointNetConfig::default()

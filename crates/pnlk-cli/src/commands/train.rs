@@ -1,7 +1,8 @@
 //! `pnlk train`.
 
 use burn::prelude::*;
-use pnlk_train::train::{TrainLkSettings, read_settings, train_lk};
+use pnlk_train::classifier::{TrainClassifierSettings, train_classifier};
+use pnlk_train::train::{TrainLkSettings, read_json_or_toml, read_settings, train_lk};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 
@@ -9,6 +10,39 @@ use std::path::PathBuf;
 pub enum What {
     /// Train PointNetLK end to end (the unrolled LK loop) on the procedural shapes.
     Lk(LkArgs),
+    /// Pretrain PointNet as a classifier of the procedural families (its PointNet then
+    /// initialises `train lk --init DIR/pointnet.safetensors`).
+    Classifier(ClassifierArgs),
+}
+
+#[derive(clap::Args)]
+#[command(
+    after_help = "Writes into --out: config.json (the settings used), pointnet.safetensors (the PointNet of the \
+best epoch, for `pnlk train lk --init`), classifier.bpk (the whole classifier, burn record) and log.csv. Every \
+file is written atomically."
+)]
+pub struct ClassifierArgs {
+    /// Settings (TOML or JSON; only the keys that change the defaults).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// The run's folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Override: epochs.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Override: clouds per batch.
+    #[arg(long)]
+    batch_size: Option<usize>,
+    /// Override: points per cloud.
+    #[arg(long)]
+    points: Option<usize>,
+    /// Override: training shapes per family.
+    #[arg(long)]
+    shapes_per_family: Option<usize>,
+    /// Override: the seed.
+    #[arg(long)]
+    seed: Option<u64>,
 }
 
 #[derive(clap::Args)]
@@ -73,7 +107,61 @@ pub struct LkArgs {
 pub fn run(w: What) -> anyhow::Result<()> {
     match w {
         What::Lk(a) => lk(a),
+        What::Classifier(a) => classifier(a),
     }
+}
+
+/// Prints progress lines: steps in place on a terminal, everything else on its own line.
+fn reporter() -> impl FnMut(&str) {
+    let tty = std::io::stderr().is_terminal();
+    move |line: &str| {
+        if line.starts_with("epoch") && line.contains(" batch ") {
+            if tty {
+                eprint!("\r{line}\x1b[K");
+                let _ = std::io::stderr().flush();
+            }
+        } else {
+            if tty {
+                eprintln!();
+            }
+            eprintln!("{line}");
+        }
+    }
+}
+
+fn classifier(a: ClassifierArgs) -> anyhow::Result<()> {
+    let mut s: TrainClassifierSettings = match &a.config {
+        Some(p) => read_json_or_toml(p, &TrainClassifierSettings::new())?,
+        None => TrainClassifierSettings::new(),
+    };
+    if let Some(v) = a.epochs {
+        s.epochs = v;
+    }
+    if let Some(v) = a.batch_size {
+        s.batch_size = v;
+    }
+    if let Some(v) = a.points {
+        s.points = v;
+    }
+    if let Some(v) = a.shapes_per_family {
+        s.shapes_per_family = v;
+    }
+    if let Some(v) = a.seed {
+        s.seed = v;
+    }
+    let device = Device::flex().autodiff();
+    let log = train_classifier(&s, &a.out, &device, reporter())?;
+    if let Some(e) = log.iter().max_by(|x, y| x.val_accuracy.total_cmp(&y.val_accuracy)) {
+        println!(
+            "trained {} epochs, {:.2} s per step; best validation accuracy {:.0}% (epoch {}); PointNet: {}",
+            log.len(),
+            e.step_seconds,
+            100.0 * e.val_accuracy,
+            e.epoch,
+            a.out.join("pointnet.safetensors").display()
+        );
+    }
+    Ok(())
 }
 
 fn lk(a: LkArgs) -> anyhow::Result<()> {
@@ -123,20 +211,7 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
         s.halve_every = v;
     }
     let device = Device::flex().autodiff();
-    let tty = std::io::stderr().is_terminal();
-    let log = train_lk(&s, &a.out, a.resume, &device, |line| {
-        if line.starts_with("epoch") && line.contains(" batch ") {
-            if tty {
-                eprint!("\r{line}\x1b[K");
-                let _ = std::io::stderr().flush();
-            }
-        } else {
-            if tty {
-                eprintln!();
-            }
-            eprintln!("{line}");
-        }
-    })?;
+    let log = train_lk(&s, &a.out, a.resume, &device, reporter())?;
     if let Some(last) = log.last() {
         println!(
             "trained {} epochs: loss {:.4}, validation success {:.0}%, median rotation error {:.2}°, {:.2} s per step; best model: {}",
