@@ -93,6 +93,11 @@ pub struct TrainLkSettings {
     /// Start from this model (a classifier's or a PointNetLK checkpoint) instead of the
     /// seeded initialisation.
     pub init: Option<String>,
+    /// `tune`: train the PointNet through the LK loop; `fixed`: keep the initial PointNet as
+    /// it is (the reference's option, to measure classifier features in the LK loop): epochs
+    /// only validate and save.
+    #[config(default = "String::from(\"tune\")")]
+    pub pointnet: String,
     /// The architecture.
     #[config(default = "PointNetModelConfig::new()")]
     pub model: PointNetModelConfig,
@@ -335,6 +340,15 @@ pub fn train_lk(
             )));
         }
     };
+    let fixed = match settings.pointnet.as_str() {
+        "tune" => false,
+        "fixed" => true,
+        other => {
+            return Err(TrainError::Invalid(format!(
+                "unknown pointnet mode {other:?} (expected tune or fixed)"
+            )));
+        }
+    };
     if resume && files.state().exists() {
         let text = std::fs::read_to_string(files.state()).map_err(io(&files.state()))?;
         state = serde_json::from_str(&text).map_err(io(&files.state()))?;
@@ -360,6 +374,9 @@ pub fn train_lk(
         let (mut sum, mut sum_f, mut sum_p, mut steps, mut skipped) =
             (0.0, 0.0, 0.0, 0usize, 0usize);
         for (bi, batch) in loader.enumerate() {
+            if fixed {
+                break;
+            }
             let batch = batch.map_err(|e| TrainError::Invalid(e.to_string()))?;
             let pairs: Vec<Pair> = batch
                 .iter()

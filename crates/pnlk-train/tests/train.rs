@@ -17,7 +17,17 @@ fn tiny() -> TrainLkSettings {
 }
 
 #[test]
-fn a_run_writes_its_files_and_resumes_where_it_stopped() {
+fn a_burn_run_writes_its_files_and_resumes_where_it_stopped() {
+    runs_and_resumes("burn", &["last.module.bpk", "last.optimizer.bpk"]);
+}
+
+#[test]
+fn a_fused_run_writes_its_files_and_resumes_where_it_stopped() {
+    runs_and_resumes("fused", &["last.adam.safetensors"]);
+}
+
+fn runs_and_resumes(engine: &str, engine_files: &[&str]) {
+    let tiny = || tiny().with_engine(engine.to_string());
     let device = Device::flex().autodiff();
     let dir = tempfile::tempdir().unwrap();
     let straight = dir.path().join("straight");
@@ -31,11 +41,12 @@ fn a_run_writes_its_files_and_resumes_where_it_stopped() {
         "config.json",
         "best.safetensors",
         "last.safetensors",
-        "last.module.bpk",
-        "last.optimizer.bpk",
         "state.json",
         "log.csv",
-    ] {
+    ]
+    .iter()
+    .chain(engine_files)
+    {
         assert!(straight.join(f).is_file(), "{f} missing");
     }
     let leftovers: Vec<_> = std::fs::read_dir(&straight)
@@ -82,13 +93,82 @@ fn a_run_writes_its_files_and_resumes_where_it_stopped() {
     );
     // And training moved the weights away from the seeded initialisation.
     let init = pnlk::model::PointNetWeights::random(tiny().model.to_pnlk(), tiny().seed);
-    let moved = a
-        .layers
+    let net = |w: &pnlk::model::PointNetWeights| pnlk::model::FusedPointNet::new(w).unwrap();
+    let probe: Vec<[f32; 3]> = (0..40).map(|i| {
+        let t = i as f32 * 0.37;
+        [t.sin() * 0.4, (t * 1.3).cos() * 0.3, (t * 0.7).sin() * 0.2]
+    }).collect();
+    let f_init = net(&init).forward(&[&probe]);
+    let f_end = net(&a).forward(&[&probe]);
+    let moved = f_init
         .iter()
-        .zip(&init.layers)
-        .flat_map(|(x, y)| x.weight.iter().zip(&y.weight).map(|(p, q)| (p - q).abs()))
+        .zip(&f_end)
+        .map(|(p, q)| (p - q).abs())
         .fold(0f32, f32::max);
-    assert!(moved > 1e-4, "the weights did not change ({moved})");
+    assert!(moved > 1e-4, "training did not change the model ({moved})");
+}
+
+#[test]
+fn fused_training_lowers_the_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = tiny()
+        .with_epochs(6)
+        .with_shapes_per_family(2)
+        .with_points(64)
+        .with_iterations(3)
+        .with_learning_rate(3e-3)
+        .with_model(PointNetModelConfig::new().with_widths(vec![3, 16, 32, 64]));
+    let log = train_lk(&s, dir.path(), false, &Device::flex().autodiff(), |_| {}).unwrap();
+    let first = log[0].loss_pose;
+    let last = log.last().unwrap().loss_pose;
+    assert!(last < 0.9 * first, "pose loss {first} → {last}");
+}
+
+#[test]
+fn a_fixed_pointnet_stays_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let init_dir = tempfile::tempdir().unwrap();
+    let init_path = init_dir.path().join("init.safetensors");
+    let w = pnlk::model::PointNetWeights::random(tiny().model.to_pnlk(), 9);
+    pnlk::checkpoint::save_model(&init_path, &w).unwrap();
+    let s = tiny()
+        .with_epochs(1)
+        .with_init(Some(init_path.display().to_string()))
+        .with_pointnet("fixed".into());
+    train_lk(&s, dir.path(), false, &Device::flex().autodiff(), |_| {}).unwrap();
+    let out = pnlk::checkpoint::load_model(&dir.path().join("last.safetensors"), &Default::default())
+        .unwrap()
+        .weights;
+    let probe: Vec<[f32; 3]> = (0..30).map(|i| [i as f32 * 0.01, (i as f32 * 0.3).sin() * 0.2, 0.1]).collect();
+    let a = pnlk::model::FusedPointNet::new(&w).unwrap().forward(&[&probe]);
+    let b = pnlk::model::FusedPointNet::new(&out).unwrap().forward(&[&probe]);
+    let d = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d < 1e-4, "a fixed PointNet changed by {d}");
+    let bad = tiny().with_pointnet("frozen".into());
+    assert!(train_lk(&bad, dir.path(), false, &Device::flex().autodiff(), |_| {}).is_err());
+}
+
+#[test]
+fn a_classifier_run_learns_and_writes_its_files() {
+    use pnlk_train::classifier::{TrainClassifierSettings, train_classifier};
+    let dir = tempfile::tempdir().unwrap();
+    let s = TrainClassifierSettings::new()
+        .with_epochs(3)
+        .with_batch_size(8)
+        .with_points(64)
+        .with_shapes_per_family(4)
+        .with_val_shapes_per_family(2)
+        .with_model(PointNetModelConfig::new().with_widths(vec![3, 16, 64]));
+    let log = train_classifier(&s, dir.path(), &Device::flex().autodiff(), |_| {}).unwrap();
+    assert_eq!(log.len(), 3);
+    assert!(log.last().unwrap().loss < log[0].loss, "{log:?}");
+    for f in ["config.json", "pointnet.safetensors", "classifier.bpk", "log.csv"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+    // Its PointNet loads as a model with the run's architecture.
+    let m = pnlk::checkpoint::load_model(&dir.path().join("pointnet.safetensors"), &Default::default())
+        .unwrap();
+    assert_eq!(m.weights.config.widths, vec![3, 16, 64]);
 }
 
 #[test]

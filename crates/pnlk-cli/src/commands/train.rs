@@ -90,6 +90,10 @@ pub struct LkArgs {
     /// Override: start from this model (a classifier or PointNetLK checkpoint).
     #[arg(long, value_name = "FILE")]
     init: Option<PathBuf>,
+    /// Override: `tune` trains the PointNet through the LK loop, `fixed` keeps the --init
+    /// PointNet as it is (epochs only validate).
+    #[arg(long, value_name = "tune|fixed")]
+    pointnet: Option<String>,
     /// Override: stop gradients at the Jacobian (PointNetLK Revisited).
     #[arg(long)]
     detach_jacobian: Option<bool>,
@@ -197,6 +201,9 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.init {
         s.init = Some(v.display().to_string());
+    }
+    if let Some(v) = a.pointnet {
+        s.pointnet = v;
     }
     if let Some(v) = a.detach_jacobian {
         s.detach_jacobian = v;
