@@ -47,6 +47,11 @@ impl BurnEngine {
         s: &TrainLkSettings,
         device: &Device,
     ) -> Result<Self, TrainError> {
+        if s.translation_weight != 1.0 || s.feature_weight != 1.0 {
+            return Err(TrainError::Invalid(
+                "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 (the fused engine has both)".into(),
+            ));
+        }
         let adam = AdamConfig::new().with_grad_clipping(
             (s.clip_norm > 0.0).then_some(GradientClippingConfig::Norm(s.clip_norm as f32)),
         );
@@ -157,6 +162,7 @@ impl FusedEngine {
                 detach_jacobian: s.detach_jacobian,
                 normalise_features: s.normalise_features,
                 feature_weight: s.feature_weight,
+                translation_weight: s.translation_weight,
             },
             clip: s.clip_norm,
         })

@@ -86,6 +86,9 @@ pub struct TrainLkSettings {
     /// The weight of the feature term in the loss (the reference: 1).
     #[config(default = 1.0)]
     pub feature_weight: f64,
+    /// The weight of the translation part of the pose term (the reference: 1; fused engine).
+    #[config(default = 1.0)]
+    pub translation_weight: f64,
     /// The training engine: `fused` (pnlk's CPU kernels with a hand-written reverse pass,
     /// BatchNorm folded) or `burn` (burn's autodiff, BatchNorm as the reference handles it).
     #[config(default = "String::from(\"fused\")")]

@@ -76,6 +76,7 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize)
         detach_jacobian: detach,
         normalise_features: false,
         feature_weight: 0.01,
+        translation_weight: 3.0,
     };
     let out = lk_step(&mlp, &pairs, &cfg).unwrap();
     assert!(out.loss.iter().all(|v| v.is_finite()));
@@ -145,6 +146,7 @@ fn detached_jacobian_gives_a_different_gradient() {
         detach_jacobian: false,
         normalise_features: true,
         feature_weight: 1.0,
+        translation_weight: 1.0,
     };
     let full = lk_step(&mlp, &pairs, &cfg).unwrap();
     cfg.detach_jacobian = true;

@@ -1,16 +1,14 @@
 //! The demo: registration pairs from built-in shapes (and the shared real data when present),
 //! registered from known initial angles, summarised per angle.
 //!
-//! Each pair is registered by every [`Method`] asked for: point-to-point ICP, PointNetLK with
-//! a model, and PointNetLK refined by ICP.
+//! Each pair is registered by every [`Method`] asked for (point-to-point ICP, PointNetLK with
+//! a model, PointNetLK refined by ICP).
 
-use crate::icp::{IcpConfig, icp};
-use crate::model::FeatureExtractor;
+use crate::eval::methods::{Budget, Method};
 use crate::pairs::{PairSpec, make_pair};
-use crate::register::{RegisterOptions, register};
 use crate::report::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::metrics::PoseError;
-use pnlk_geom::{PointCloud, Se3, TriangleMesh, rng, shapes};
+use pnlk_geom::{PointCloud, TriangleMesh, rng, shapes};
 use std::path::Path;
 
 /// Demo settings.
@@ -41,17 +39,6 @@ impl Default for DemoConfig {
             icp_iterations: 50,
         }
     }
-}
-
-/// A registration method of the demo.
-#[derive(Clone, Copy)]
-pub enum Method<'a> {
-    /// Point-to-point ICP from the centroid alignment.
-    Icp,
-    /// PointNetLK with this model.
-    Lk(&'a dyn FeatureExtractor),
-    /// PointNetLK, then point-to-point ICP from its estimate.
-    LkIcp(&'a dyn FeatureExtractor),
 }
 
 /// One dataset of the demo: named template clouds, dense and normalised to the unit box.
@@ -157,19 +144,6 @@ pub fn shared_sets(data: &Path) -> Vec<DemoSet> {
         .collect()
 }
 
-/// The translation that moves the source's centroid onto the template's.
-pub fn centroid_alignment(
-    source: &PointCloud,
-    template: &PointCloud,
-) -> Result<Se3, pnlk_geom::GeomError> {
-    let (s, t) = (source.centroid()?, template.centroid()?);
-    Ok(Se3::from_translation(nalgebra::Vector3::new(
-        t[0] - s[0],
-        t[1] - s[1],
-        t[2] - s[2],
-    )))
-}
-
 /// Registers every pair of a set at every angle by every method and summarises per angle.
 pub fn run_set(
     set: &DemoSet,
@@ -178,17 +152,9 @@ pub fn run_set(
     mut tick: impl FnMut(),
 ) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
     let mut rows = Vec::new();
-    let lk_opts = RegisterOptions {
-        points: 0,
-        lk: crate::lk::LkConfig {
-            max_iterations: cfg.lk_iterations,
-            ..Default::default()
-        },
-        ..RegisterOptions::default()
-    };
-    let icp_cfg = IcpConfig {
-        max_iterations: cfg.icp_iterations,
-        ..IcpConfig::default()
+    let budget = Budget {
+        lk_iterations: cfg.lk_iterations,
+        icp_iterations: cfg.icp_iterations,
     };
     for (ai, &angle) in cfg.angles.iter().enumerate() {
         let mut errors = vec![Vec::new(); methods.len()];
@@ -204,19 +170,7 @@ pub fn run_set(
                 };
                 let pair = make_pair(cloud, &spec)?;
                 for (m, e) in methods.iter().zip(errors.iter_mut()) {
-                    let estimate = match m {
-                        Method::Icp => {
-                            let init = centroid_alignment(&pair.source, &template)?;
-                            icp(&pair.source, &template, &init, &icp_cfg)?.transform
-                        }
-                        Method::Lk(net) => {
-                            register(*net, &pair.source, &template, &lk_opts)?.transform
-                        }
-                        Method::LkIcp(net) => {
-                            let coarse = register(*net, &pair.source, &template, &lk_opts)?;
-                            icp(&pair.source, &template, &coarse.transform, &icp_cfg)?.transform
-                        }
-                    };
+                    let estimate = m.run(&pair.source, &template, &budget)?;
                     e.push(PoseError::between(&estimate, &pair.truth));
                 }
                 tick();

@@ -10,10 +10,12 @@ pub mod builtin;
 pub mod checkpoint;
 pub mod data;
 pub mod demo;
+pub mod eval;
 pub mod icp;
 pub mod lk;
 pub mod model;
 pub mod pairs;
+pub mod plot;
 pub mod register;
 pub mod report;
 

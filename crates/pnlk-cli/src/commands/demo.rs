@@ -1,7 +1,9 @@
 //! `pnlk demo`.
 
 use super::model_args::ModelArgs;
-use pnlk::demo::{DemoConfig, Method, builtin_set, run_set, shared_sets, unseen_set};
+use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
+use pnlk::eval::methods::{Kind, Method};
+use pnlk::icp::IcpMethod;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::report::table;
 use std::io::{IsTerminal, Write};
@@ -71,14 +73,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.points, cfg.lk_iterations, cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());
+    let p2p = IcpMethod::PointToPoint;
     let mut methods = vec![
-        ("ICP", Method::Icp),
-        ("LK", Method::Lk(&net as &dyn FeatureExtractor)),
-        ("LK+ICP", Method::LkIcp(&net as &dyn FeatureExtractor)),
+        ("ICP", Kind::Icp(p2p)),
+        ("LK", Kind::Lk(&net as &dyn FeatureExtractor)),
+        ("LK+ICP", Kind::LkIcp(&net as &dyn FeatureExtractor, p2p)),
     ];
     if let Some(r) = &reference {
         println!("learning3d: {} (for comparison).", reference_path.display());
-        methods.push(("learning3d", Method::Lk(r as &dyn FeatureExtractor)));
+        methods.push(("learning3d", Kind::Lk(r as &dyn FeatureExtractor)));
     }
     println!();
     let mut sets = vec![unseen_set(a.shapes, a.seed)?, builtin_set()?];
@@ -96,7 +99,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     let tty = std::io::stderr().is_terminal();
-    let kinds: Vec<Method> = methods.iter().map(|m| m.1).collect();
+    let kinds: Vec<Method> = methods
+        .iter()
+        .map(|m| Method {
+            name: m.0.to_string(),
+            kind: m.1,
+        })
+        .collect();
     let mut rows = Vec::new();
     for set in &sets {
         let total = cfg.angles.len() * set.clouds.len() * cfg.trials;

@@ -100,6 +100,9 @@ pub struct LkArgs {
     /// Override: the weight of the feature term.
     #[arg(long)]
     feature_weight: Option<f64>,
+    /// Override: the weight of the translation part of the pose term.
+    #[arg(long)]
+    translation_weight: Option<f64>,
     /// Override: train on rotations of up to this many degrees (0: the reference's twists).
     #[arg(long)]
     max_angle_deg: Option<f64>,
@@ -210,6 +213,9 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.feature_weight {
         s.feature_weight = v;
+    }
+    if let Some(v) = a.translation_weight {
+        s.translation_weight = v;
     }
     if let Some(v) = a.max_angle_deg {
         s.max_angle_deg = v;

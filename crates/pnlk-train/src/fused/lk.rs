@@ -32,6 +32,11 @@ pub struct StepConfig {
     pub normalise_features: bool,
     /// The weight of the feature term (the reference: 1).
     pub feature_weight: f64,
+    /// The weight of the translation part of the pose term (the reference: 1). The
+    /// reference loss barely sees translation errors near the success threshold (0.01² next
+    /// to a few degrees of rotation), so the network never learns to correct the centroid
+    /// noise of independently sampled clouds; a larger weight makes it.
+    pub translation_weight: f64,
 }
 
 /// The loss of a batch and its gradient.
@@ -275,8 +280,12 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
         let est = t0 * last_g[p] * t1;
         let igt = m4(&pairs[p].igt);
         let d = est * igt - Matrix4::identity();
-        pose += d.norm_squared() / b as f64;
-        let est_bar = d * igt.transpose() * (2.0 / b as f64);
+        let mut dw = d;
+        for r in 0..3 {
+            dw[(r, 3)] *= cfg.translation_weight;
+        }
+        pose += d.component_mul(&dw).sum() / b as f64;
+        let est_bar = dw * igt.transpose() * (2.0 / b as f64);
         g_bar.push(t0.transpose() * est_bar * t1.transpose());
         estimates.push(Se3::from_matrix(&est).unwrap_or_else(|_| Se3::identity()));
     }

@@ -1,0 +1,126 @@
+//! The registration methods compared: PointNetLK with a model, ICP of either kind, and
+//! PointNetLK refined by ICP, each with the iteration budget of the protocol.
+
+use crate::icp::{IcpConfig, IcpMethod, icp};
+use crate::lk::LkConfig;
+use crate::model::FeatureExtractor;
+use crate::register::{RegisterOptions, register};
+use pnlk_geom::{GeomError, PointCloud, Se3};
+
+/// What a method does.
+#[derive(Clone, Copy)]
+pub enum Kind<'a> {
+    /// PointNetLK with this model.
+    Lk(&'a dyn FeatureExtractor),
+    /// ICP from the centroid alignment.
+    Icp(IcpMethod),
+    /// PointNetLK, then ICP from its estimate.
+    LkIcp(&'a dyn FeatureExtractor, IcpMethod),
+}
+
+/// A named method.
+#[derive(Clone)]
+pub struct Method<'a> {
+    /// Its name in tables, files and plots.
+    pub name: String,
+    /// What it runs.
+    pub kind: Kind<'a>,
+}
+
+/// The iteration budgets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// PointNetLK updates.
+    pub lk_iterations: usize,
+    /// ICP iterations at most.
+    pub icp_iterations: usize,
+}
+
+impl Default for Budget {
+    /// The paper's protocol: 10 iterations of each.
+    fn default() -> Self {
+        Self {
+            lk_iterations: 10,
+            icp_iterations: 10,
+        }
+    }
+}
+
+/// The translation that moves the source's centroid onto the template's.
+pub fn centroid_alignment(source: &PointCloud, template: &PointCloud) -> Result<Se3, GeomError> {
+    let (s, t) = (source.centroid()?, template.centroid()?);
+    Ok(Se3::from_translation(nalgebra::Vector3::new(
+        t[0] - s[0],
+        t[1] - s[1],
+        t[2] - s[2],
+    )))
+}
+
+impl Method<'_> {
+    /// Registers `source` onto `template`: the estimate, source → template.
+    pub fn run(
+        &self,
+        source: &PointCloud,
+        template: &PointCloud,
+        budget: &Budget,
+    ) -> Result<Se3, GeomError> {
+        let lk = RegisterOptions {
+            points: 0,
+            lk: LkConfig {
+                max_iterations: budget.lk_iterations,
+                ..LkConfig::default()
+            },
+            ..RegisterOptions::default()
+        };
+        let icp_cfg = |method| IcpConfig {
+            method,
+            max_iterations: budget.icp_iterations,
+            ..IcpConfig::default()
+        };
+        Ok(match self.kind {
+            Kind::Lk(net) => register(net, source, template, &lk)?.transform,
+            Kind::Icp(m) => {
+                let init = centroid_alignment(source, template)?;
+                icp(source, template, &init, &icp_cfg(m))?.transform
+            }
+            Kind::LkIcp(net, m) => {
+                let coarse = register(net, source, template, &lk)?;
+                icp(source, template, &coarse.transform, &icp_cfg(m))?.transform
+            }
+        })
+    }
+}
+
+/// Parses a comma-separated method list (`lk`, `icp`, `icp-pl`, `lk+icp`, `lk+icp-pl`) for a
+/// model named `model_name`.
+pub fn parse_methods<'a>(
+    list: &str,
+    net: &'a dyn FeatureExtractor,
+    model_name: &str,
+) -> Result<Vec<Method<'a>>, String> {
+    list.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|m| {
+            let (name, kind) = match m {
+                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net)),
+                "icp" => ("ICP point-to-point".to_string(), Kind::Icp(IcpMethod::PointToPoint)),
+                "icp-pl" => ("ICP point-to-plane".to_string(), Kind::Icp(IcpMethod::PointToPlane)),
+                "lk+icp" => (
+                    format!("PointNetLK ({model_name}) + ICP"),
+                    Kind::LkIcp(net, IcpMethod::PointToPoint),
+                ),
+                "lk+icp-pl" => (
+                    format!("PointNetLK ({model_name}) + ICP point-to-plane"),
+                    Kind::LkIcp(net, IcpMethod::PointToPlane),
+                ),
+                other => {
+                    return Err(format!(
+                        "unknown method {other:?} (expected lk, icp, icp-pl, lk+icp, lk+icp-pl)"
+                    ));
+                }
+            };
+            Ok(Method { name, kind })
+        })
+        .collect()
+}

@@ -1,0 +1,163 @@
+//! Real scans with ground-truth poses (the Stanford bunny's `bun.conf`, or any files with a
+//! poses file in that convention): every overlapping pair, registered from the ground truth
+//! plus an initial rotation error, by every method.
+
+use super::methods::{Budget, Method};
+use super::{Protocol, Trial};
+use nalgebra::Vector3;
+use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
+use pnlk_geom::perturb::TestPerturbation;
+use pnlk_geom::{PointCloud, Se3, rng};
+use std::path::Path;
+use std::time::Instant;
+
+/// Settings of the scans experiment.
+#[derive(Debug, Clone)]
+pub struct ScansConfig {
+    /// Initial rotation errors, degrees.
+    pub errors_deg: Vec<f64>,
+    /// Trials per pair and error (random axes).
+    pub trials: usize,
+    /// Points per cloud (each scan resampled independently for every trial).
+    pub points: usize,
+    /// A pair overlaps when this fraction of one scan lies within `overlap_distance` of the
+    /// other once aligned.
+    pub min_overlap: f64,
+    /// As a fraction of the first scan's largest extent.
+    pub overlap_distance: f64,
+    /// The iteration budget.
+    pub budget: Budget,
+    /// The seed.
+    pub seed: u64,
+}
+
+impl Default for ScansConfig {
+    fn default() -> Self {
+        Self {
+            errors_deg: vec![0.0, 15.0, 30.0, 45.0],
+            trials: 5,
+            points: 1000,
+            min_overlap: 0.5,
+            overlap_distance: 0.013,
+            budget: Budget::default(),
+            seed: 1,
+        }
+    }
+}
+
+/// A scan in its own frame with its pose in the common frame.
+pub struct Scan {
+    /// The file's name.
+    pub name: String,
+    /// The points, in the scan's frame.
+    pub cloud: PointCloud,
+    /// Scan → world.
+    pub pose: Se3,
+}
+
+/// Reads the scans a Stanford `.conf` file lists (paths relative to it).
+pub fn read_conf_scans(conf: &Path) -> Result<Vec<Scan>, pnlk_io::Error> {
+    let dir = conf.parent().unwrap_or(Path::new("."));
+    pnlk_io::poses::read_stanford_conf(conf)?
+        .into_iter()
+        .map(|p| {
+            let cloud = pnlk_io::load_cloud(dir.join(&p.file))?;
+            Ok(Scan {
+                name: p.file.clone(),
+                cloud,
+                pose: p.scan_to_world,
+            })
+        })
+        .collect()
+}
+
+/// The ordered pairs (template, source) whose overlap after alignment reaches the minimum,
+/// with that overlap.
+pub fn overlapping_pairs(scans: &[Scan], cfg: &ScansConfig) -> Vec<(usize, usize, f64)> {
+    let world: Vec<PointCloud> = scans
+        .iter()
+        .map(|s| {
+            let c = s
+                .cloud
+                .resample(5000.min(s.cloud.len()), &mut rng(cfg.seed))
+                .unwrap_or_else(|_| s.cloud.clone());
+            c.transformed(&s.pose)
+        })
+        .collect();
+    let scale = scans
+        .first()
+        .and_then(|s| s.cloud.bounding_box())
+        .map_or(1.0, |b| b.max_extent() as f64);
+    let d = cfg.overlap_distance * scale;
+    let mut out = Vec::new();
+    for i in 0..scans.len() {
+        let Ok(tree) = NearestNeighbors::new(world[i].points()) else {
+            continue;
+        };
+        for j in 0..scans.len() {
+            if i == j {
+                continue;
+            }
+            let near = nearest_distances(&tree, world[j].points());
+            let overlap = near.iter().filter(|&&v| (v as f64) < d).count() as f64
+                / near.len().max(1) as f64;
+            if overlap >= cfg.min_overlap {
+                out.push((i, j, overlap));
+            }
+        }
+    }
+    out
+}
+
+fn scaled(g: &Se3, s: f64) -> Se3 {
+    Se3::new(g.rotation, g.translation / s)
+}
+
+/// Registers every overlapping pair: the source is scan `j` brought into scan `i`'s frame by
+/// the ground truth, then turned by the initial error about its centroid. Translations in the
+/// trials are divided by the template's largest extent, so errors read in unit-box units.
+pub fn run(
+    scans: &[Scan],
+    methods: &[Method],
+    cfg: &ScansConfig,
+    mut tick: impl FnMut(),
+) -> Result<Vec<Trial>, pnlk_geom::GeomError> {
+    let mut trials = Vec::new();
+    for (pi, &(i, j, _)) in overlapping_pairs(scans, cfg).iter().enumerate() {
+        let (a, b) = (&scans[i], &scans[j]);
+        let b_to_a = a.pose.inverse().compose(&b.pose);
+        let scale = a.cloud.bounding_box().map_or(1.0, |bb| bb.max_extent() as f64);
+        for (ei, &err) in cfg.errors_deg.iter().enumerate() {
+            for t in 0..cfg.trials {
+                let seed = cfg.seed ^ ((pi as u64) << 32) ^ ((ei as u64) << 16) ^ t as u64;
+                let template = a.cloud.resample(cfg.points, &mut rng(seed))?;
+                let in_a = b.cloud.resample(cfg.points, &mut rng(seed + 1))?.transformed(&b_to_a);
+                let c = in_a.centroid()?;
+                let c = Vector3::new(c[0], c[1], c[2]);
+                let p = TestPerturbation::sample(err, 0.0, &mut rng(seed + 2))?;
+                // Turn about the centroid: x ↦ R(x − c) + c.
+                let r = p.transform();
+                let turn = Se3::new(r.rotation, c - r.rotation * c);
+                let source = in_a.transformed(&turn);
+                let truth = turn.inverse();
+                for m in methods {
+                    let start = Instant::now();
+                    let estimate = m.run(&source, &template, &cfg.budget)?;
+                    trials.push(Trial {
+                        group: format!("{} → {}", b.name, a.name),
+                        method: m.name.clone(),
+                        protocol: Protocol::Resample,
+                        angle_deg: err,
+                        noise: 0.0,
+                        index: t,
+                        estimate: scaled(&estimate, scale),
+                        truth: scaled(&truth, scale),
+                        seconds: start.elapsed().as_secs_f64(),
+                    });
+                }
+                tick();
+            }
+        }
+    }
+    Ok(trials)
+}

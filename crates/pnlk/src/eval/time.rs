@@ -1,0 +1,76 @@
+//! Registration time against the number of points: PointNetLK (10 updates), kd-tree ICP and
+//! brute-force ICP (10 iterations each, early stops off), with the fitted log-log slope of
+//! each (the paper's O(n) against ICP's O(n²) correspondence search).
+
+use crate::bench::{bench_icp, bench_pair, icp_once, median_ms, register_once};
+use crate::eval::log_log_slope;
+use crate::icp::IcpMethod;
+use crate::model::FusedPointNet;
+use serde::Serialize;
+
+/// Settings of the time experiment.
+#[derive(Debug, Clone)]
+pub struct TimeConfig {
+    /// Point counts.
+    pub sizes: Vec<usize>,
+    /// Brute-force ICP only up to this many points (it is quadratic).
+    pub max_brute_force: usize,
+    /// Timings per size (the median is kept).
+    pub repeats: usize,
+}
+
+impl Default for TimeConfig {
+    fn default() -> Self {
+        Self {
+            sizes: vec![500, 1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000, 1_000_000],
+            max_brute_force: 20_000,
+            repeats: 3,
+        }
+    }
+}
+
+/// One method's timings and slope.
+#[derive(Debug, Clone, Serialize)]
+pub struct TimeCurve {
+    /// The method.
+    pub method: String,
+    /// (points, milliseconds).
+    pub points: Vec<(usize, f64)>,
+    /// The fitted exponent of time ∝ nᵏ.
+    pub slope: Option<f64>,
+}
+
+/// Times every method at every size; `tick(method, n, ms)` after each measurement.
+pub fn run(net: &FusedPointNet, cfg: &TimeConfig, mut tick: impl FnMut(&str, usize, f64)) -> Vec<TimeCurve> {
+    let mut curves = vec![
+        TimeCurve { method: "PointNetLK".into(), points: vec![], slope: None },
+        TimeCurve { method: "ICP (kd-tree)".into(), points: vec![], slope: None },
+        TimeCurve { method: "ICP (brute force)".into(), points: vec![], slope: None },
+    ];
+    let kd = bench_icp(IcpMethod::PointToPoint, false, 10);
+    let brute = bench_icp(IcpMethod::PointToPoint, true, 10);
+    for &n in &cfg.sizes {
+        let (source, template) = bench_pair(n, 7);
+        let reps = if n >= 200_000 { 1 } else { cfg.repeats };
+        let ms = median_ms(reps, || register_once(net, &source, &template));
+        tick(&curves[0].method, n, ms);
+        curves[0].points.push((n, ms));
+        let ms = median_ms(reps, || icp_once(&source, &template, &kd));
+        tick(&curves[1].method, n, ms);
+        curves[1].points.push((n, ms));
+        if n <= cfg.max_brute_force {
+            let ms = median_ms(reps.min(2), || icp_once(&source, &template, &brute));
+            tick(&curves[2].method, n, ms);
+            curves[2].points.push((n, ms));
+        }
+    }
+    for c in &mut curves {
+        // The slope over the upper half of the sizes, where fixed costs no longer dominate.
+        let upper: Vec<(f64, f64)> = c.points[c.points.len() / 2..]
+            .iter()
+            .map(|&(n, ms)| (n as f64, ms))
+            .collect();
+        c.slope = log_log_slope(&upper).map(|s| s.0);
+    }
+    curves
+}
