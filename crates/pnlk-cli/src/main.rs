@@ -38,6 +38,10 @@ enum Command {
     Perturb(commands::perturb::Args),
     /// Sample points uniformly over the surface of a mesh.
     Sample(commands::sample::Args),
+    /// Run one of the paper's experiments (angle, noise, time, cost, scans): CSV, JSON, plots
+    /// and a Markdown report in --out.
+    #[command(subcommand)]
+    Eval(commands::eval::Experiment),
     /// Register pairs made from built-in shapes (and ../shared/data when present) and print
     /// success rates per initial angle.
     Demo(commands::demo::Args),
@@ -55,6 +59,7 @@ fn main() -> ExitCode {
         Command::Perturb(a) => commands::perturb::run(a),
         Command::Sample(a) => commands::sample::run(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Eval(e) => commands::eval::run(e),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

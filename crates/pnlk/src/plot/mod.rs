@@ -82,12 +82,13 @@ pub(crate) enum Shape {
     },
 }
 
-const W: f64 = 940.0;
+const PLOT_W: f64 = 560.0;
 const H: f64 = 500.0;
 const LEFT: f64 = 80.0;
-const RIGHT: f64 = 300.0;
 const TOP: f64 = 40.0;
 const BOTTOM: f64 = 60.0;
+/// Pixels per character of 12-point text (the raster font at scale 2).
+const CHAR_W: f64 = 12.0;
 
 /// "Nice" tick positions covering `[lo, hi]`.
 fn linear_ticks(lo: f64, hi: f64) -> Vec<f64> {
@@ -186,10 +187,24 @@ impl Chart {
         (lo, hi)
     }
 
+    /// The image width: the plot plus room for the longest legend entry and the title.
+    fn width(&self) -> f64 {
+        let legend = self
+            .series
+            .iter()
+            .map(|s| s.name.chars().count())
+            .max()
+            .unwrap_or(0) as f64;
+        let right = 60.0 + legend * CHAR_W;
+        let title = self.title.chars().count() as f64 * CHAR_W + 40.0;
+        (LEFT + PLOT_W + right).max(title)
+    }
+
     pub(crate) fn shapes(&self) -> Vec<Shape> {
         let (x0, x1) = self.range(true);
         let (y0, y1) = self.range(false);
-        let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
+        let (pw, ph) = (PLOT_W, H - TOP - BOTTOM);
+        let w = self.width();
         let tx = |v: f64| -> f64 {
             let f = if self.log_x {
                 (v.log10() - x0.log10()) / (x1.log10() - x0.log10())
@@ -247,7 +262,7 @@ impl Chart {
         ] {
             out.push(line(a, b, black, 1.0, false));
         }
-        out.push(text((LEFT + pw / 2.0, 24.0), &self.title, 15.0, 1, false));
+        out.push(text((w / 2.0, 24.0), &self.title, 12.0, 1, false));
         out.push(text((LEFT + pw / 2.0, H - 14.0), &self.x_label, 13.0, 1, false));
         out.push(text((22.0, TOP + ph / 2.0), &self.y_label, 13.0, 1, true));
         // Reference lines.
@@ -293,12 +308,12 @@ impl Chart {
 
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
-        svg::render(&self.shapes(), W, H)
+        svg::render(&self.shapes(), self.width(), H)
     }
 
     /// The chart as PNG bytes.
     pub fn to_png(&self) -> Vec<u8> {
-        let mut c = Canvas::new(W as usize, H as usize, [255, 255, 255]);
+        let mut c = Canvas::new(self.width().ceil() as usize, H as usize, [255, 255, 255]);
         c.draw(&self.shapes());
         c.to_png()
     }
