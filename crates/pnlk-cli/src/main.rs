@@ -23,6 +23,8 @@ struct Cli {
 enum Command {
     /// Register SOURCE onto TEMPLATE with PointNetLK and print the transform.
     Register(commands::register::Args),
+    /// Draw SOURCE and TEMPLATE before and after a transform (PNG, interactive HTML).
+    Render(commands::render::Args),
     /// Register SOURCE onto TEMPLATE with ICP (point-to-point or point-to-plane).
     Icp(commands::icp::Args),
     /// Train a model (PointNetLK end to end) on the built-in procedural shapes.
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Register(a) => commands::register::run(a),
         Command::Icp(a) => commands::icp::run(a),
+        Command::Render(a) => commands::render::run(a),
         Command::Train(w) => commands::train::run(w),
         Command::Convert(a) => commands::convert::run(a),
         Command::Bench(a) => commands::bench::run(a),

@@ -132,7 +132,7 @@ fn register_uses_the_built_in_model_by_default() {
         .without_normals();
     dense.normalize_unit_box().unwrap();
     let template = dir.path().join("t.ply");
-    pnlk_io::write_ply(&template, &dense.resample(1000, &mut pnlk_geom::rng(7)).unwrap()).unwrap();
+    pnlk_io::save(&template, &dense.resample(1000, &mut pnlk_geom::rng(7)).unwrap()).unwrap();
     let mut successes = 0;
     for seed in 0..4 {
         let spec = pnlk::pairs::PairSpec {
@@ -143,7 +143,7 @@ fn register_uses_the_built_in_model_by_default() {
         };
         let pair = pnlk::pairs::make_pair(&dense, &spec).unwrap();
         let source = dir.path().join(format!("s{seed}.ply"));
-        pnlk_io::write_ply(&source, &pair.source).unwrap();
+        pnlk_io::save(&source, &pair.source).unwrap();
         let out = ok(&["register", s(&source), s(&template), "--json"]);
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["model"], "pnlk", "{out}");

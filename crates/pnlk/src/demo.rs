@@ -155,6 +155,8 @@ pub fn run_set(
     let budget = Budget {
         lk_iterations: cfg.lk_iterations,
         icp_iterations: cfg.icp_iterations,
+        icp_from_centroids: true,
+        icp_trim: 0.0,
     };
     for (ai, &angle) in cfg.angles.iter().enumerate() {
         let mut errors = vec![Vec::new(); methods.len()];

@@ -17,6 +17,7 @@ pub mod model;
 pub mod pairs;
 pub mod plot;
 pub mod register;
+pub mod render;
 pub mod report;
 
 pub use pnlk_geom as geom;

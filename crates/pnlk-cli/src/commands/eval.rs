@@ -63,6 +63,8 @@ impl Common {
         Budget {
             lk_iterations: self.lk_iterations,
             icp_iterations: self.icp_iterations,
+            icp_from_centroids: true,
+            icp_trim: 0.0,
         }
     }
 }
@@ -185,6 +187,10 @@ pub struct ScansArgs {
     /// Points per cloud.
     #[arg(long, default_value_t = 1000)]
     points: usize,
+    /// ICP's trimming (the fraction of the worst correspondences dropped each step; the
+    /// scans overlap partially).
+    #[arg(long, default_value_t = 0.3)]
+    trim: f64,
 }
 
 /// A progress line on stderr (in place on a terminal).
@@ -585,7 +591,13 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
         errors_deg: a.errors.clone(),
         trials: a.trials,
         points: a.points,
-        budget: c.budget(),
+        // The scans start from the ground truth plus the error: ICP from there, not from
+        // the centroids of two partial views.
+        budget: Budget {
+            icp_from_centroids: false,
+            icp_trim: a.trim,
+            ..c.budget()
+        },
         seed: c.seed,
         ..Default::default()
     };
@@ -613,8 +625,9 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     let text = format!(
         "Scans: {} ({} scans, {} overlapping ordered pairs: ≥ {:.0}% of the source within {:.1}% of the template's size once aligned). \
 Each trial resamples both scans to {} points, brings the source into the template's frame by the ground truth, and turns it by the \
-initial error about its centroid (a random axis). Translation errors are in units of the template's largest extent.",
-        conf.display(), scans.len(), pairs.len(), 100.0 * cfg.min_overlap, 100.0 * cfg.overlap_distance, cfg.points
+initial error about its centroid (a random axis). Translation errors are in units of the template's largest extent. ICP starts from there (not from the centroids) and \
+trims the worst {:.0}% of its correspondences each step.",
+        conf.display(), scans.len(), pairs.len(), 100.0 * cfg.min_overlap, 100.0 * cfg.overlap_distance, cfg.points, 100.0 * a.trim
     );
     let mut cells_all = total.clone();
     cells_all.extend(cells);

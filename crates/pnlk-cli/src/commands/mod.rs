@@ -9,6 +9,7 @@ pub mod info;
 pub mod model_args;
 pub mod perturb;
 pub mod register;
+pub mod render;
 pub mod sample;
 pub mod train;
 

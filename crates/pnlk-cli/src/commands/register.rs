@@ -45,6 +45,12 @@ pub struct Args {
     /// Write the source, moved onto the template, here (.ply, .xyz or .csv).
     #[arg(long, value_name = "ALIGNED")]
     out: Option<PathBuf>,
+    /// Draw the clouds before and after, from three viewpoints, into this PNG.
+    #[arg(long, value_name = "PNG")]
+    render: Option<PathBuf>,
+    /// Write an interactive 3-D view of before and after (a self-contained HTML page).
+    #[arg(long, value_name = "HTML")]
+    html: Option<PathBuf>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     json: bool,
@@ -130,6 +136,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&final_transform))?;
     }
+    super::render::write_views(
+        &source,
+        &template,
+        &final_transform,
+        a.render.as_deref(),
+        a.html.as_deref(),
+        &format!("{} onto {}", a.source.display(), a.template.display()),
+    )?;
     let lk_ms = r.elapsed.as_secs_f64() * 1e3;
     let icp_ms = refined
         .as_ref()

@@ -12,7 +12,7 @@ use pnlk_geom::{GeomError, PointCloud, Se3};
 pub enum Kind<'a> {
     /// PointNetLK with this model.
     Lk(&'a dyn FeatureExtractor),
-    /// ICP from the centroid alignment.
+    /// ICP from the centroid alignment (or the identity, see [`Budget`]).
     Icp(IcpMethod),
     /// PointNetLK, then ICP from its estimate.
     LkIcp(&'a dyn FeatureExtractor, IcpMethod),
@@ -34,6 +34,12 @@ pub struct Budget {
     pub lk_iterations: usize,
     /// ICP iterations at most.
     pub icp_iterations: usize,
+    /// ICP alone starts from the centroid alignment (as PointNetLK centres both clouds);
+    /// otherwise from the identity (for partial scans, whose centroids differ).
+    pub icp_from_centroids: bool,
+    /// ICP's trimming: the fraction of the worst correspondences left out of each step
+    /// (partial overlap needs it).
+    pub icp_trim: f64,
 }
 
 impl Default for Budget {
@@ -42,6 +48,8 @@ impl Default for Budget {
         Self {
             lk_iterations: 10,
             icp_iterations: 10,
+            icp_from_centroids: true,
+            icp_trim: 0.0,
         }
     }
 }
@@ -75,12 +83,17 @@ impl Method<'_> {
         let icp_cfg = |method| IcpConfig {
             method,
             max_iterations: budget.icp_iterations,
+            trim: budget.icp_trim,
             ..IcpConfig::default()
         };
         Ok(match self.kind {
             Kind::Lk(net) => register(net, source, template, &lk)?.transform,
             Kind::Icp(m) => {
-                let init = centroid_alignment(source, template)?;
+                let init = if budget.icp_from_centroids {
+                    centroid_alignment(source, template)?
+                } else {
+                    Se3::identity()
+                };
                 icp(source, template, &init, &icp_cfg(m))?.transform
             }
             Kind::LkIcp(net, m) => {

@@ -1,0 +1,191 @@
+//! `pnlk eval` and `pnlk render` end to end on small settings: every experiment writes its
+//! files, and the numbers in them are the ones that matter (success rates in [0, 1], the
+//! identity found at 0°, slopes near the expected powers).
+
+mod common;
+
+use common::{ok, pnlk, s};
+use std::path::Path;
+
+fn csv_rows(p: &Path) -> Vec<Vec<String>> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.trim_matches('"').to_string()).collect())
+        .collect()
+}
+
+#[test]
+fn eval_angle_writes_trials_summaries_plots_and_a_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("angle");
+    ok(&[
+        "eval", "angle", "--out", s(&out), "--trials", "2", "--shapes", "1", "--step", "45",
+        "--points", "300", "--methods", "lk,icp",
+    ]);
+    for f in [
+        "trials.csv",
+        "trials_twist.csv",
+        "summary.csv",
+        "summary.json",
+        "report.md",
+        "success-seen-resample.png",
+        "success-seen-resample.svg",
+        "success-unseen-exact.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // 2 groups × 3 angles × 2 protocols × 2 trials × 2 methods.
+    let trials = csv_rows(&out.join("trials.csv"));
+    assert_eq!(trials.len(), 48);
+    let twists = std::fs::read_to_string(out.join("trials_twist.csv")).unwrap();
+    assert!(twists.lines().all(|l| l.split(',').count() == 12));
+    // The exact protocol at 0°: the source is the template, both methods find it.
+    for r in trials.iter().filter(|r| r[2] == "exact" && r[3] == "0") {
+        let rot: f64 = r[6].parse().unwrap();
+        assert!(rot < 0.5, "{r:?}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let cells = summary.as_array().unwrap();
+    assert_eq!(cells.len(), 24);
+    assert!(cells.iter().all(|c| (0.0..=1.0).contains(&c["success_rate"].as_f64().unwrap())));
+    let png = std::fs::read(out.join("success-seen-resample.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("![success-seen-resample.png]") && report.contains("| 0° |"));
+}
+
+#[test]
+fn eval_time_fits_slopes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("time");
+    ok(&[
+        "eval", "time", "--out", s(&out), "--sizes", "500,1000,2000,4000", "--max-brute-force",
+        "4000", "--repeats", "1",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("times.json")).unwrap()).unwrap();
+    let slope = |i: usize| v[i]["slope"].as_f64().unwrap();
+    // Brute-force ICP is quadratic, PointNetLK linear: brute force grows faster. (Timings are
+    // noisy on a shared machine; only the order is asserted.)
+    assert!(slope(2) > slope(0), "{v}");
+    assert!(out.join("time.png").is_file() && out.join("report.md").is_file());
+}
+
+#[test]
+fn eval_cost_finds_its_minimum_near_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cost");
+    ok(&["eval", "cost", "--out", s(&out), "--steps", "36", "--points", "500"]);
+    let rows = csv_rows(&out.join("cost.csv"));
+    assert_eq!(rows.len(), 36);
+    // ICP's cost is smallest within 30° of the ground truth (0° ≡ 360°).
+    let best = rows
+        .iter()
+        .min_by(|a, b| a[2].parse::<f64>().unwrap().total_cmp(&b[2].parse().unwrap()))
+        .unwrap();
+    let deg: f64 = best[0].parse().unwrap();
+    assert!(deg <= 30.0 || deg >= 330.0, "ICP cost minimum at {deg}°");
+    assert!(out.join("cost.png").is_file() && out.join("cost.svg").is_file());
+}
+
+#[test]
+fn eval_scans_on_the_bunny() {
+    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
+        println!("skipped: ../shared beside the workspace is absent");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("scans");
+    let conf = shared.join("data/stanford_bunny/data/bun.conf");
+    ok(&[
+        "eval", "scans", "--out", s(&out), "--conf", s(&conf), "--errors", "0,30", "--trials",
+        "1", "--methods", "icp,lk+icp",
+    ]);
+    let cells: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let all: Vec<&serde_json::Value> = cells
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["group"] == "all pairs")
+        .collect();
+    assert_eq!(all.len(), 4, "{cells}");
+    // From the ground truth itself, ICP stays on it for most overlapping pairs.
+    let icp0 = all
+        .iter()
+        .find(|c| c["angle_deg"] == 0.0 && c["method"] == "ICP point-to-point")
+        .unwrap();
+    assert!(icp0["success_rate"].as_f64().unwrap() >= 0.6, "{icp0}");
+}
+
+#[test]
+fn render_draws_both_clouds_and_a_page_that_shows_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = pnlk::data::procedural::Family::Chair.make(&mut pnlk_geom::rng(2));
+    let t = mesh.sample_surface(2000, &mut pnlk_geom::rng(3)).unwrap().without_normals();
+    let g = pnlk_geom::Se3::exp(&pnlk_geom::Twist::new(0.2, 0.5, -0.1, 0.3, 0.0, 0.1));
+    let src = t.transformed(&g);
+    let (tp, sp) = (dir.path().join("t.ply"), dir.path().join("s.ply"));
+    pnlk_io::save(&tp, &t).unwrap();
+    pnlk_io::save(&sp, &src).unwrap();
+    let tf = dir.path().join("g.txt");
+    let gi = g.inverse().to_rows();
+    std::fs::write(&tf, gi.iter().map(|r| r.map(|v| v.to_string()).join(" ")).collect::<Vec<_>>().join("\n")).unwrap();
+    let png = dir.path().join("r.png");
+    let html = dir.path().join("r.html");
+    ok(&["render", s(&sp), s(&tp), "--transform", s(&tf), "--out", s(&png), "--html", s(&html)]);
+    let img = decode(&std::fs::read(&png).unwrap());
+    let count = |c: [u8; 3]| img.2.chunks_exact(3).filter(|p| close(p, c)).count();
+    assert!(count([40, 90, 200]) > 500 && count([230, 90, 20]) > 100, "both colours drawn");
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("<canvas") && page.contains("const T=[") && !page.contains("http"));
+    // Without anything to write: a clear error.
+    let o = pnlk(&["render", s(&sp), s(&tp)]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--out"));
+    // The page in headless Chromium, where it is installed.
+    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .into_iter()
+        .find(|p| Path::new(p).exists());
+    let Some(chromium) = chromium else {
+        println!("skipped the browser check: no chromium here (apt-get install chromium)");
+        return;
+    };
+    let shot = dir.path().join("shot.png");
+    let status = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            &format!("--screenshot={}", shot.display()),
+            "--window-size=900,760",
+            &format!("file://{}", html.display()),
+        ])
+        .output()
+        .unwrap();
+    assert!(shot.is_file(), "{}", String::from_utf8_lossy(&status.stderr));
+    let img = decode(&std::fs::read(&shot).unwrap());
+    // The script ran: points of both colours are on the page (shaded by depth).
+    let blueish = img.2.chunks_exact(3).filter(|p| p[2] > 120 && p[2] as i32 > p[0] as i32 + 50).count();
+    let orange = img.2.chunks_exact(3).filter(|p| p[0] > 180 && p[2] < 110 && p[1] < 150).count();
+    assert!(blueish > 100 && orange > 50, "blue {blueish}, orange {orange}");
+}
+
+fn close(p: &[u8], c: [u8; 3]) -> bool {
+    p.iter().zip(c).all(|(a, b)| (*a as i32 - b as i32).abs() < 90) && p != [255, 255, 255]
+}
+
+fn decode(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
+    let d = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut r = d.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    let rgb = match info.color_type {
+        png::ColorType::Rgba => buf.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        _ => buf,
+    };
+    (info.width, info.height, rgb)
+}
