@@ -12,7 +12,11 @@ fn csv_rows(p: &Path) -> Vec<Vec<String>> {
         .unwrap()
         .lines()
         .skip(1)
-        .map(|l| l.split(',').map(|c| c.trim_matches('"').to_string()).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|c| c.trim_matches('"').to_string())
+                .collect()
+        })
         .collect()
 }
 
@@ -21,8 +25,20 @@ fn eval_angle_writes_trials_summaries_plots_and_a_report() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("angle");
     ok(&[
-        "eval", "angle", "--out", s(&out), "--trials", "2", "--shapes", "1", "--step", "45",
-        "--points", "300", "--methods", "lk,icp",
+        "eval",
+        "angle",
+        "--out",
+        s(&out),
+        "--trials",
+        "2",
+        "--shapes",
+        "1",
+        "--step",
+        "45",
+        "--points",
+        "300",
+        "--methods",
+        "lk,icp",
     ]);
     for f in [
         "trials.csv",
@@ -50,7 +66,11 @@ fn eval_angle_writes_trials_summaries_plots_and_a_report() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let cells = summary.as_array().unwrap();
     assert_eq!(cells.len(), 24);
-    assert!(cells.iter().all(|c| (0.0..=1.0).contains(&c["success_rate"].as_f64().unwrap())));
+    assert!(
+        cells
+            .iter()
+            .all(|c| (0.0..=1.0).contains(&c["success_rate"].as_f64().unwrap()))
+    );
     let png = std::fs::read(out.join("success-seen-resample.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG"));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -62,8 +82,16 @@ fn eval_time_fits_slopes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("time");
     ok(&[
-        "eval", "time", "--out", s(&out), "--sizes", "500,1000,2000,4000", "--max-brute-force",
-        "4000", "--repeats", "1",
+        "eval",
+        "time",
+        "--out",
+        s(&out),
+        "--sizes",
+        "500,1000,2000,4000",
+        "--max-brute-force",
+        "4000",
+        "--repeats",
+        "1",
     ]);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("times.json")).unwrap()).unwrap();
@@ -78,13 +106,26 @@ fn eval_time_fits_slopes() {
 fn eval_cost_finds_its_minimum_near_the_truth() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cost");
-    ok(&["eval", "cost", "--out", s(&out), "--steps", "36", "--points", "500"]);
+    ok(&[
+        "eval",
+        "cost",
+        "--out",
+        s(&out),
+        "--steps",
+        "36",
+        "--points",
+        "500",
+    ]);
     let rows = csv_rows(&out.join("cost.csv"));
     assert_eq!(rows.len(), 36);
     // ICP's cost is smallest within 30° of the ground truth (0° ≡ 360°).
     let best = rows
         .iter()
-        .min_by(|a, b| a[2].parse::<f64>().unwrap().total_cmp(&b[2].parse().unwrap()))
+        .min_by(|a, b| {
+            a[2].parse::<f64>()
+                .unwrap()
+                .total_cmp(&b[2].parse().unwrap())
+        })
         .unwrap();
     let deg: f64 = best[0].parse().unwrap();
     assert!(deg <= 30.0 || deg >= 330.0, "ICP cost minimum at {deg}°");
@@ -101,8 +142,18 @@ fn eval_scans_on_the_bunny() {
     let out = dir.path().join("scans");
     let conf = shared.join("data/stanford_bunny/data/bun.conf");
     ok(&[
-        "eval", "scans", "--out", s(&out), "--conf", s(&conf), "--errors", "0,30", "--trials",
-        "1", "--methods", "icp,lk+icp",
+        "eval",
+        "scans",
+        "--out",
+        s(&out),
+        "--conf",
+        s(&conf),
+        "--errors",
+        "0,30",
+        "--trials",
+        "1",
+        "--methods",
+        "icp,lk+icp",
     ]);
     let cells: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
@@ -125,7 +176,10 @@ fn eval_scans_on_the_bunny() {
 fn render_draws_both_clouds_and_a_page_that_shows_them() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = pnlk::data::procedural::Family::Chair.make(&mut pnlk_geom::rng(2));
-    let t = mesh.sample_surface(2000, &mut pnlk_geom::rng(3)).unwrap().without_normals();
+    let t = mesh
+        .sample_surface(2000, &mut pnlk_geom::rng(3))
+        .unwrap()
+        .without_normals();
     let g = pnlk_geom::Se3::exp(&pnlk_geom::Twist::new(0.2, 0.5, -0.1, 0.3, 0.0, 0.1));
     let src = t.transformed(&g);
     let (tp, sp) = (dir.path().join("t.ply"), dir.path().join("s.ply"));
@@ -133,13 +187,33 @@ fn render_draws_both_clouds_and_a_page_that_shows_them() {
     pnlk_io::save(&sp, &src).unwrap();
     let tf = dir.path().join("g.txt");
     let gi = g.inverse().to_rows();
-    std::fs::write(&tf, gi.iter().map(|r| r.map(|v| v.to_string()).join(" ")).collect::<Vec<_>>().join("\n")).unwrap();
+    std::fs::write(
+        &tf,
+        gi.iter()
+            .map(|r| r.map(|v| v.to_string()).join(" "))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    )
+    .unwrap();
     let png = dir.path().join("r.png");
     let html = dir.path().join("r.html");
-    ok(&["render", s(&sp), s(&tp), "--transform", s(&tf), "--out", s(&png), "--html", s(&html)]);
+    ok(&[
+        "render",
+        s(&sp),
+        s(&tp),
+        "--transform",
+        s(&tf),
+        "--out",
+        s(&png),
+        "--html",
+        s(&html),
+    ]);
     let img = decode(&std::fs::read(&png).unwrap());
     let count = |c: [u8; 3]| img.2.chunks_exact(3).filter(|p| close(p, c)).count();
-    assert!(count([40, 90, 200]) > 500 && count([230, 90, 20]) > 100, "both colours drawn");
+    assert!(
+        count([40, 90, 200]) > 500 && count([230, 90, 20]) > 100,
+        "both colours drawn"
+    );
     let page = std::fs::read_to_string(&html).unwrap();
     assert!(page.contains("<canvas") && page.contains("const T=[") && !page.contains("http"));
     // Without anything to write: a clear error.
@@ -165,16 +239,34 @@ fn render_draws_both_clouds_and_a_page_that_shows_them() {
         ])
         .output()
         .unwrap();
-    assert!(shot.is_file(), "{}", String::from_utf8_lossy(&status.stderr));
+    assert!(
+        shot.is_file(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     let img = decode(&std::fs::read(&shot).unwrap());
     // The script ran: points of both colours are on the page (shaded by depth).
-    let blueish = img.2.chunks_exact(3).filter(|p| p[2] > 120 && p[2] as i32 > p[0] as i32 + 50).count();
-    let orange = img.2.chunks_exact(3).filter(|p| p[0] > 180 && p[2] < 110 && p[1] < 150).count();
-    assert!(blueish > 100 && orange > 50, "blue {blueish}, orange {orange}");
+    let blueish = img
+        .2
+        .chunks_exact(3)
+        .filter(|p| p[2] > 120 && p[2] as i32 > p[0] as i32 + 50)
+        .count();
+    let orange = img
+        .2
+        .chunks_exact(3)
+        .filter(|p| p[0] > 180 && p[2] < 110 && p[1] < 150)
+        .count();
+    assert!(
+        blueish > 100 && orange > 50,
+        "blue {blueish}, orange {orange}"
+    );
 }
 
 fn close(p: &[u8], c: [u8; 3]) -> bool {
-    p.iter().zip(c).all(|(a, b)| (*a as i32 - b as i32).abs() < 90) && p != [255, 255, 255]
+    p.iter()
+        .zip(c)
+        .all(|(a, b)| (*a as i32 - b as i32).abs() < 90)
+        && p != [255, 255, 255]
 }
 
 fn decode(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
@@ -184,7 +276,10 @@ fn decode(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
     let info = r.next_frame(&mut buf).unwrap();
     buf.truncate(info.buffer_size());
     let rgb = match info.color_type {
-        png::ColorType::Rgba => buf.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(),
+        png::ColorType::Rgba => buf
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
         _ => buf,
     };
     (info.width, info.height, rgb)

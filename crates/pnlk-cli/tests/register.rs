@@ -132,7 +132,11 @@ fn register_uses_the_built_in_model_by_default() {
         .without_normals();
     dense.normalize_unit_box().unwrap();
     let template = dir.path().join("t.ply");
-    pnlk_io::save(&template, &dense.resample(1000, &mut pnlk_geom::rng(7)).unwrap()).unwrap();
+    pnlk_io::save(
+        &template,
+        &dense.resample(1000, &mut pnlk_geom::rng(7)).unwrap(),
+    )
+    .unwrap();
     let mut successes = 0;
     for seed in 0..4 {
         let spec = pnlk::pairs::PairSpec {
@@ -147,7 +151,8 @@ fn register_uses_the_built_in_model_by_default() {
         let out = ok(&["register", s(&source), s(&template), "--json"]);
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         assert_eq!(v["model"], "pnlk", "{out}");
-        let est = pnlk_io::transform::parse_transform(v["transform"].to_string().as_bytes()).unwrap();
+        let est =
+            pnlk_io::transform::parse_transform(v["transform"].to_string().as_bytes()).unwrap();
         let e = PoseError::between(&est, &pair.truth);
         if e.rotation_deg < 5.0 && e.translation < 0.02 {
             successes += 1;

@@ -72,7 +72,13 @@ pub struct Classifier {
 
 impl Classifier {
     /// A classifier of `classes` classes on top of `pointnet`.
-    pub fn new(pointnet: PointNet, k: usize, classes: usize, dropout: f64, device: &Device) -> Self {
+    pub fn new(
+        pointnet: PointNet,
+        k: usize,
+        classes: usize,
+        dropout: f64,
+        device: &Device,
+    ) -> Self {
         let widths = [k, 512, 256, classes];
         Self {
             pointnet,
@@ -136,14 +142,21 @@ fn augment(s: &Sample, points: usize, jitter: f64, seed: u64) -> Vec<[f32; 3]> {
                 let (u, v): (f64, f64) = (r.random::<f64>().max(1e-12), r.random());
                 ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos() * jitter) as f32
             };
-            [c * q[0] - sn * q[1] + g(), sn * q[0] + c * q[1] + g(), q[2] + g()]
+            [
+                c * q[0] - sn * q[1] + g(),
+                sn * q[0] + c * q[1] + g(),
+                q[2] + g(),
+            ]
         })
         .collect()
 }
 
 fn batch_tensor(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
     let n = clouds[0].len();
-    let flat: Vec<f32> = clouds.iter().flat_map(|c| c.iter().flatten().copied()).collect();
+    let flat: Vec<f32> = clouds
+        .iter()
+        .flat_map(|c| c.iter().flatten().copied())
+        .collect();
     Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
 }
 
@@ -162,7 +175,10 @@ fn argmax_rows(logits: Tensor<2>) -> Vec<usize> {
         .map(|r| {
             r.iter()
                 .enumerate()
-                .fold((0, f32::NEG_INFINITY), |b, (i, &x)| if x > b.1 { (i, x) } else { b })
+                .fold(
+                    (0, f32::NEG_INFINITY),
+                    |b, (i, &x)| if x > b.1 { (i, x) } else { b },
+                )
                 .0
         })
         .collect()
@@ -170,7 +186,10 @@ fn argmax_rows(logits: Tensor<2>) -> Vec<usize> {
 
 /// The class index of each family in the run.
 fn class_of(families: &[Family], label: usize) -> usize {
-    families.iter().position(|f| f.label() == label).unwrap_or(0)
+    families
+        .iter()
+        .position(|f| f.label() == label)
+        .unwrap_or(0)
 }
 
 /// Files of a classifier run.
@@ -227,17 +246,30 @@ pub fn train_classifier(
         seed,
     };
     let train = Arc::new(mk(s.shapes_per_family, s.seed));
-    let val = mk(s.val_shapes_per_family.max(1), s.seed ^ 0xC1A5_5E5);
+    let val = mk(s.val_shapes_per_family.max(1), s.seed ^ 0x0C1A_55E5);
     let classes = families.len();
     let init = pnlk::model::PointNetWeights::random(s.model.to_pnlk(), s.seed);
     let pointnet = PointNet::from_weights(&init, device).map_err(TrainError::Invalid)?;
-    let mut model = Classifier::new(pointnet, s.model.to_pnlk().dim(), classes, s.dropout, device);
+    let mut model = Classifier::new(
+        pointnet,
+        s.model.to_pnlk().dim(),
+        classes,
+        s.dropout,
+        device,
+    );
     let mut optim = AdamConfig::new().init();
     let mut log: Vec<ClassifierEpoch> = Vec::new();
     let mut best = -1.0;
     for epoch in 0..s.epochs {
         let start = Instant::now();
-        let loader = BatchLoader::new(train.clone(), s.batch_size, epoch as u64, s.seed, s.workers.max(1), true);
+        let loader = BatchLoader::new(
+            train.clone(),
+            s.batch_size,
+            epoch as u64,
+            s.seed,
+            s.workers.max(1),
+            true,
+        );
         let batches = loader.batches();
         let (mut sum, mut steps, mut right, mut seen) = (0.0, 0usize, 0usize, 0usize);
         for (bi, batch) in loader.enumerate() {
@@ -248,20 +280,38 @@ pub fn train_classifier(
             let clouds: Vec<Vec<[f32; 3]>> = batch
                 .iter()
                 .enumerate()
-                .map(|(k, x)| augment(x, s.points, s.jitter, s.seed ^ ((epoch as u64) << 32) ^ (bi * s.batch_size + k) as u64))
+                .map(|(k, x)| {
+                    augment(
+                        x,
+                        s.points,
+                        s.jitter,
+                        s.seed ^ ((epoch as u64) << 32) ^ (bi * s.batch_size + k) as u64,
+                    )
+                })
                 .collect();
             let labels: Vec<usize> = batch.iter().map(|x| class_of(&families, x.label)).collect();
             let logits = model.forward(batch_tensor(&clouds, device));
             let predicted = argmax_rows(logits.clone().detach());
-            right += predicted.iter().zip(&labels).filter(|(a, b)| a == b).count();
+            right += predicted
+                .iter()
+                .zip(&labels)
+                .filter(|(a, b)| a == b)
+                .count();
             seen += labels.len();
             let loss = (log_softmax(logits, 1) * one_hot(&labels, classes, device))
                 .sum()
                 .neg()
                 .div_scalar(labels.len() as f64);
-            let v = loss.clone().into_data().try_to_vec::<f32>().unwrap_or_default();
+            let v = loss
+                .clone()
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap_or_default();
             let Some(&lv) = v.first().filter(|x| x.is_finite()) else {
-                progress(&format!("epoch {}: batch {bi} skipped, non-finite loss", epoch + 1));
+                progress(&format!(
+                    "epoch {}: batch {bi} skipped, non-finite loss",
+                    epoch + 1
+                ));
                 continue;
             };
             let grads = GradientsParams::from_grads(loss.backward(), &model);
@@ -296,7 +346,11 @@ pub fn train_classifier(
                 .collect();
             let dev = device.clone().inner();
             let p = argmax_rows(eval.forward(batch_tensor(&clouds, &dev)));
-            vr += p.iter().zip(&samples).filter(|(a, x)| **a == class_of(&families, x.label)).count();
+            vr += p
+                .iter()
+                .zip(&samples)
+                .filter(|(a, x)| **a == class_of(&families, x.label))
+                .count();
             vn += samples.len();
         }
         let e = ClassifierEpoch {
@@ -321,18 +375,29 @@ pub fn train_classifier(
                 pnlk::checkpoint::save_model(p, &w).map_err(|e| e.to_string())
             })?;
             atomic(&files.classifier(), |p| {
-                model.clone().into_record().save(p).map_err(|e| e.to_string())
+                model
+                    .clone()
+                    .into_record()
+                    .save(p)
+                    .map_err(|e| e.to_string())
             })?;
         }
         log.push(e);
-        let csv = std::iter::once("epoch,loss,train_accuracy,val_accuracy,seconds,step_seconds".to_string())
-            .chain(log.iter().map(|e| {
-                format!("{},{},{},{},{},{}", e.epoch, e.loss, e.train_accuracy, e.val_accuracy, e.seconds, e.step_seconds)
-            }))
-            .collect::<Vec<_>>()
-            .join("\n")
+        let csv = std::iter::once(
+            "epoch,loss,train_accuracy,val_accuracy,seconds,step_seconds".to_string(),
+        )
+        .chain(log.iter().map(|e| {
+            format!(
+                "{},{},{},{},{},{}",
+                e.epoch, e.loss, e.train_accuracy, e.val_accuracy, e.seconds, e.step_seconds
+            )
+        }))
+        .collect::<Vec<_>>()
+        .join("\n")
             + "\n";
-        atomic(&files.log_csv(), |p| std::fs::write(p, &csv).map_err(|e| e.to_string()))?;
+        atomic(&files.log_csv(), |p| {
+            std::fs::write(p, &csv).map_err(|e| e.to_string())
+        })?;
     }
     Ok(log)
 }

@@ -272,8 +272,8 @@ fn initial_weights(settings: &TrainLkSettings) -> Result<(PointNetWeights, bool)
     match &settings.init {
         Some(path) => {
             let path = Path::new(path);
-            let m = pnlk::checkpoint::load_model(path, &settings.model.to_pnlk())
-                .map_err(io(path))?;
+            let m =
+                pnlk::checkpoint::load_model(path, &settings.model.to_pnlk()).map_err(io(path))?;
             if m.weights.config.widths != settings.model.widths {
                 return Err(TrainError::Invalid(format!(
                     "{}: layer widths {:?}, the settings ask for {:?}",

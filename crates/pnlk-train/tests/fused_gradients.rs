@@ -12,7 +12,11 @@ fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
     (0..n)
         .map(|_| {
             let (x, y, z): (f32, f32, f32) = (r.random(), r.random(), r.random());
-            [x * 0.8 - 0.3, y * y * 0.5 - 0.2, z * 0.3 - 0.1 + 0.2 * x * y]
+            [
+                x * 0.8 - 0.3,
+                y * y * 0.5 - 0.2,
+                z * 0.3 - 0.1 + 0.2 * x * y,
+            ]
         })
         .collect()
 }
@@ -55,11 +59,20 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize)
     let n = 64;
     let t = [cloud(n, 10), cloud(n, 11)];
     let igts = [
-        Se3::exp(&Twist::from_column_slice(&[0.3, -0.2, 0.25, 0.05, -0.04, 0.03])),
-        Se3::exp(&Twist::from_column_slice(&[-0.1, 0.35, 0.1, -0.03, 0.02, 0.06])),
+        Se3::exp(&Twist::from_column_slice(&[
+            0.3, -0.2, 0.25, 0.05, -0.04, 0.03,
+        ])),
+        Se3::exp(&Twist::from_column_slice(&[
+            -0.1, 0.35, 0.1, -0.03, 0.02, 0.06,
+        ])),
     ];
     let s: Vec<Vec<[f32; 3]>> = (0..2)
-        .map(|i| cloud(64, 20 + i).iter().map(|p| igts[i as usize].apply_f32(*p)).collect())
+        .map(|i| {
+            cloud(64, 20 + i)
+                .iter()
+                .map(|p| igts[i as usize].apply_f32(*p))
+                .collect()
+        })
         .collect();
     let pairs: Vec<TrainPair> = (0..2)
         .map(|i| TrainPair {
@@ -99,7 +112,11 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize)
     for _ in 0..40 {
         let layer = r.random_range(0..mlp.w.len());
         let bias = r.random_bool(0.3);
-        let len = if bias { mlp.b[layer].len() } else { mlp.w[layer].len() };
+        let len = if bias {
+            mlp.b[layer].len()
+        } else {
+            mlp.w[layer].len()
+        };
         let i = r.random_range(0..len);
         // ReLU and max-pool kinks make the loss piecewise smooth: only a parameter whose
         // differences agree at two step sizes is in a smooth stretch, and testable.
@@ -112,11 +129,17 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize)
         if (d2 - an).abs() <= 0.05 * d2.abs().max(an.abs()) + 2e-3 * gmax {
             agree += 1;
         } else {
-            eprintln!("layer {layer} {} {i}: analytic {an:.6e}, differences {d2:.6e}", if bias { "b" } else { "w" });
+            eprintln!(
+                "layer {layer} {} {i}: analytic {an:.6e}, differences {d2:.6e}",
+                if bias { "b" } else { "w" }
+            );
         }
     }
     eprintln!("{agree} of {testable} testable parameters agree");
-    assert!(testable >= 15, "only {testable} parameters in a smooth stretch");
+    assert!(
+        testable >= 15,
+        "only {testable} parameters in a smooth stretch"
+    );
     (agree, testable)
 }
 
@@ -137,9 +160,15 @@ fn full_gradient_matches_finite_differences_avg_pool() {
 fn detached_jacobian_gives_a_different_gradient() {
     let mlp = small_mlp(Pooling::Max, 3);
     let t = cloud(64, 10);
-    let igt = Se3::exp(&Twist::from_column_slice(&[0.3, -0.2, 0.25, 0.05, -0.04, 0.03]));
+    let igt = Se3::exp(&Twist::from_column_slice(&[
+        0.3, -0.2, 0.25, 0.05, -0.04, 0.03,
+    ]));
     let s: Vec<[f32; 3]> = cloud(64, 20).iter().map(|p| igt.apply_f32(*p)).collect();
-    let pairs = [TrainPair { template: &t, source: &s, igt }];
+    let pairs = [TrainPair {
+        template: &t,
+        source: &s,
+        igt,
+    }];
     let mut cfg = StepConfig {
         iterations: 3,
         delta: 0.01,
@@ -197,12 +226,14 @@ fn mlp_backward_matches_finite_differences_at_the_points() {
             a[d] += h;
             b[d] -= h;
             let fd = (value(a) - value(b)) / (2.0 * h);
-            assert!((fd - g[d] as f64).abs() < 1e-3 * fd.abs().max(1.0), "{fd} vs {}", g[d]);
+            assert!(
+                (fd - g[d] as f64).abs() < 1e-3 * fd.abs().max(1.0),
+                "{fd} vs {}",
+                g[d]
+            );
         }
     }
 }
-
-
 
 #[test]
 fn mlp_backward_matches_finite_differences_at_the_weights() {
@@ -239,7 +270,10 @@ fn mlp_backward_matches_finite_differences_at_the_weights() {
             b.w[l][i] -= h;
             let fd = (value(&a) - value(&b)) / (2.0 * h as f64);
             let an = g.w[l][i] as f64;
-            assert!((fd - an).abs() < 2e-2 * fd.abs().max(1.0), "layer {l} w {i}: {an} vs {fd}");
+            assert!(
+                (fd - an).abs() < 2e-2 * fd.abs().max(1.0),
+                "layer {l} w {i}: {an} vs {fd}"
+            );
         }
     }
 }

@@ -94,10 +94,12 @@ fn runs_and_resumes(engine: &str, engine_files: &[&str]) {
     // And training moved the weights away from the seeded initialisation.
     let init = pnlk::model::PointNetWeights::random(tiny().model.to_pnlk(), tiny().seed);
     let net = |w: &pnlk::model::PointNetWeights| pnlk::model::FusedPointNet::new(w).unwrap();
-    let probe: Vec<[f32; 3]> = (0..40).map(|i| {
-        let t = i as f32 * 0.37;
-        [t.sin() * 0.4, (t * 1.3).cos() * 0.3, (t * 0.7).sin() * 0.2]
-    }).collect();
+    let probe: Vec<[f32; 3]> = (0..40)
+        .map(|i| {
+            let t = i as f32 * 0.37;
+            [t.sin() * 0.4, (t * 1.3).cos() * 0.3, (t * 0.7).sin() * 0.2]
+        })
+        .collect();
     let f_init = net(&init).forward(&[&probe]);
     let f_end = net(&a).forward(&[&probe]);
     let moved = f_init
@@ -136,13 +138,24 @@ fn a_fixed_pointnet_stays_as_it_was() {
         .with_init(Some(init_path.display().to_string()))
         .with_pointnet("fixed".into());
     train_lk(&s, dir.path(), false, &Device::flex().autodiff(), |_| {}).unwrap();
-    let out = pnlk::checkpoint::load_model(&dir.path().join("last.safetensors"), &Default::default())
+    let out =
+        pnlk::checkpoint::load_model(&dir.path().join("last.safetensors"), &Default::default())
+            .unwrap()
+            .weights;
+    let probe: Vec<[f32; 3]> = (0..30)
+        .map(|i| [i as f32 * 0.01, (i as f32 * 0.3).sin() * 0.2, 0.1])
+        .collect();
+    let a = pnlk::model::FusedPointNet::new(&w)
         .unwrap()
-        .weights;
-    let probe: Vec<[f32; 3]> = (0..30).map(|i| [i as f32 * 0.01, (i as f32 * 0.3).sin() * 0.2, 0.1]).collect();
-    let a = pnlk::model::FusedPointNet::new(&w).unwrap().forward(&[&probe]);
-    let b = pnlk::model::FusedPointNet::new(&out).unwrap().forward(&[&probe]);
-    let d = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        .forward(&[&probe]);
+    let b = pnlk::model::FusedPointNet::new(&out)
+        .unwrap()
+        .forward(&[&probe]);
+    let d = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
     assert!(d < 1e-4, "a fixed PointNet changed by {d}");
     let bad = tiny().with_pointnet("frozen".into());
     assert!(train_lk(&bad, dir.path(), false, &Device::flex().autodiff(), |_| {}).is_err());
@@ -162,12 +175,20 @@ fn a_classifier_run_learns_and_writes_its_files() {
     let log = train_classifier(&s, dir.path(), &Device::flex().autodiff(), |_| {}).unwrap();
     assert_eq!(log.len(), 3);
     assert!(log.last().unwrap().loss < log[0].loss, "{log:?}");
-    for f in ["config.json", "pointnet.safetensors", "classifier.bpk", "log.csv"] {
+    for f in [
+        "config.json",
+        "pointnet.safetensors",
+        "classifier.bpk",
+        "log.csv",
+    ] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
     }
     // Its PointNet loads as a model with the run's architecture.
-    let m = pnlk::checkpoint::load_model(&dir.path().join("pointnet.safetensors"), &Default::default())
-        .unwrap();
+    let m = pnlk::checkpoint::load_model(
+        &dir.path().join("pointnet.safetensors"),
+        &Default::default(),
+    )
+    .unwrap();
     assert_eq!(m.weights.config.widths, vec![3, 16, 64]);
 }
 

@@ -16,7 +16,8 @@ const LABEL: usize = 28;
 
 fn views() -> [(&'static str, Matrix3<f64>); 3] {
     let front = Matrix3::identity();
-    let side = *Rotation3::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2).matrix();
+    let side =
+        *Rotation3::from_axis_angle(&Vector3::y_axis(), -std::f64::consts::FRAC_PI_2).matrix();
     let iso = (Rotation3::from_axis_angle(&Vector3::x_axis(), 0.6)
         * Rotation3::from_axis_angle(&Vector3::y_axis(), -0.8))
     .into_inner();
@@ -27,7 +28,9 @@ fn subsample(c: &PointCloud, n: usize) -> Vec<[f32; 3]> {
     if c.len() <= n {
         c.points().to_vec()
     } else {
-        c.resample(n, &mut rng(5)).map(|s| s.points().to_vec()).unwrap_or_default()
+        c.resample(n, &mut rng(5))
+            .map(|s| s.points().to_vec())
+            .unwrap_or_default()
     }
 }
 
@@ -94,8 +97,21 @@ pub fn render_png(source: &PointCloud, template: &PointCloud, transform: &Se3) -
         c.text((10.0, (y0 + PANEL / 2) as f64), name, 2, 0, false);
         for (col, (vname, view)) in views().iter().enumerate() {
             let x0 = 100 + col * (PANEL + 10);
-            panel(&mut c, (x0, y0), &[(&t, TEMPLATE), (src, SOURCE)], view, centre, radius);
-            c.text(((x0 + PANEL / 2) as f64, (y0 + PANEL + 18) as f64), vname, 2, 1, false);
+            panel(
+                &mut c,
+                (x0, y0),
+                &[(&t, TEMPLATE), (src, SOURCE)],
+                view,
+                centre,
+                radius,
+            );
+            c.text(
+                ((x0 + PANEL / 2) as f64, (y0 + PANEL + 18) as f64),
+                vname,
+                2,
+                1,
+                false,
+            );
         }
     }
     c.text((100.0, 20.0), "template", 2, 0, false);
@@ -120,7 +136,12 @@ fn json_points(p: &[[f32; 3]]) -> String {
 
 /// A self-contained HTML page: drag to rotate, wheel to zoom, a button to switch between
 /// before and after.
-pub fn render_html(source: &PointCloud, template: &PointCloud, transform: &Se3, title: &str) -> String {
+pub fn render_html(
+    source: &PointCloud,
+    template: &PointCloud,
+    transform: &Se3,
+    title: &str,
+) -> String {
     let s = subsample(source, 8000);
     let t = subsample(template, 8000);
     let after: Vec<[f32; 3]> = s.iter().map(|p| transform.apply_f32(*p)).collect();

@@ -135,7 +135,11 @@ pub struct TimeArgs {
     #[command(flatten)]
     model: ModelArgs,
     /// Point counts.
-    #[arg(long, value_delimiter = ',', default_value = "500,1000,2000,5000,10000,20000,50000,100000,200000,500000,1000000")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "500,1000,2000,5000,10000,20000,50000,100000,200000,500000,1000000"
+    )]
     sizes: Vec<usize>,
     /// Brute-force ICP up to this many points.
     #[arg(long, default_value_t = 20000)]
@@ -230,7 +234,7 @@ impl Progress {
         if self.tty {
             eprint!("\r{line}\x1b[K");
             let _ = std::io::stderr().flush();
-        } else if self.done == self.total || self.done % (self.total / 10).max(1) == 0 {
+        } else if self.done == self.total || self.done.is_multiple_of((self.total / 10).max(1)) {
             eprintln!("{line}");
         }
     }
@@ -262,7 +266,9 @@ fn groups(d: &DataArgs, seed: u64) -> anyhow::Result<Vec<Group>> {
             let p = Path::new(spec);
             let loaded = pnlk_io::load(p)?;
             let mut dense = match loaded.mesh() {
-                Some(m) => m.sample_surface(10_000, &mut pnlk_geom::rng(seed))?.without_normals(),
+                Some(m) => m
+                    .sample_surface(10_000, &mut pnlk_geom::rng(seed))?
+                    .without_normals(),
                 None => loaded.cloud.without_normals(),
             };
             dense.normalize_unit_box()?;
@@ -305,10 +311,18 @@ fn finish(
     tables: &str,
 ) -> anyhow::Result<()> {
     let out = &c.out;
-    write(out, "trials.csv", trials_csv(trials, c.thresholds()).as_bytes())?;
+    write(
+        out,
+        "trials.csv",
+        trials_csv(trials, c.thresholds()).as_bytes(),
+    )?;
     write(out, "trials_twist.csv", twist_csv(trials).as_bytes())?;
     write(out, "summary.csv", summary_csv(cells).as_bytes())?;
-    write(out, "summary.json", serde_json::to_string_pretty(cells)?.as_bytes())?;
+    write(
+        out,
+        "summary.json",
+        serde_json::to_string_pretty(cells)?.as_bytes(),
+    )?;
     let mut images = Vec::new();
     for (stem, chart) in &charts {
         images.push(write_chart(out, stem, chart)?);
@@ -328,23 +342,33 @@ errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).\n\n{tables}\
     }
     write(out, "report.md", md.as_bytes())?;
     println!("{tables}");
-    println!("wrote {} (report.md, CSV, JSON, {} plots)", out.display(), images.len());
+    println!(
+        "wrote {} (report.md, CSV, JSON, {} plots)",
+        out.display(),
+        images.len()
+    );
     Ok(())
 }
 
-fn success_charts(cells: &[CellSummary], x_label: &str, x: impl Fn(&CellSummary) -> f64 + Copy) -> Vec<(String, Chart)> {
-    charts_by_group(cells, "Success rate", x_label, "success rate (%)", x, |c| 100.0 * c.success_rate)
-        .into_iter()
-        .map(|(s, mut ch)| {
-            ch.y_range = Some((0.0, 100.0));
-            (format!("success-{s}"), ch)
-        })
-        .collect()
+fn success_charts(
+    cells: &[CellSummary],
+    x_label: &str,
+    x: impl Fn(&CellSummary) -> f64 + Copy,
+) -> Vec<(String, Chart)> {
+    charts_by_group(cells, "Success rate", x_label, "success rate (%)", x, |c| {
+        100.0 * c.success_rate
+    })
+    .into_iter()
+    .map(|(s, mut ch)| {
+        ch.y_range = Some((0.0, 100.0));
+        (format!("success-{s}"), ch)
+    })
+    .collect()
 }
 
 fn angle(a: AngleArgs) -> anyhow::Result<()> {
     let c = &a.common;
-    if !(a.step > 0.0) || !(0.0..=180.0).contains(&a.max_angle) || a.trials == 0 {
+    if a.step.is_nan() || a.step <= 0.0 || !(0.0..=180.0).contains(&a.max_angle) || a.trials == 0 {
         anyhow::bail!("--step must be > 0, --max-angle in [0, 180] and --trials ≥ 1");
     }
     prepare_out(&c.out)?;
@@ -374,15 +398,24 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
     let charts = success_charts(&cells, "initial rotation angle (degrees)", |c| c.angle_deg);
     let mut tables = String::new();
     for (g, pr) in distinct(cells.iter().map(|x| (x.group.clone(), x.protocol))) {
-        let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g && x.protocol == pr).cloned().collect();
+        let sub: Vec<CellSummary> = cells
+            .iter()
+            .filter(|x| x.group == g && x.protocol == pr)
+            .cloned()
+            .collect();
         tables.push_str(&format!(
             "## {g}, {} protocol: success rate (median rotation error)\n\n{}\n",
             pr.name(),
-            markdown_table(&sub, "angle", |x| format!("{:.0}°", x.angle_deg), |x| format!(
-                "{:.0}% ({:.2}°)",
-                100.0 * x.success_rate,
-                x.median_rotation_deg
-            ))
+            markdown_table(
+                &sub,
+                "angle",
+                |x| format!("{:.0}°", x.angle_deg),
+                |x| format!(
+                    "{:.0}% ({:.2}°)",
+                    100.0 * x.success_rate,
+                    x.median_rotation_deg
+                )
+            )
         ));
     }
     let text = format!(
@@ -390,7 +423,11 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
 uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
 the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
 updates, ICP at most {} iterations from the centroid alignment. Model: {}.",
-        a.data.points, a.trials, c.lk_iterations, c.icp_iterations, a.model.name()
+        a.data.points,
+        a.trials,
+        c.lk_iterations,
+        c.icp_iterations,
+        a.model.name()
     );
     finish(c, "angle", &text, &trials, &cells, charts, &tables)
 }
@@ -398,19 +435,35 @@ updates, ICP at most {} iterations from the centroid alignment. Model: {}.",
 fn noise(a: NoiseArgs) -> anyhow::Result<()> {
     let c = &a.common;
     prepare_out(&c.out)?;
-    let paths: Vec<Option<PathBuf>> = if a.models.is_empty() { vec![None] } else { a.models.iter().cloned().map(Some).collect() };
+    let paths: Vec<Option<PathBuf>> = if a.models.is_empty() {
+        vec![None]
+    } else {
+        a.models.iter().cloned().map(Some).collect()
+    };
     let mut nets = Vec::new();
     for p in &paths {
-        let args = ModelArgs { model: p.clone(), pooling: Default::default() };
+        let args = ModelArgs {
+            model: p.clone(),
+            pooling: Default::default(),
+        };
         let m = args.load()?;
         let pooling = m.weights.config.pooling;
-        nets.push((format!("{} ({:?} pool)", args.name(), pooling).to_lowercase(), FusedPointNet::new(&m.weights).map_err(anyhow::Error::msg)?));
+        nets.push((
+            format!("{} ({:?} pool)", args.name(), pooling).to_lowercase(),
+            FusedPointNet::new(&m.weights).map_err(anyhow::Error::msg)?,
+        ));
     }
     let mut methods: Vec<Method> = nets
         .iter()
-        .map(|(n, net)| Method { name: format!("PointNetLK {n}"), kind: Kind::Lk(net as &dyn FeatureExtractor) })
+        .map(|(n, net)| Method {
+            name: format!("PointNetLK {n}"),
+            kind: Kind::Lk(net as &dyn FeatureExtractor),
+        })
         .collect();
-    methods.push(Method { name: "ICP point-to-point".into(), kind: Kind::Icp(IcpMethod::PointToPoint) });
+    methods.push(Method {
+        name: "ICP point-to-point".into(),
+        kind: Kind::Icp(IcpMethod::PointToPoint),
+    });
     let groups = groups(&a.data, c.seed)?;
     let cfg = AngleConfig {
         angles: vec![a.max_angle],
@@ -433,7 +486,16 @@ fn noise(a: NoiseArgs) -> anyhow::Result<()> {
         let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
         tables.push_str(&format!(
             "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(&sub, "noise", |x| format!("{}", x.noise), |x| format!("{:.0}% ({:.2}°)", 100.0 * x.success_rate, x.median_rotation_deg))
+            markdown_table(
+                &sub,
+                "noise",
+                |x| format!("{}", x.noise),
+                |x| format!(
+                    "{:.0}% ({:.2}°)",
+                    100.0 * x.success_rate,
+                    x.median_rotation_deg
+                )
+            )
         ));
     }
     let text = format!(
@@ -449,8 +511,17 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
     prepare_out(&c.out)?;
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
-    let cfg = pnlk::eval::time::TimeConfig { sizes: a.sizes.clone(), max_brute_force: a.max_brute_force, repeats: a.repeats };
-    let total = cfg.sizes.len() * 2 + cfg.sizes.iter().filter(|&&n| n <= cfg.max_brute_force).count();
+    let cfg = pnlk::eval::time::TimeConfig {
+        sizes: a.sizes.clone(),
+        max_brute_force: a.max_brute_force,
+        repeats: a.repeats,
+    };
+    let total = cfg.sizes.len() * 2
+        + cfg
+            .sizes
+            .iter()
+            .filter(|&&n| n <= cfg.max_brute_force)
+            .count();
     let mut p = Progress::new("time", total);
     let curves = pnlk::eval::time::run(&net, &cfg, |_, _, _| p.tick());
     p.finish();
@@ -461,7 +532,11 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
         }
     }
     write(&c.out, "times.csv", csv.as_bytes())?;
-    write(&c.out, "times.json", serde_json::to_string_pretty(&curves)?.as_bytes())?;
+    write(
+        &c.out,
+        "times.json",
+        serde_json::to_string_pretty(&curves)?.as_bytes(),
+    )?;
     let chart = Chart {
         title: "Registration time (10 iterations)".into(),
         x_label: "points per cloud".into(),
@@ -469,7 +544,11 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
         series: curves
             .iter()
             .map(|cv| Series {
-                name: format!("{} (slope {})", cv.method, cv.slope.map_or("–".into(), |s| format!("{s:.2}"))),
+                name: format!(
+                    "{} (slope {})",
+                    cv.method,
+                    cv.slope.map_or("–".into(), |s| format!("{s:.2}"))
+                ),
                 points: cv.points.iter().map(|&(n, ms)| (n as f64, ms)).collect(),
                 dashed: cv.method.contains("ICP"),
             })
@@ -479,13 +558,19 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let img = write_chart(&c.out, "time", &chart)?;
-    let mut table = String::from("| method | slope (log-log, upper half of sizes) | time at each size (ms) |\n|---|---|---|\n");
+    let mut table = String::from(
+        "| method | slope (log-log, upper half of sizes) | time at each size (ms) |\n|---|---|---|\n",
+    );
     for cv in &curves {
         table.push_str(&format!(
             "| {} | {} | {} |\n",
             cv.method,
             cv.slope.map_or("–".into(), |s| format!("{s:.2}")),
-            cv.points.iter().map(|(n, ms)| format!("{n}: {ms:.1}")).collect::<Vec<_>>().join(", ")
+            cv.points
+                .iter()
+                .map(|(n, ms)| format!("{n}: {ms:.1}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         ));
     }
     let md = format!(
@@ -512,7 +597,9 @@ fn cost(a: CostArgs) -> anyhow::Result<()> {
             Some(p) => {
                 let l = pnlk_io::load(p)?;
                 match l.mesh() {
-                    Some(m) => m.sample_surface(a.points, &mut pnlk_geom::rng(c.seed))?.without_normals(),
+                    Some(m) => m
+                        .sample_surface(a.points, &mut pnlk_geom::rng(c.seed))?
+                        .without_normals(),
                     None => l.cloud.resample(a.points, &mut pnlk_geom::rng(c.seed))?,
                 }
             }
@@ -528,10 +615,17 @@ fn cost(a: CostArgs) -> anyhow::Result<()> {
     let pts = pnlk::eval::cost::run(&net, &ra, &fb, a.steps)?;
     let mut csv = String::from("angle_deg,feature_residual,icp_cost\n");
     for p in &pts {
-        csv.push_str(&format!("{},{:.6},{:.8}\n", p.angle_deg, p.feature_residual, p.icp_cost));
+        csv.push_str(&format!(
+            "{},{:.6},{:.8}\n",
+            p.angle_deg, p.feature_residual, p.icp_cost
+        ));
     }
     write(&c.out, "cost.csv", csv.as_bytes())?;
-    write(&c.out, "cost.json", serde_json::to_string_pretty(&pts)?.as_bytes())?;
+    write(
+        &c.out,
+        "cost.json",
+        serde_json::to_string_pretty(&pts)?.as_bytes(),
+    )?;
     let norm = |v: Vec<f64>| -> Vec<f64> {
         let m = v.iter().cloned().fold(f64::MIN, f64::max).max(1e-300);
         v.into_iter().map(|x| x / m).collect()
@@ -543,15 +637,37 @@ fn cost(a: CostArgs) -> anyhow::Result<()> {
         x_label: "rotation about z (degrees)".into(),
         y_label: "cost / its maximum".into(),
         series: vec![
-            Series { name: "PointNetLK feature residual".into(), points: pts.iter().zip(&fr).map(|(p, v)| (p.angle_deg, *v)).collect(), dashed: false },
-            Series { name: "ICP cost (mean squared NN distance)".into(), points: pts.iter().zip(&ic).map(|(p, v)| (p.angle_deg, *v)).collect(), dashed: true },
+            Series {
+                name: "PointNetLK feature residual".into(),
+                points: pts
+                    .iter()
+                    .zip(&fr)
+                    .map(|(p, v)| (p.angle_deg, *v))
+                    .collect(),
+                dashed: false,
+            },
+            Series {
+                name: "ICP cost (mean squared NN distance)".into(),
+                points: pts
+                    .iter()
+                    .zip(&ic)
+                    .map(|(p, v)| (p.angle_deg, *v))
+                    .collect(),
+                dashed: true,
+            },
         ],
         v_line: Some((0.0, "ground truth 0°".into())),
         y_range: Some((0.0, 1.05)),
         ..Default::default()
     };
     let img = write_chart(&c.out, "cost", &chart)?;
-    let argmin = |v: &[f64]| pts[v.iter().enumerate().fold(0, |b, (i, x)| if *x < v[b] { i } else { b })].angle_deg;
+    let argmin = |v: &[f64]| {
+        pts[v
+            .iter()
+            .enumerate()
+            .fold(0, |b, (i, x)| if *x < v[b] { i } else { b })]
+        .angle_deg
+    };
     let text = format!(
         "minimum of the feature residual at {:.0}°, of the ICP cost at {:.0}° (ground truth 0°)",
         argmin(&fr),
@@ -560,9 +676,15 @@ fn cost(a: CostArgs) -> anyhow::Result<()> {
     let md = format!(
         "# pnlk eval cost\n\nShapes: {} rotated about z through 360° in {} steps against {}, both centred, {} points each. \
 Model: {}. Seed {}. pnlk {}.\n\n{text}.\n\n![{img}]({img})\n",
-        a.rotated.as_ref().map_or("a procedural chair".into(), |p| p.display().to_string()),
+        a.rotated
+            .as_ref()
+            .map_or("a procedural chair".into(), |p| p.display().to_string()),
         a.steps,
-        a.fixed.as_ref().map_or("another procedural chair".into(), |p| p.display().to_string()),
+        a.fixed
+            .as_ref()
+            .map_or("another procedural chair".into(), |p| p
+                .display()
+                .to_string()),
         a.points,
         a.model.name(),
         c.seed,
@@ -581,7 +703,10 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
         None => PathBuf::from("../shared/data/stanford_bunny/data/bun.conf"),
     };
     if !conf.is_file() {
-        anyhow::bail!("{}: no poses file (pass --conf FILE, a Stanford .conf with its scans beside it)", conf.display());
+        anyhow::bail!(
+            "{}: no poses file (pass --conf FILE, a Stanford .conf with its scans beside it)",
+            conf.display()
+        );
     }
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
@@ -616,18 +741,42 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     let mut tables = format!(
         "## All {} overlapping pairs: success rate (median rotation error)\n\n{}\n",
         pairs.len(),
-        markdown_table(&total, "initial error", |x| format!("{:.0}°", x.angle_deg), |x| format!("{:.0}% ({:.2}°)", 100.0 * x.success_rate, x.median_rotation_deg))
+        markdown_table(
+            &total,
+            "initial error",
+            |x| format!("{:.0}°", x.angle_deg),
+            |x| format!(
+                "{:.0}% ({:.2}°)",
+                100.0 * x.success_rate,
+                x.median_rotation_deg
+            )
+        )
     );
     tables.push_str(&format!(
         "## Per pair: success rate (median rotation error)\n\n{}\n",
-        markdown_table(&cells, "pair, initial error", |x| format!("{}, {:.0}°", x.group, x.angle_deg), |x| format!("{:.0}% ({:.2}°)", 100.0 * x.success_rate, x.median_rotation_deg))
+        markdown_table(
+            &cells,
+            "pair, initial error",
+            |x| format!("{}, {:.0}°", x.group, x.angle_deg),
+            |x| format!(
+                "{:.0}% ({:.2}°)",
+                100.0 * x.success_rate,
+                x.median_rotation_deg
+            )
+        )
     ));
     let text = format!(
         "Scans: {} ({} scans, {} overlapping ordered pairs: ≥ {:.0}% of the source within {:.1}% of the template's size once aligned). \
 Each trial resamples both scans to {} points, brings the source into the template's frame by the ground truth, and turns it by the \
 initial error about its centroid (a random axis). Translation errors are in units of the template's largest extent. ICP starts from there (not from the centroids) and \
 trims the worst {:.0}% of its correspondences each step.",
-        conf.display(), scans.len(), pairs.len(), 100.0 * cfg.min_overlap, 100.0 * cfg.overlap_distance, cfg.points, 100.0 * a.trim
+        conf.display(),
+        scans.len(),
+        pairs.len(),
+        100.0 * cfg.min_overlap,
+        100.0 * cfg.overlap_distance,
+        cfg.points,
+        100.0 * a.trim
     );
     let mut cells_all = total.clone();
     cells_all.extend(cells);

@@ -44,8 +44,11 @@ pub fn write_views(
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
     if let Some(p) = html {
-        pnlk_io::write_atomic(p, pnlk::render::render_html(source, template, g, title).as_bytes())
-            .with_context(|| format!("cannot write {}", p.display()))?;
+        pnlk_io::write_atomic(
+            p,
+            pnlk::render::render_html(source, template, g, title).as_bytes(),
+        )
+        .with_context(|| format!("cannot write {}", p.display()))?;
     }
     Ok(())
 }
@@ -57,7 +60,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let source = a.load.load(&a.source)?.cloud;
     let template = a.load.load(&a.template)?.cloud;
     if source.is_empty() || template.is_empty() {
-        anyhow::bail!("an empty cloud: {} has {} points, {} has {}", a.source.display(), source.len(), a.template.display(), template.len());
+        anyhow::bail!(
+            "an empty cloud: {} has {} points, {} has {}",
+            a.source.display(),
+            source.len(),
+            a.template.display(),
+            template.len()
+        );
     }
     let g = match &a.transform {
         Some(p) => pnlk_io::transform::read_transform(p)?,

@@ -158,7 +158,10 @@ fn classifier(a: ClassifierArgs) -> anyhow::Result<()> {
     }
     let device = Device::flex().autodiff();
     let log = train_classifier(&s, &a.out, &device, reporter())?;
-    if let Some(e) = log.iter().max_by(|x, y| x.val_accuracy.total_cmp(&y.val_accuracy)) {
+    if let Some(e) = log
+        .iter()
+        .max_by(|x, y| x.val_accuracy.total_cmp(&y.val_accuracy))
+    {
         println!(
             "trained {} epochs, {:.2} s per step; best validation accuracy {:.0}% (epoch {}); PointNet: {}",
             log.len(),

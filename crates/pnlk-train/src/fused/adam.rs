@@ -56,8 +56,14 @@ impl Adam {
         let mut t = BTreeMap::new();
         for (name, g) in [("m", &self.m), ("v", &self.v)] {
             for (l, (w, b)) in g.w.iter().zip(&g.b).enumerate() {
-                t.insert(format!("{name}.{l}.w"), Tensor::f32(vec![w.len()], w.clone()));
-                t.insert(format!("{name}.{l}.b"), Tensor::f32(vec![b.len()], b.clone()));
+                t.insert(
+                    format!("{name}.{l}.w"),
+                    Tensor::f32(vec![w.len()], w.clone()),
+                );
+                t.insert(
+                    format!("{name}.{l}.b"),
+                    Tensor::f32(vec![b.len()], b.clone()),
+                );
             }
         }
         let meta = BTreeMap::from([("adam.t".to_string(), self.t.to_string())]);

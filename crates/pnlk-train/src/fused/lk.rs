@@ -186,8 +186,7 @@ fn backprop(
                     gy.extend(g.iter().map(|&v| (v / n) as f32));
                     let last = c + 1 == clouds.len() && p + 1 == cloud.len();
                     if rows.len() >= ROWS || last {
-                        let pts: Vec<[f32; 3]> =
-                            rows.iter().map(|&(c, p)| clouds[c][p]).collect();
+                        let pts: Vec<[f32; 3]> = rows.iter().map(|&(c, p)| clouds[c][p]).collect();
                         let gp = mlp.backward(&pts, &gy, grads, want_points);
                         finish(&mut rows, gp);
                         gy.clear();
@@ -233,11 +232,9 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
             (f0.f[p * k + c] as f64 - f6.f[(i * b + p) * k + c] as f64) / cfg.delta
         });
         let a = j.transpose() * &j;
-        let ai = a
-            .clone()
-            .cholesky()
-            .map(|c| c.inverse())
-            .ok_or_else(|| format!("pair {p}: the Jacobian is singular (JᵀJ is not positive definite)"))?;
+        let ai = a.clone().cholesky().map(|c| c.inverse()).ok_or_else(|| {
+            format!("pair {p}: the Jacobian is singular (JᵀJ is not positive definite)")
+        })?;
         pinv.push(&ai * j.transpose());
         ainv.push(ai);
         jac.push(j);
@@ -251,7 +248,10 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
     for _ in 0..cfg.iterations {
         let g = gs.last().cloned().unwrap_or_default();
         let moved: Vec<Vec<[f32; 3]>> = (0..b).map(|p| apply(&g[p], &q1[p])).collect();
-        let fk = features(&net, &moved.iter().map(|v| v.as_slice()).collect::<Vec<_>>());
+        let fk = features(
+            &net,
+            &moved.iter().map(|v| v.as_slice()).collect::<Vec<_>>(),
+        );
         let mut xk = Vec::with_capacity(b);
         let mut rk = Vec::with_capacity(b);
         let mut gn = Vec::with_capacity(b);

@@ -64,7 +64,10 @@ impl Default for AngleConfig {
 
 /// The procedural families, seen and unseen in training, `per_family` fresh shapes of each
 /// (the seed differs from training's).
-pub fn procedural_groups(per_family: usize, seed: u64) -> Result<Vec<Group>, crate::data::DataError> {
+pub fn procedural_groups(
+    per_family: usize,
+    seed: u64,
+) -> Result<Vec<Group>, crate::data::DataError> {
     let mk = |name: &str, set: ProceduralSet| -> Result<Group, crate::data::DataError> {
         Ok(Group {
             name: name.into(),
@@ -74,8 +77,14 @@ pub fn procedural_groups(per_family: usize, seed: u64) -> Result<Vec<Group>, cra
         })
     };
     Ok(vec![
-        mk("seen", ProceduralSet::seen(per_family, 10_000, seed ^ 0xE7A1))?,
-        mk("unseen", ProceduralSet::unseen(per_family, 10_000, seed ^ 0xE7A1))?,
+        mk(
+            "seen",
+            ProceduralSet::seen(per_family, 10_000, seed ^ 0xE7A1),
+        )?,
+        mk(
+            "unseen",
+            ProceduralSet::unseen(per_family, 10_000, seed ^ 0xE7A1),
+        )?,
     ])
 }
 
@@ -90,7 +99,9 @@ pub fn modelnet_groups(
     let mut out = Vec::new();
     for (name, cats) in [("seen", &HALF1), ("unseen", &HALF2)] {
         let set = ModelNetSet::open(root, Split::Test, cats, 10_000, PointSource::Surface, seed)
-            .or_else(|_| ModelNetSet::open(root, Split::Flat, cats, 10_000, PointSource::Surface, seed));
+            .or_else(|_| {
+                ModelNetSet::open(root, Split::Flat, cats, 10_000, PointSource::Surface, seed)
+            });
         let Ok(set) = set else { continue };
         let mut count = vec![0usize; cats.len()];
         let mut clouds = Vec::new();
@@ -151,7 +162,11 @@ pub fn run(
                             noise,
                             seed,
                         };
-                        let from = if protocol == Protocol::Exact { &template } else { dense };
+                        let from = if protocol == Protocol::Exact {
+                            &template
+                        } else {
+                            dense
+                        };
                         let pair = make_pair(from, &spec)?;
                         for m in methods {
                             let start = Instant::now();

@@ -47,7 +47,8 @@ pub fn run(
                 .sum::<f64>()
                 .sqrt();
             let d = nearest_distances(&tree, moved.points());
-            let cost = d.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>() / d.len().max(1) as f64;
+            let cost =
+                d.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>() / d.len().max(1) as f64;
             Ok(CostPoint {
                 angle_deg: deg,
                 feature_residual: residual,

@@ -117,8 +117,14 @@ pub fn parse_methods<'a>(
         .map(|m| {
             let (name, kind) = match m {
                 "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net)),
-                "icp" => ("ICP point-to-point".to_string(), Kind::Icp(IcpMethod::PointToPoint)),
-                "icp-pl" => ("ICP point-to-plane".to_string(), Kind::Icp(IcpMethod::PointToPlane)),
+                "icp" => (
+                    "ICP point-to-point".to_string(),
+                    Kind::Icp(IcpMethod::PointToPoint),
+                ),
+                "icp-pl" => (
+                    "ICP point-to-plane".to_string(),
+                    Kind::Icp(IcpMethod::PointToPlane),
+                ),
                 "lk+icp" => (
                     format!("PointNetLK ({model_name}) + ICP"),
                     Kind::LkIcp(net, IcpMethod::PointToPoint),

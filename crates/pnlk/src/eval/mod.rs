@@ -120,7 +120,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// Summarises trials per (group, method, protocol, angle, noise), in first-seen order;
@@ -253,7 +257,10 @@ mod tests {
             truth,
             seconds: 0.5,
         };
-        let s = summarise(&[mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)], (5.0, 0.01));
+        let s = summarise(
+            &[mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)],
+            (5.0, 0.01),
+        );
         assert_eq!(s.len(), 1);
         let c = &s[0];
         assert_eq!(c.count, 4);

@@ -49,7 +49,11 @@ pub fn twist_csv(trials: &[Trial]) -> String {
     for t in trials {
         let a = t.estimate.log();
         let b = t.truth.inverse().log();
-        let row: Vec<String> = a.iter().chain(b.iter()).map(|v| format!("{v:.9}")).collect();
+        let row: Vec<String> = a
+            .iter()
+            .chain(b.iter())
+            .map(|v| format!("{v:.9}"))
+            .collect();
         s.push_str(&row.join(","));
         s.push('\n');
     }
@@ -108,9 +112,18 @@ pub fn distinct<T: PartialEq + Clone>(v: impl Iterator<Item = T>) -> Vec<T> {
 pub fn slug(s: &str) -> String {
     let s: String = s
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
         .collect();
-    s.split('-').filter(|p| !p.is_empty()).collect::<Vec<_>>().join("-")
+    s.split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
 }
 
 /// One chart per (group, protocol): `y(cell)` against `x(cell)`, one line per method.

@@ -99,8 +99,8 @@ pub fn overlapping_pairs(scans: &[Scan], cfg: &ScansConfig) -> Vec<(usize, usize
                 continue;
             }
             let near = nearest_distances(&tree, world[j].points());
-            let overlap = near.iter().filter(|&&v| (v as f64) < d).count() as f64
-                / near.len().max(1) as f64;
+            let overlap =
+                near.iter().filter(|&&v| (v as f64) < d).count() as f64 / near.len().max(1) as f64;
             if overlap >= cfg.min_overlap {
                 out.push((i, j, overlap));
             }
@@ -126,12 +126,18 @@ pub fn run(
     for (pi, &(i, j, _)) in overlapping_pairs(scans, cfg).iter().enumerate() {
         let (a, b) = (&scans[i], &scans[j]);
         let b_to_a = a.pose.inverse().compose(&b.pose);
-        let scale = a.cloud.bounding_box().map_or(1.0, |bb| bb.max_extent() as f64);
+        let scale = a
+            .cloud
+            .bounding_box()
+            .map_or(1.0, |bb| bb.max_extent() as f64);
         for (ei, &err) in cfg.errors_deg.iter().enumerate() {
             for t in 0..cfg.trials {
                 let seed = cfg.seed ^ ((pi as u64) << 32) ^ ((ei as u64) << 16) ^ t as u64;
                 let template = a.cloud.resample(cfg.points, &mut rng(seed))?;
-                let in_a = b.cloud.resample(cfg.points, &mut rng(seed + 1))?.transformed(&b_to_a);
+                let in_a = b
+                    .cloud
+                    .resample(cfg.points, &mut rng(seed + 1))?
+                    .transformed(&b_to_a);
                 let c = in_a.centroid()?;
                 let c = Vector3::new(c[0], c[1], c[2]);
                 let p = TestPerturbation::sample(err, 0.0, &mut rng(seed + 2))?;

@@ -22,7 +22,9 @@ pub struct TimeConfig {
 impl Default for TimeConfig {
     fn default() -> Self {
         Self {
-            sizes: vec![500, 1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000, 1_000_000],
+            sizes: vec![
+                500, 1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000, 200_000, 500_000, 1_000_000,
+            ],
             max_brute_force: 20_000,
             repeats: 3,
         }
@@ -41,11 +43,27 @@ pub struct TimeCurve {
 }
 
 /// Times every method at every size; `tick(method, n, ms)` after each measurement.
-pub fn run(net: &FusedPointNet, cfg: &TimeConfig, mut tick: impl FnMut(&str, usize, f64)) -> Vec<TimeCurve> {
+pub fn run(
+    net: &FusedPointNet,
+    cfg: &TimeConfig,
+    mut tick: impl FnMut(&str, usize, f64),
+) -> Vec<TimeCurve> {
     let mut curves = vec![
-        TimeCurve { method: "PointNetLK".into(), points: vec![], slope: None },
-        TimeCurve { method: "ICP (kd-tree)".into(), points: vec![], slope: None },
-        TimeCurve { method: "ICP (brute force)".into(), points: vec![], slope: None },
+        TimeCurve {
+            method: "PointNetLK".into(),
+            points: vec![],
+            slope: None,
+        },
+        TimeCurve {
+            method: "ICP (kd-tree)".into(),
+            points: vec![],
+            slope: None,
+        },
+        TimeCurve {
+            method: "ICP (brute force)".into(),
+            points: vec![],
+            slope: None,
+        },
     ];
     let kd = bench_icp(IcpMethod::PointToPoint, false, 10);
     let brute = bench_icp(IcpMethod::PointToPoint, true, 10);

@@ -321,7 +321,11 @@ impl FusedPointNet {
     /// that sets it (`u32::MAX` where the channel is 0, so no point does). Both
     /// `clouds.len() × K`, row by row. For max pooling only.
     pub fn forward_argmax(&self, clouds: &[&[[f32; 3]]]) -> (Vec<f32>, Vec<u32>) {
-        assert_eq!(self.config.pooling, Pooling::Max, "arg-max needs max pooling");
+        assert_eq!(
+            self.config.pooling,
+            Pooling::Max,
+            "arg-max needs max pooling"
+        );
         let k = self.config.dim();
         let items: Vec<(usize, usize)> = clouds
             .iter()
@@ -335,9 +339,7 @@ impl FusedPointNet {
                 let pts = &clouds[ci][lo..(lo + TILE).min(clouds[ci].len())];
                 let mut acc = vec![0f32; k];
                 let mut arg = vec![u32::MAX; k];
-                self.with_scratch(|s| {
-                    self.tile_arg(pts, s, &mut acc, Some((&mut arg, lo as u32)))
-                });
+                self.with_scratch(|s| self.tile_arg(pts, s, &mut acc, Some((&mut arg, lo as u32))));
                 (acc, arg)
             })
             .collect();
@@ -383,7 +385,10 @@ impl FeatureExtractor for FusedPointNet {
         let k = self.config.dim();
         // A channel that is 0 everywhere has a zero tangent at any point: use point 0.
         let (_, arg) = self.forward_argmax(&[points]);
-        let arg: Vec<usize> = arg.iter().map(|&a| if a == u32::MAX { 0 } else { a as usize }).collect();
+        let arg: Vec<usize> = arg
+            .iter()
+            .map(|&a| if a == u32::MAX { 0 } else { a as usize })
+            .collect();
         let mut unique: Vec<usize> = arg.clone();
         unique.sort_unstable();
         unique.dedup();

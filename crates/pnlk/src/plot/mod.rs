@@ -160,10 +160,8 @@ impl Chart {
         let (mut lo, mut hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });
-        if !x {
-            if let Some(r) = self.y_range {
-                return r;
-            }
+        if let (false, Some(r)) = (x, self.y_range) {
+            return r;
         }
         if !lo.is_finite() {
             return if log { (1.0, 10.0) } else { (0.0, 1.0) };
@@ -239,19 +237,39 @@ impl Chart {
             vertical,
         };
         // Grid and ticks.
-        let xt = if self.log_x { log_ticks(x0, x1) } else { linear_ticks(x0, x1) };
-        let yt = if self.log_y { log_ticks(y0, y1) } else { linear_ticks(y0, y1) };
+        let xt = if self.log_x {
+            log_ticks(x0, x1)
+        } else {
+            linear_ticks(x0, x1)
+        };
+        let yt = if self.log_y {
+            log_ticks(y0, y1)
+        } else {
+            linear_ticks(y0, y1)
+        };
         for &v in &xt {
             let x = tx(v);
             out.push(line((x, TOP), (x, TOP + ph), grey, 1.0, false));
             out.push(line((x, TOP + ph), (x, TOP + ph + 5.0), black, 1.0, false));
-            out.push(text((x, TOP + ph + 20.0), &label(v, self.log_x), 12.0, 1, false));
+            out.push(text(
+                (x, TOP + ph + 20.0),
+                &label(v, self.log_x),
+                12.0,
+                1,
+                false,
+            ));
         }
         for &v in &yt {
             let y = ty(v);
             out.push(line((LEFT, y), (LEFT + pw, y), grey, 1.0, false));
             out.push(line((LEFT - 5.0, y), (LEFT, y), black, 1.0, false));
-            out.push(text((LEFT - 8.0, y + 4.0), &label(v, self.log_y), 12.0, 2, false));
+            out.push(text(
+                (LEFT - 8.0, y + 4.0),
+                &label(v, self.log_y),
+                12.0,
+                2,
+                false,
+            ));
         }
         // Axes box.
         for (a, b) in [
@@ -263,7 +281,13 @@ impl Chart {
             out.push(line(a, b, black, 1.0, false));
         }
         out.push(text((w / 2.0, 24.0), &self.title, 12.0, 1, false));
-        out.push(text((LEFT + pw / 2.0, H - 14.0), &self.x_label, 13.0, 1, false));
+        out.push(text(
+            (LEFT + pw / 2.0, H - 14.0),
+            &self.x_label,
+            13.0,
+            1,
+            false,
+        ));
         out.push(text((22.0, TOP + ph / 2.0), &self.y_label, 13.0, 1, true));
         // Reference lines.
         let red = [180, 0, 0];
@@ -296,7 +320,11 @@ impl Chart {
                 out.push(line(w[0], w[1], color, 2.0, s.dashed));
             }
             for p in &pts {
-                out.push(Shape::Dot { at: *p, color, r: 3.0 });
+                out.push(Shape::Dot {
+                    at: *p,
+                    color,
+                    r: 3.0,
+                });
             }
             let ly = TOP + 12.0 + 20.0 * i as f64;
             let lx = LEFT + pw + 12.0;

@@ -15,7 +15,12 @@ pub struct Canvas {
 impl Canvas {
     /// A canvas filled with `background`.
     pub fn new(width: usize, height: usize, background: Rgb) -> Self {
-        let pixels = background.iter().copied().cycle().take(width * height * 3).collect();
+        let pixels = background
+            .iter()
+            .copied()
+            .cycle()
+            .take(width * height * 3)
+            .collect();
         Self {
             width,
             height,

@@ -4,7 +4,9 @@ use super::Shape;
 use std::fmt::Write;
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 pub(crate) fn render(shapes: &[Shape], w: f64, h: f64) -> String {
@@ -29,7 +31,11 @@ pub(crate) fn render(shapes: &[Shape], w: f64, h: f64) -> String {
                 color[0],
                 color[1],
                 color[2],
-                if *dashed { " stroke-dasharray=\"6,4\"" } else { "" }
+                if *dashed {
+                    " stroke-dasharray=\"6,4\""
+                } else {
+                    ""
+                }
             ),
             Shape::Dot { at, color, r } => writeln!(
                 s,
