@@ -509,17 +509,28 @@ pub fn read_json_or_toml<T: serde::Serialize + serde::de::DeserializeOwned>(
         serde_json::from_str(&text).map_err(io(path))?
     };
     let mut base = serde_json::to_value(defaults).map_err(io(path))?;
-    merge(&mut base, value);
+    merge(&mut base, value, "").map_err(|e| TrainError::Invalid(format!("{}: {e}", path.display())))?;
     serde_json::from_value(base).map_err(io(path))
 }
 
-fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+/// Merges `over` into `base`; a key that `base` does not have is an error (a misspelt or
+/// misplaced setting would otherwise be ignored without a word).
+fn merge(base: &mut serde_json::Value, over: serde_json::Value, at: &str) -> Result<(), String> {
     match (base, over) {
         (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
             for (k, v) in o {
-                merge(b.entry(k).or_insert(serde_json::Value::Null), v);
+                let path = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+                let Some(slot) = b.get_mut(&k) else {
+                    let known: Vec<&String> = b.keys().collect();
+                    return Err(format!("unknown setting {path:?} (known here: {known:?})"));
+                };
+                merge(slot, v, &path)?;
             }
+            Ok(())
         }
-        (b, o) => *b = o,
+        (b, o) => {
+            *b = o;
+            Ok(())
+        }
     }
 }

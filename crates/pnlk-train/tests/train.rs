@@ -205,4 +205,8 @@ fn settings_files_name_only_what_they_change() {
     assert_eq!(s.model.pooling, pnlk::model::Pooling::Avg);
     std::fs::write(&p, "epochs = \"many\"\n").unwrap();
     assert!(read_settings(&p).is_err());
+    // A key in the wrong table (after [model]) is named, not ignored.
+    std::fs::write(&p, "[model]\npooling = \"avg\"\ntranslation_weight = 3.0\n").unwrap();
+    let e = read_settings(&p).unwrap_err().to_string();
+    assert!(e.contains("model.translation_weight"), "{e}");
 }
