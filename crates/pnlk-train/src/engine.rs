@@ -221,3 +221,27 @@ impl Engine for FusedEngine {
         Ok(())
     }
 }
+
+/// A batch of `b` training pairs of `n` points (procedural shapes, independent samples, the
+/// reference perturbations): the workload of the step timings in `pnlk bench --train`.
+pub fn bench_batch(b: usize, n: usize, seed: u64) -> Result<Vec<Pair>, TrainError> {
+    use pnlk::data::Dataset;
+    let set = pnlk::data::procedural::ProceduralSet::seen(b.div_ceil(8).max(1), 2 * n, seed);
+    (0..b)
+        .map(|i| {
+            let s = set
+                .get(i % set.len())
+                .map_err(|e| TrainError::Invalid(e.to_string()))?;
+            let pts = s.cloud.points();
+            let igt = Se3::exp(&pnlk_geom::perturb::training_twist(
+                0.8,
+                &mut pnlk_geom::rng(seed + i as u64),
+            ));
+            Ok((
+                pts[..n].to_vec(),
+                pts[n..2 * n].iter().map(|p| igt.apply_f32(*p)).collect(),
+                igt,
+            ))
+        })
+        .collect()
+}

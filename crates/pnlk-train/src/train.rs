@@ -509,7 +509,8 @@ pub fn read_json_or_toml<T: serde::Serialize + serde::de::DeserializeOwned>(
         serde_json::from_str(&text).map_err(io(path))?
     };
     let mut base = serde_json::to_value(defaults).map_err(io(path))?;
-    merge(&mut base, value, "").map_err(|e| TrainError::Invalid(format!("{}: {e}", path.display())))?;
+    merge(&mut base, value, "")
+        .map_err(|e| TrainError::Invalid(format!("{}: {e}", path.display())))?;
     serde_json::from_value(base).map_err(io(path))
 }
 
@@ -519,7 +520,11 @@ fn merge(base: &mut serde_json::Value, over: serde_json::Value, at: &str) -> Res
     match (base, over) {
         (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
             for (k, v) in o {
-                let path = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+                let path = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
                 let Some(slot) = b.get_mut(&k) else {
                     let known: Vec<&String> = b.keys().collect();
                     return Err(format!("unknown setting {path:?} (known here: {known:?})"));

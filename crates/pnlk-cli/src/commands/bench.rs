@@ -30,8 +30,54 @@ pub struct Args {
     /// Leave out the ICP rows.
     #[arg(long)]
     no_icp: bool,
+    /// Also time a training step (B = 32, N = 1024, 10 unrolled iterations, J not detached,
+    /// Adam) of the fused engine.
+    #[arg(long)]
+    train: bool,
+    /// With --train, also the burn engine's step (slow: tens of seconds).
+    #[arg(long)]
+    train_burn: bool,
     #[command(flatten)]
     model: ModelArgs,
+}
+
+/// The process's peak resident memory so far, in MB (Linux).
+fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Times the training step of the reference unit on `engine`; (median ms, peak RSS MB).
+fn train_step_ms(engine: &str, repeats: usize) -> anyhow::Result<(f64, Option<f64>)> {
+    use burn::prelude::*;
+    use pnlk_train::engine::{BurnEngine, Engine, FusedEngine, bench_batch};
+    use pnlk_train::train::TrainLkSettings;
+    let s = TrainLkSettings::new()
+        .with_batch_size(32)
+        .with_points(1024)
+        .with_iterations(10);
+    let batch = bench_batch(32, 1024, 3)?;
+    let init = PointNetWeights::random(PointNetConfig::default(), 1);
+    let mut e: Box<dyn Engine> = match engine {
+        "burn" => Box::new(BurnEngine::new(&init, &s, &Device::flex().autodiff())?),
+        _ => {
+            let mut f = FusedEngine::new(&init, &s)?;
+            f.normalise(&batch[0].0);
+            Box::new(f)
+        }
+    };
+    let mut err = None;
+    let ms = median_ms(repeats, || {
+        if let Err(x) = e.step(&batch, 1e-4) {
+            err = Some(x);
+        }
+    });
+    if let Some(x) = err {
+        return Err(x.into());
+    }
+    Ok((ms, peak_rss_mb()))
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -102,8 +148,34 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
         }
     }
+    let mut train = serde_json::Map::new();
+    if a.train {
+        let (ms, rss) = train_step_ms("fused", a.repeats.min(3))?;
+        train.insert("fused_ms".into(), json!(ms));
+        train.insert("fused_peak_rss_mb".into(), json!(rss));
+        if !a.json {
+            println!(
+                "train step (fused; B=32, N=1024, 10 it): {:.0} ms, peak RSS {:.0} MB",
+                ms,
+                rss.unwrap_or(f64::NAN)
+            );
+        }
+        if a.train_burn {
+            let (ms, rss) = train_step_ms("burn", 1)?;
+            train.insert("burn_ms".into(), json!(ms));
+            train.insert("burn_peak_rss_mb".into(), json!(rss));
+            if !a.json {
+                println!(
+                    "train step (burn;  B=32, N=1024, 10 it): {:.0} ms, peak RSS {:.0} MB",
+                    ms,
+                    rss.unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
     if a.json {
         print_json(&json!({
+            "train_step": train,
             "icp_ms": icp_ms,
             "register_ms": register_ms,
             "forward_ms": { "1000": fwd },
