@@ -2,6 +2,7 @@
 //! 1024-512-256-C with BatchNorm, ReLU and dropout), with rotation about z and jitter as
 //! augmentation. Its PointNet initialises `pnlk train lk` (`--init`), as in the paper.
 
+use crate::engine::tensor3;
 use crate::pointnet::{PointNet, PointNetModelConfig};
 use crate::train::{TrainError, atomic, io};
 use burn::module::Module;
@@ -151,13 +152,9 @@ fn augment(s: &Sample, points: usize, jitter: f64, seed: u64) -> Vec<[f32; 3]> {
         .collect()
 }
 
-fn batch_tensor(clouds: &[Vec<[f32; 3]>], device: &Device) -> Tensor<3> {
-    let n = clouds[0].len();
-    let flat: Vec<f32> = clouds
-        .iter()
-        .flat_map(|c| c.iter().flatten().copied())
-        .collect();
-    Tensor::from_data(TensorData::new(flat, [clouds.len(), n, 3]), device)
+
+fn refs(c: &[Vec<[f32; 3]>]) -> Vec<&[[f32; 3]]> {
+    c.iter().map(|v| v.as_slice()).collect()
 }
 
 fn one_hot(labels: &[usize], classes: usize, device: &Device) -> Tensor<2> {
@@ -290,7 +287,7 @@ pub fn train_classifier(
                 })
                 .collect();
             let labels: Vec<usize> = batch.iter().map(|x| class_of(&families, x.label)).collect();
-            let logits = model.forward(batch_tensor(&clouds, device));
+            let logits = model.forward(tensor3(&refs(&clouds), device));
             let predicted = argmax_rows(logits.clone().detach());
             right += predicted
                 .iter()
@@ -345,7 +342,7 @@ pub fn train_classifier(
                 .map(|(k, x)| augment(x, s.points, 0.0, 777 + (i + k) as u64))
                 .collect();
             let dev = device.clone().inner();
-            let p = argmax_rows(eval.forward(batch_tensor(&clouds, &dev)));
+            let p = argmax_rows(eval.forward(tensor3(&refs(&clouds), &dev)));
             vr += p
                 .iter()
                 .zip(&samples)

@@ -71,7 +71,8 @@ impl BurnEngine {
     }
 }
 
-fn tensor3(clouds: &[&[[f32; 3]]], device: &Device) -> Tensor<3> {
+/// Clouds of equal size as one `[B, N, 3]` tensor.
+pub(crate) fn tensor3(clouds: &[&[[f32; 3]]], device: &Device) -> Tensor<3> {
     let n = clouds[0].len();
     let flat: Vec<f32> = clouds
         .iter()
