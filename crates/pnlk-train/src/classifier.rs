@@ -152,7 +152,6 @@ fn augment(s: &Sample, points: usize, jitter: f64, seed: u64) -> Vec<[f32; 3]> {
         .collect()
 }
 
-
 fn refs(c: &[Vec<[f32; 3]>]) -> Vec<&[[f32; 3]]> {
     c.iter().map(|v| v.as_slice()).collect()
 }

@@ -98,7 +98,7 @@ fn linear_ticks(lo: f64, hi: f64) -> Vec<f64> {
     let step = [1.0, 2.0, 2.5, 5.0, 10.0]
         .iter()
         .map(|m| m * mag)
-        .find(|s| span / s <= 8.0)
+        .find(|s| span / s <= 10.0 + 1e-9)
         .unwrap_or(10.0 * mag);
     let first = (lo / step).ceil() * step;
     (0..)
@@ -344,5 +344,70 @@ impl Chart {
         let mut c = Canvas::new(self.width().ceil() as usize, H as usize, [255, 255, 255]);
         c.draw(&self.shapes());
         c.to_png()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chart() -> Chart {
+        Chart {
+            title: "t".into(),
+            x_label: "angle (degrees)".into(),
+            y_label: "success (%)".into(),
+            series: vec![Series {
+                name: "LK".into(),
+                points: vec![(0.0, 100.0), (45.0, 50.0), (90.0, 0.0)],
+                dashed: false,
+            }],
+            y_range: Some((0.0, 100.0)),
+            h_line: Some((50.0, "threshold".into())),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(
+            linear_ticks(0.0, 90.0),
+            vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0]
+        );
+        let t = linear_ticks(0.0, 1.0);
+        assert_eq!(t.len(), 11);
+        assert!((t[10] - 1.0).abs() < 1e-12);
+        assert_eq!(log_ticks(500.0, 1e6), vec![1e3, 1e4, 1e5, 1e6]);
+        assert_eq!(label(1e6, true), "10⁶");
+        assert_eq!(label(0.5, false), "0.5");
+    }
+
+    #[test]
+    fn svg_has_the_labels_the_legend_and_the_points() {
+        let s = chart().to_svg();
+        for t in [
+            "angle (degrees)",
+            "success (%)",
+            ">LK<",
+            "threshold",
+            ">90<",
+        ] {
+            assert!(s.contains(t), "{t} missing");
+        }
+        assert_eq!(s.matches("<circle").count(), 3);
+    }
+
+    #[test]
+    fn png_puts_the_series_where_the_data_is() {
+        let c = chart();
+        let mut canvas = Canvas::new(c.width().ceil() as usize, H as usize, [255, 255, 255]);
+        canvas.draw(&c.shapes());
+        // (0, 100) is the plot's top-left corner, drawn in the first series' colour.
+        assert_eq!(canvas.get(LEFT as usize, TOP as usize + 1), PALETTE[0]);
+        // (90, 0) is the bottom-right corner.
+        assert_eq!(
+            canvas.get((LEFT + PLOT_W) as usize - 1, (H - BOTTOM) as usize - 1),
+            PALETTE[0]
+        );
+        assert!(c.to_png().starts_with(b"\x89PNG"));
     }
 }
