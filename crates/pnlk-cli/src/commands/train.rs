@@ -1,6 +1,5 @@
 //! `pnlk train`.
 
-use burn::prelude::*;
 use pnlk_train::classifier::{TrainClassifierSettings, train_classifier};
 use pnlk_train::train::{TrainLkSettings, read_json_or_toml, read_settings, train_lk};
 use std::io::{IsTerminal, Write};
@@ -43,6 +42,9 @@ pub struct ClassifierArgs {
     /// Override: the seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Where it runs: `cpu`, or `wgpu` in a build with `--features wgpu`.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 #[derive(clap::Args)]
@@ -106,6 +108,10 @@ pub struct LkArgs {
     /// Override: train on rotations of up to this many degrees (0: the reference's twists).
     #[arg(long)]
     max_angle_deg: Option<f64>,
+    /// Where the burn engine runs: `cpu`, or `wgpu` in a build with `--features wgpu` (the
+    /// fused engine is CPU only).
+    #[arg(long, default_value = "cpu")]
+    device: String,
     /// Override: halve the learning rate every this many epochs (0: never).
     #[arg(long)]
     halve_every: Option<usize>,
@@ -156,7 +162,7 @@ fn classifier(a: ClassifierArgs) -> anyhow::Result<()> {
     if let Some(v) = a.seed {
         s.seed = v;
     }
-    let device = Device::flex().autodiff();
+    let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
     let log = train_classifier(&s, &a.out, &device, reporter())?;
     if let Some(e) = log
         .iter()
@@ -226,7 +232,13 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     if let Some(v) = a.halve_every {
         s.halve_every = v;
     }
-    let device = Device::flex().autodiff();
+    let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
+    if a.device != "cpu" && s.engine != "burn" {
+        anyhow::bail!(
+            "--device {} needs --engine burn (the fused engine runs on the CPU)",
+            a.device
+        );
+    }
     let log = train_lk(&s, &a.out, a.resume, &device, reporter())?;
     if let Some(last) = log.last() {
         println!(
