@@ -350,12 +350,16 @@ errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).\n\n{tables}\
     Ok(())
 }
 
+/// Success-rate charts, one per group and protocol; the title states the thresholds.
 fn success_charts(
     cells: &[CellSummary],
+    (max_rotation_deg, max_translation): (f64, f64),
     x_label: &str,
     x: impl Fn(&CellSummary) -> f64 + Copy,
 ) -> Vec<(String, Chart)> {
-    charts_by_group(cells, "Success rate", x_label, "success rate (%)", x, |c| {
+    let title =
+        format!("Success (rotation < {max_rotation_deg}°, translation < {max_translation})");
+    charts_by_group(cells, &title, x_label, "success rate (%)", x, |c| {
         100.0 * c.success_rate
     })
     .into_iter()
@@ -395,7 +399,12 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
     let trials = pnlk::eval::angle::run(&groups, &methods, &cfg, || p.tick())?;
     p.finish();
     let cells = summarise(&trials, c.thresholds());
-    let charts = success_charts(&cells, "initial rotation angle (degrees)", |c| c.angle_deg);
+    let charts = success_charts(
+        &cells,
+        c.thresholds(),
+        "initial rotation angle (degrees)",
+        |c| c.angle_deg,
+    );
     let mut tables = String::new();
     for (g, pr) in distinct(cells.iter().map(|x| (x.group.clone(), x.protocol))) {
         let sub: Vec<CellSummary> = cells
@@ -480,7 +489,12 @@ fn noise(a: NoiseArgs) -> anyhow::Result<()> {
     let trials = pnlk::eval::angle::run(&groups, &methods, &cfg, || p.tick())?;
     p.finish();
     let cells = summarise(&trials, c.thresholds());
-    let charts = success_charts(&cells, "noise standard deviation (unit box)", |c| c.noise);
+    let charts = success_charts(
+        &cells,
+        c.thresholds(),
+        "noise standard deviation (unit box)",
+        |c| c.noise,
+    );
     let mut tables = String::new();
     for g in distinct(cells.iter().map(|x| x.group.clone())) {
         let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
@@ -737,7 +751,12 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     }
     let cells = summarise(&trials, c.thresholds());
     let total = summarise(&all, c.thresholds());
-    let charts = success_charts(&total, "initial rotation error (degrees)", |c| c.angle_deg);
+    let charts = success_charts(
+        &total,
+        c.thresholds(),
+        "initial rotation error (degrees)",
+        |c| c.angle_deg,
+    );
     let mut tables = format!(
         "## All {} overlapping pairs: success rate (median rotation error)\n\n{}\n",
         pairs.len(),
