@@ -201,7 +201,7 @@ pub fn glyph(c: char) -> [u8; 7] {
         ';' => [
             "     ", " ##  ", " ##  ", "     ", " ##  ", "  #  ", " #   ",
         ],
-        '-' => [
+        '-' | '–' | '—' => [
             "     ", "     ", "     ", "#####", "     ", "     ", "     ",
         ],
         '+' => [
@@ -271,7 +271,16 @@ pub fn glyph(c: char) -> [u8; 7] {
             "#### ", "###  ", "   # ", "###  ", "     ", "     ", "     ",
         ],
         '⁶' => [
-            " ##  ", "#    ", "###  ", " ##  ", "     ", "     ", "     ",
+            " ##  ", "#    ", "###  ", "#  # ", " ##  ", "     ", "     ",
+        ],
+        '⁷' => [
+            "#### ", "   # ", "  #  ", " #   ", " #   ", "     ", "     ",
+        ],
+        '⁸' => [
+            " ##  ", "#  # ", " ##  ", "#  # ", " ##  ", "     ", "     ",
+        ],
+        '⁹' => [
+            " ##  ", "#  # ", " ### ", "   # ", " ##  ", "     ", "     ",
         ],
         '⁰' => [
             " ##  ", "#  # ", "#  # ", " ##  ", "     ", "     ", "     ",
@@ -290,4 +299,20 @@ pub fn glyph(c: char) -> [u8; 7] {
             |acc, (i, b)| if b == b'#' { acc | (1 << (4 - i)) } else { acc },
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::glyph;
+
+    #[test]
+    fn the_characters_of_chart_labels_have_glyphs() {
+        let missing = glyph('\u{FFFF}');
+        let used = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ\
+                    °⁰¹²³⁴⁵⁶⁷⁸⁹⁻–—-+()<>%.,:/=× ";
+        for c in used.chars().filter(|c| *c != ' ') {
+            assert_ne!(glyph(c), missing, "no glyph for {c:?}");
+        }
+        assert_ne!(glyph('⁶'), glyph('⁵'));
+    }
 }
