@@ -370,6 +370,34 @@ fn success_charts(
     .collect()
 }
 
+/// An angle or noise grid's trials, their summary per cell and its success charts.
+type Grid = (Vec<Trial>, Vec<CellSummary>, Vec<(String, Chart)>);
+
+/// Runs an angle or noise grid with a progress bar over its `total` trials.
+fn run_grid(
+    (what, total): (&str, usize),
+    (groups, methods, cfg): (&[Group], &[Method], &AngleConfig),
+    c: &Common,
+    x_label: &str,
+    x: impl Fn(&CellSummary) -> f64 + Copy,
+) -> anyhow::Result<Grid> {
+    let mut p = Progress::new(what, total);
+    let trials = pnlk::eval::angle::run(groups, methods, cfg, || p.tick())?;
+    p.finish();
+    let cells = summarise(&trials, c.thresholds());
+    let charts = success_charts(&cells, c.thresholds(), x_label, x);
+    Ok((trials, cells, charts))
+}
+
+/// A table cell: the success rate and the median rotation error.
+fn success_cell(x: &CellSummary) -> String {
+    format!(
+        "{:.0}% ({:.2}°)",
+        100.0 * x.success_rate,
+        x.median_rotation_deg
+    )
+}
+
 fn angle(a: AngleArgs) -> anyhow::Result<()> {
     let c = &a.common;
     if a.step.is_nan() || a.step <= 0.0 || !(0.0..=180.0).contains(&a.max_angle) || a.trials == 0 {
@@ -392,19 +420,14 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
         seed: c.seed,
         ..AngleConfig::default()
     };
-    let mut p = Progress::new(
-        "angle",
-        groups.len() * cfg.angles.len() * cfg.trials * cfg.protocols.len(),
-    );
-    let trials = pnlk::eval::angle::run(&groups, &methods, &cfg, || p.tick())?;
-    p.finish();
-    let cells = summarise(&trials, c.thresholds());
-    let charts = success_charts(
-        &cells,
-        c.thresholds(),
+    let total = groups.len() * cfg.angles.len() * cfg.trials * cfg.protocols.len();
+    let (trials, cells, charts) = run_grid(
+        ("angle", total),
+        (&groups, &methods, &cfg),
+        c,
         "initial rotation angle (degrees)",
         |c| c.angle_deg,
-    );
+    )?;
     let mut tables = String::new();
     for (g, pr) in distinct(cells.iter().map(|x| (x.group.clone(), x.protocol))) {
         let sub: Vec<CellSummary> = cells
@@ -419,11 +442,7 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
                 &sub,
                 "angle",
                 |x| format!("{:.0}°", x.angle_deg),
-                |x| format!(
-                    "{:.0}% ({:.2}°)",
-                    100.0 * x.success_rate,
-                    x.median_rotation_deg
-                )
+                success_cell
             )
         ));
     }
@@ -485,31 +504,20 @@ fn noise(a: NoiseArgs) -> anyhow::Result<()> {
         seed: c.seed,
         ..AngleConfig::default()
     };
-    let mut p = Progress::new("noise", groups.len() * cfg.noise.len() * cfg.trials);
-    let trials = pnlk::eval::angle::run(&groups, &methods, &cfg, || p.tick())?;
-    p.finish();
-    let cells = summarise(&trials, c.thresholds());
-    let charts = success_charts(
-        &cells,
-        c.thresholds(),
+    let total = groups.len() * cfg.noise.len() * cfg.trials;
+    let (trials, cells, charts) = run_grid(
+        ("noise", total),
+        (&groups, &methods, &cfg),
+        c,
         "noise standard deviation (unit box)",
         |c| c.noise,
-    );
+    )?;
     let mut tables = String::new();
     for g in distinct(cells.iter().map(|x| x.group.clone())) {
         let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
         tables.push_str(&format!(
             "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(
-                &sub,
-                "noise",
-                |x| format!("{}", x.noise),
-                |x| format!(
-                    "{:.0}% ({:.2}°)",
-                    100.0 * x.success_rate,
-                    x.median_rotation_deg
-                )
-            )
+            markdown_table(&sub, "noise", |x| format!("{}", x.noise), success_cell)
         ));
     }
     let text = format!(
@@ -764,11 +772,7 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
             &total,
             "initial error",
             |x| format!("{:.0}°", x.angle_deg),
-            |x| format!(
-                "{:.0}% ({:.2}°)",
-                100.0 * x.success_rate,
-                x.median_rotation_deg
-            )
+            success_cell
         )
     );
     tables.push_str(&format!(
@@ -777,11 +781,7 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
             &cells,
             "pair, initial error",
             |x| format!("{}, {:.0}°", x.group, x.angle_deg),
-            |x| format!(
-                "{:.0}% ({:.2}°)",
-                100.0 * x.success_rate,
-                x.median_rotation_deg
-            )
+            success_cell
         )
     ));
     let text = format!(

@@ -106,29 +106,13 @@ impl Mlp {
                 r.copy_from_slice(&self.b[l]);
             }
             // Z (u × cout) += A (u × cin) · Wᵀ (cin × cout).
-            unsafe {
-                gemm::gemm(
-                    u,
-                    cout,
-                    cin,
-                    z.as_mut_ptr(),
-                    1,
-                    cout as isize,
-                    true,
-                    acts[l].as_ptr(),
-                    1,
-                    cin as isize,
-                    self.w[l].as_ptr(),
-                    cin as isize,
-                    1,
-                    1.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    Parallelism::Rayon(0),
-                )
-            };
+            matmul(
+                (u, cout, cin),
+                Strided::rows(&mut z, cout),
+                true,
+                Strided::rows(&acts[l], cin),
+                Strided::cols(&self.w[l], cin),
+            );
             z.iter_mut().for_each(|v| *v = v.max(0.0));
             acts.push(z);
         }
@@ -223,29 +207,13 @@ impl Mlp {
         for l in (0..top).rev() {
             let (cin, cout) = self.dims(l);
             // dW (cout × cin) += Δᵀ (cout × u) · A (u × cin).
-            unsafe {
-                gemm::gemm(
-                    cout,
-                    cin,
-                    u,
-                    grads.w[l].as_mut_ptr(),
-                    1,
-                    cin as isize,
-                    true,
-                    delta.as_ptr(),
-                    cout as isize,
-                    1,
-                    acts[l].as_ptr(),
-                    1,
-                    cin as isize,
-                    1.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    Parallelism::Rayon(0),
-                )
-            };
+            matmul(
+                (cout, cin, u),
+                Strided::rows(&mut grads.w[l], cin),
+                true,
+                Strided::cols(&delta, cout),
+                Strided::rows(&acts[l], cin),
+            );
             let db = &mut grads.b[l];
             for r in delta.chunks_exact(cout) {
                 for (g, d) in db.iter_mut().zip(r) {
@@ -257,29 +225,13 @@ impl Mlp {
             }
             // Δ_prev (u × cin) = Δ (u × cout) · W (cout × cin).
             let mut prev = vec![0f32; u * cin];
-            unsafe {
-                gemm::gemm(
-                    u,
-                    cin,
-                    cout,
-                    prev.as_mut_ptr(),
-                    1,
-                    cin as isize,
-                    false,
-                    delta.as_ptr(),
-                    1,
-                    cout as isize,
-                    self.w[l].as_ptr(),
-                    1,
-                    cin as isize,
-                    1.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    Parallelism::Rayon(0),
-                )
-            };
+            matmul(
+                (u, cin, cout),
+                Strided::rows(&mut prev, cin),
+                false,
+                Strided::rows(&delta, cout),
+                Strided::rows(&self.w[l], cin),
+            );
             if l == 0 {
                 points = prev.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
                 break;
@@ -324,5 +276,93 @@ impl Mlp {
                 self.b[l][o] = ((self.b[l][o] as f64 - mean) / sd) as f32;
             }
         }
+    }
+}
+
+/// A matrix in a slice with its strides: `(row, column)` is at `row * row_stride + column * column_stride`.
+struct Strided<T> {
+    data: T,
+    row_stride: usize,
+    column_stride: usize,
+}
+
+impl<T> Strided<T> {
+    /// A row-major matrix with rows `width` long.
+    fn rows(data: T, width: usize) -> Self {
+        Strided {
+            data,
+            row_stride: width,
+            column_stride: 1,
+        }
+    }
+    /// The transpose of a row-major matrix with rows `width` long.
+    fn cols(data: T, width: usize) -> Self {
+        Strided {
+            data,
+            row_stride: 1,
+            column_stride: width,
+        }
+    }
+}
+
+/// Whether an `rows × cols` matrix with these strides lies inside `len` elements.
+fn fits(len: usize, rows: usize, cols: usize, row_stride: usize, column_stride: usize) -> bool {
+    rows == 0 || cols == 0 || (rows - 1) * row_stride + (cols - 1) * column_stride < len
+}
+
+/// `dst (m × n) (+)= lhs (m × k) · rhs (k × n)` with gemm on rayon's threads; with
+/// `accumulate` false the old content of `dst` is ignored. Panics if a matrix does not fit its slice.
+fn matmul(
+    (m, n, k): (usize, usize, usize),
+    dst: Strided<&mut [f32]>,
+    accumulate: bool,
+    lhs: Strided<&[f32]>,
+    rhs: Strided<&[f32]>,
+) {
+    assert!(fits(
+        dst.data.len(),
+        m,
+        n,
+        dst.row_stride,
+        dst.column_stride
+    ));
+    assert!(fits(
+        lhs.data.len(),
+        m,
+        k,
+        lhs.row_stride,
+        lhs.column_stride
+    ));
+    assert!(fits(
+        rhs.data.len(),
+        k,
+        n,
+        rhs.row_stride,
+        rhs.column_stride
+    ));
+    // SAFETY: the three matrices lie inside their slices (checked above) and `dst` is borrowed
+    // mutably, so it does not overlap the others.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.data.as_mut_ptr(),
+            dst.column_stride as isize,
+            dst.row_stride as isize,
+            accumulate,
+            lhs.data.as_ptr(),
+            lhs.column_stride as isize,
+            lhs.row_stride as isize,
+            rhs.data.as_ptr(),
+            rhs.column_stride as isize,
+            rhs.row_stride as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::Rayon(0),
+        )
     }
 }
