@@ -725,8 +725,13 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
         None => PathBuf::from("../shared/data/stanford_bunny/data/bun.conf"),
     };
     if !conf.is_file() {
+        let why = if a.conf.is_none() {
+            "the default, the bunny in ../shared/data, is absent here"
+        } else {
+            "no such file"
+        };
         anyhow::bail!(
-            "{}: no poses file (pass --conf FILE, a Stanford .conf with its scans beside it)",
+            "{}: {why}; pass --conf FILE, a Stanford .conf with its scans beside it",
             conf.display()
         );
     }

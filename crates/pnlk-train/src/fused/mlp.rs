@@ -305,9 +305,14 @@ impl<T> Strided<T> {
     }
 }
 
-/// Whether an `rows × cols` matrix with these strides lies inside `len` elements.
-fn fits(len: usize, rows: usize, cols: usize, row_stride: usize, column_stride: usize) -> bool {
-    rows == 0 || cols == 0 || (rows - 1) * row_stride + (cols - 1) * column_stride < len
+impl<T: AsRef<[f32]>> Strided<T> {
+    /// Whether a `rows × cols` matrix with these strides lies inside the slice.
+    fn fits(&self, rows: usize, cols: usize) -> bool {
+        rows == 0
+            || cols == 0
+            || (rows - 1) * self.row_stride + (cols - 1) * self.column_stride
+                < self.data.as_ref().len()
+    }
 }
 
 /// `dst (m × n) (+)= lhs (m × k) · rhs (k × n)` with gemm on rayon's threads; with
@@ -319,27 +324,7 @@ fn matmul(
     lhs: Strided<&[f32]>,
     rhs: Strided<&[f32]>,
 ) {
-    assert!(fits(
-        dst.data.len(),
-        m,
-        n,
-        dst.row_stride,
-        dst.column_stride
-    ));
-    assert!(fits(
-        lhs.data.len(),
-        m,
-        k,
-        lhs.row_stride,
-        lhs.column_stride
-    ));
-    assert!(fits(
-        rhs.data.len(),
-        k,
-        n,
-        rhs.row_stride,
-        rhs.column_stride
-    ));
+    assert!(dst.fits(m, n) && lhs.fits(m, k) && rhs.fits(k, n));
     // SAFETY: the three matrices lie inside their slices (checked above) and `dst` is borrowed
     // mutably, so it does not overlap the others.
     unsafe {
