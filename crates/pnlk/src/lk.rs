@@ -8,8 +8,14 @@
 //!    `J_k = (f0 − φ(exp(−δ·e_k)·q0)) / δ`.
 //! 3. `P = (JᵀJ)⁻¹Jᵀ` by Cholesky.
 //! 4. g = I; each pass: `r = φ(g·q1) − f0`, `Δξ = −P·r`; stop when `|Δξ| < xtol` (that step is
-//!    not applied), else `g ← exp(Δξ)·g`.
+//!    not applied), else `g ← exp(s·Δξ)·g`.
 //! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
+//!
+//! The step length s is 1 in the references ([`StepRule::Plain`]). pnlk's default
+//! ([`StepRule::Search`]) tries s = 1, 2 and 4 in one batched forward and keeps the one with the
+//! smallest feature residual: from large angles the Gauss–Newton step of a model linearised at
+//! the template falls short, and the search reaches in 10 updates what plain steps reach in
+//! about 20 (measured in the README).
 
 use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
@@ -37,6 +43,50 @@ impl std::str::FromStr for JacobianKind {
     }
 }
 
+/// How far each update goes along the Gauss–Newton step `Δξ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StepRule {
+    /// Try `Δξ`, `2·Δξ` and `4·Δξ` (one batched forward) and keep the one with the smallest
+    /// feature residual; three forwards per update instead of one.
+    #[default]
+    Search,
+    /// `Δξ` as it is (the references).
+    Plain,
+}
+
+/// The lengths [`StepRule::Search`] tries.
+const SEARCH_LENGTHS: [f64; 3] = [1.0, 2.0, 4.0];
+
+impl StepRule {
+    /// `search` or `plain`, as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            StepRule::Search => "search",
+            StepRule::Plain => "plain",
+        }
+    }
+
+    fn lengths(self) -> &'static [f64] {
+        match self {
+            StepRule::Search => &SEARCH_LENGTHS,
+            StepRule::Plain => &SEARCH_LENGTHS[..1],
+        }
+    }
+}
+
+impl std::str::FromStr for StepRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "search" => Ok(StepRule::Search),
+            "plain" => Ok(StepRule::Plain),
+            _ => Err(format!(
+                "unknown step rule {s:?} (expected search or plain)"
+            )),
+        }
+    }
+}
+
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LkConfig {
@@ -48,6 +98,8 @@ pub struct LkConfig {
     pub delta: f64,
     /// Finite differences or analytic.
     pub jacobian: JacobianKind,
+    /// The step length of each update.
+    pub steps: StepRule,
     /// Keep the transform after every update.
     pub record_trajectory: bool,
 }
@@ -59,6 +111,7 @@ impl Default for LkConfig {
             xtol: 1e-7,
             delta: 0.01,
             jacobian: JacobianKind::FiniteDifference,
+            steps: StepRule::Search,
             record_trajectory: false,
         }
     }
@@ -249,9 +302,12 @@ struct Active<'a> {
     template: &'a Template,
     mean: Vector3<f64>,
     q1: Vec<[f32; 3]>,
+    /// `g·q1`.
     moved: Vec<[f32; 3]>,
     g: Se3,
     updates: usize,
+    /// `r = φ(g·q1) − f0` and its norm.
+    r: Vec<f64>,
     residual: f64,
     status: Option<LkStatus>,
     trajectory: Vec<Se3>,
@@ -261,6 +317,25 @@ impl Active<'_> {
     fn raw(&self, g: &Se3) -> Se3 {
         Se3::from_translation(self.template.mean) * *g * Se3::from_translation(-self.mean)
     }
+
+    /// The Gauss–Newton step `Δξ = −P·r`.
+    fn step(&self, k: usize) -> Option<Twist> {
+        let p = self.template.pinv.as_ref()?;
+        Some(Twist::from_fn(|row, _| {
+            -(0..k).map(|c| p[row * k + c] * self.r[c]).sum::<f64>()
+        }))
+    }
+}
+
+/// `φ(cloud) − f0` and its norm.
+fn residual(f: &[f32], template: &Template) -> (Vec<f64>, f64) {
+    let r: Vec<f64> = f
+        .iter()
+        .zip(&template.features)
+        .map(|(a, b)| *a as f64 - *b as f64)
+        .collect();
+    let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (r, norm)
 }
 
 /// Registers many sources, each onto its prepared template. Each pair stops on its own: a
@@ -283,59 +358,84 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
                 q1,
                 g: Se3::identity(),
                 updates: 0,
+                r: Vec::new(),
                 residual: f64::NAN,
                 status: singular.then_some(LkStatus::SingularJacobian),
                 trajectory: Vec::new(),
             })
         })
         .collect::<Result<_, GeomError>>()?;
-    for a in &mut state {
+    // The residual at g = I (for a singular pair, the only one it gets).
+    let clouds: Vec<&[[f32; 3]]> = state.iter().map(|a| a.moved.as_slice()).collect();
+    let f = net.features(&clouds);
+    for (n, a) in state.iter_mut().enumerate() {
+        (a.r, a.residual) = residual(&f[n * k..(n + 1) * k], a.template);
+        if a.status.is_none() && !a.residual.is_finite() {
+            a.status = Some(LkStatus::NonFinite);
+        }
         if cfg.record_trajectory {
             a.trajectory.push(a.raw(&Se3::identity()));
         }
     }
-    // Passes: each evaluates r at the current g for every pair still running. One more pass
-    // than updates, so that the final residual is known.
-    for pass in 0..=cfg.max_iterations {
-        let live: Vec<usize> = (0..state.len())
-            .filter(|&i| state[i].status.is_none() || pass == 0)
-            .collect();
-        if live.is_empty() {
+    let lengths = cfg.steps.lengths();
+    for _ in 0..cfg.max_iterations {
+        // The step of every pair still running.
+        let mut steps: Vec<(usize, Twist)> = Vec::new();
+        for (i, a) in state.iter_mut().enumerate() {
+            if a.status.is_some() {
+                continue;
+            }
+            match a.step(k) {
+                Some(dx) if dx.iter().all(|v| v.is_finite()) => {
+                    if dx.norm() < cfg.xtol {
+                        a.status = Some(LkStatus::Converged);
+                    } else {
+                        steps.push((i, dx));
+                    }
+                }
+                _ => a.status = Some(LkStatus::NonFinite),
+            }
+        }
+        if steps.is_empty() {
             break;
         }
-        let clouds: Vec<&[[f32; 3]]> = live.iter().map(|&i| state[i].moved.as_slice()).collect();
+        // Every candidate length of every step, in one forward.
+        let candidates: Vec<(Se3, Vec<[f32; 3]>)> = steps
+            .iter()
+            .flat_map(|(i, dx)| {
+                let a = &state[*i];
+                lengths.iter().map(move |s| {
+                    let g = Se3::exp(&(dx * *s)) * a.g;
+                    let mut moved = Vec::with_capacity(a.q1.len());
+                    transformed(&a.q1, &g, &mut moved);
+                    (g, moved)
+                })
+            })
+            .collect();
+        let clouds: Vec<&[[f32; 3]]> = candidates.iter().map(|c| c.1.as_slice()).collect();
         let f = net.features(&clouds);
-        for (n, &i) in live.iter().enumerate() {
-            let a = &mut state[i];
-            let r: Vec<f64> = (0..k)
-                .map(|c| f[n * k + c] as f64 - a.template.features[c] as f64)
-                .collect();
-            a.residual = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if a.status.is_some() {
-                continue; // singular: only the residual at g = I was wanted
+        let mut candidates = candidates.into_iter();
+        for (n, (i, _)) in steps.iter().enumerate() {
+            let a = &mut state[*i];
+            // The first length wins ties; a non-finite residual never beats a finite one.
+            let mut best: Option<(Se3, Vec<[f32; 3]>)> = None;
+            for c in 0..lengths.len() {
+                let candidate = candidates.next().expect("one per length");
+                let at = (n * lengths.len() + c) * k;
+                let (r, norm) = residual(&f[at..at + k], a.template);
+                let better = best.is_none()
+                    || norm < a.residual
+                    || (!a.residual.is_finite() && norm.is_finite());
+                if better {
+                    (a.r, a.residual) = (r, norm);
+                    best = Some(candidate);
+                }
             }
+            (a.g, a.moved) = best.expect("at least one length");
+            a.updates += 1;
             if !a.residual.is_finite() {
                 a.status = Some(LkStatus::NonFinite);
-                continue;
             }
-            if pass == cfg.max_iterations {
-                a.status = Some(LkStatus::MaxIterations);
-                continue;
-            }
-            let p = a.template.pinv.as_ref().expect("checked above");
-            let dx = Twist::from_fn(|row, _| -(0..k).map(|c| p[row * k + c] * r[c]).sum::<f64>());
-            if dx.iter().any(|v| !v.is_finite()) {
-                a.status = Some(LkStatus::NonFinite);
-                continue;
-            }
-            if dx.norm() < cfg.xtol {
-                a.status = Some(LkStatus::Converged);
-                continue;
-            }
-            a.g = Se3::exp(&dx) * a.g;
-            a.updates += 1;
-            let (q1, g) = (&a.q1, a.g);
-            transformed(q1, &g, &mut a.moved);
             if cfg.record_trajectory {
                 let raw = a.raw(&a.g);
                 a.trajectory.push(raw);

@@ -42,3 +42,60 @@ fn the_built_in_model_registers_unseen_shapes() {
     // Rotationally symmetric shapes (mugs, bottles) leave one angle unobservable.
     assert!(ok * 10 >= n * 6, "{ok}/{n} within 5°");
 }
+
+/// Pairs of unseen shapes from `angle`: (rotation errors with searched steps, with plain
+/// steps), 10 updates each.
+fn errors_by_step_rule(angle: f64) -> Vec<(f64, f64)> {
+    use pnlk::lk::{LkConfig, StepRule, register_points};
+    let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
+    let set = pnlk::demo::unseen_set(4, 5).unwrap();
+    let mut out = Vec::new();
+    for (i, cloud) in set.clouds.iter().enumerate() {
+        let spec = pnlk::pairs::PairSpec {
+            angle_deg: angle,
+            resample: Some(1000),
+            seed: 7 + i as u64,
+            ..Default::default()
+        };
+        let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
+        let template = cloud
+            .resample(1000, &mut pnlk_geom::rng(50 + i as u64))
+            .unwrap();
+        let run = |steps| {
+            let cfg = LkConfig {
+                max_iterations: 10,
+                steps,
+                record_trajectory: true,
+                ..LkConfig::default()
+            };
+            let r = register_points(&net, pair.source.points(), template.points(), &cfg).unwrap();
+            assert_eq!(r.trajectory.len(), r.iterations + 1);
+            assert!(r.residual.is_finite());
+            PoseError::between(&r.transform, &pair.truth).rotation_deg
+        };
+        out.push((run(StepRule::Search), run(StepRule::Plain)));
+    }
+    out
+}
+
+#[test]
+fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
+    // From 80° the model's Gauss–Newton step falls short: plain steps leave most pairs
+    // short of 5° after 10 updates, the searched steps (1, 2 or 4 times it) reach more.
+    let e = errors_by_step_rule(80.0);
+    let within = |f: fn(&(f64, f64)) -> f64| e.iter().filter(|x| f(x) < 5.0).count();
+    let (search, plain) = (within(|x| x.0), within(|x| x.1));
+    println!(
+        "from 80°, within 5° after 10 updates: searched {search}, plain {plain} of {}",
+        e.len()
+    );
+    assert!(
+        search >= plain + e.len() / 10,
+        "within 5°: searched {search}, plain {plain} of {}",
+        e.len()
+    );
+    // Near the answer the search changes little: both reach the same accuracy from 10°.
+    let e = errors_by_step_rule(10.0);
+    let mean = |f: fn(&(f64, f64)) -> f64| e.iter().map(f).sum::<f64>() / e.len() as f64;
+    assert!(mean(|x| x.0) < 1.5 * mean(|x| x.1) + 0.5, "{e:?}");
+}

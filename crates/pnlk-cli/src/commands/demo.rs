@@ -4,6 +4,7 @@ use super::model_args::ModelArgs;
 use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
 use pnlk::eval::methods::{Kind, Method};
 use pnlk::icp::IcpMethod;
+use pnlk::lk::StepRule;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::report::table;
 use std::io::{IsTerminal, Write};
@@ -27,6 +28,11 @@ pub struct Args {
     /// PointNetLK updates.
     #[arg(long, default_value_t = 10)]
     iterations: usize,
+    /// The default model's step length: `search` tries 1, 2 and 4 times the Gauss–Newton
+    /// step and keeps the smallest feature residual; `plain` takes it as it is (the learning3d
+    /// checkpoint always runs plain, as in its reference loop).
+    #[arg(long, default_value = "search", value_name = "search|plain")]
+    steps: StepRule,
     /// ICP iterations at most (alone, and after PointNetLK).
     #[arg(long, default_value_t = 50)]
     icp_iterations: usize,
@@ -68,20 +74,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None
     };
     println!(
-        "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates, \
-         point-to-point ICP up to {} iterations from the centroid alignment.",
-        cfg.points, cfg.lk_iterations, cfg.icp_iterations
+        "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates \
+         (steps: {}), point-to-point ICP up to {} iterations from the centroid alignment.",
+        cfg.points,
+        cfg.lk_iterations,
+        a.steps.name(),
+        cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());
     let p2p = IcpMethod::PointToPoint;
     let mut methods = vec![
         ("ICP", Kind::Icp(p2p)),
-        ("LK", Kind::Lk(&net as &dyn FeatureExtractor)),
-        ("LK+ICP", Kind::LkIcp(&net as &dyn FeatureExtractor, p2p)),
+        ("LK", Kind::Lk(&net as &dyn FeatureExtractor, a.steps)),
+        (
+            "LK+ICP",
+            Kind::LkIcp(&net as &dyn FeatureExtractor, a.steps, p2p),
+        ),
     ];
     if let Some(r) = &reference {
         println!("learning3d: {} (for comparison).", reference_path.display());
-        methods.push(("learning3d", Kind::Lk(r as &dyn FeatureExtractor)));
+        methods.push((
+            "learning3d",
+            Kind::Lk(r as &dyn FeatureExtractor, StepRule::Plain),
+        ));
     }
     println!();
     let mut sets = vec![unseen_set(a.shapes, a.seed)?, builtin_set()?];

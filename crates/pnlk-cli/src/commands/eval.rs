@@ -10,6 +10,7 @@ use pnlk::eval::output::{
 };
 use pnlk::eval::{CellSummary, Protocol, Trial, summarise};
 use pnlk::icp::IcpMethod;
+use pnlk::lk::StepRule;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::plot::{Chart, Series};
 use std::io::{IsTerminal, Write};
@@ -50,6 +51,10 @@ pub struct Common {
     /// PointNetLK updates.
     #[arg(long, default_value_t = 10)]
     lk_iterations: usize,
+    /// PointNetLK's step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and
+    /// keeps the smallest feature residual; `plain` takes it as it is (the references).
+    #[arg(long, default_value = "search", value_name = "search|plain")]
+    lk_steps: StepRule,
     /// ICP iterations at most.
     #[arg(long, default_value_t = 10)]
     icp_iterations: usize,
@@ -406,7 +411,8 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
     prepare_out(&c.out)?;
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
-    let methods = parse_methods(&a.methods, &net, &a.model.name()).map_err(anyhow::Error::msg)?;
+    let methods =
+        parse_methods(&a.methods, &net, &a.model.name(), c.lk_steps).map_err(anyhow::Error::msg)?;
     let groups = groups(&a.data, c.seed)?;
     let cfg = AngleConfig {
         angles: (0..)
@@ -450,10 +456,11 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
         "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
 uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
 the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
-updates, ICP at most {} iterations from the centroid alignment. Model: {}.",
+updates (steps: {}), ICP at most {} iterations from the centroid alignment. Model: {}.",
         a.data.points,
         a.trials,
         c.lk_iterations,
+        c.lk_steps.name(),
         c.icp_iterations,
         a.model.name()
     );
@@ -485,7 +492,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<()> {
         .iter()
         .map(|(n, net)| Method {
             name: format!("PointNetLK {n}"),
-            kind: Kind::Lk(net as &dyn FeatureExtractor),
+            kind: Kind::Lk(net as &dyn FeatureExtractor, c.lk_steps),
         })
         .collect();
     methods.push(Method {
@@ -596,8 +603,8 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
         ));
     }
     let md = format!(
-        "# pnlk eval time\n\nOne pair per size (an asymmetric shape and a copy moved by 30°); PointNetLK: the Jacobian plus 10 updates, \
-no early stop; ICP point-to-point: 10 iterations, no early stop, kd-tree or brute-force correspondences. Medians of {} runs \
+        "# pnlk eval time\n\nOne pair per size (an asymmetric shape and a copy moved by 30°); PointNetLK: the Jacobian plus 10 plain updates \
+(the reference's loop), no early stop; ICP point-to-point: 10 iterations, no early stop, kd-tree or brute-force correspondences. Medians of {} runs \
 (one above 200 000 points), {} threads. pnlk {}.\n\n{table}\n![{img}]({img})\n",
         a.repeats,
         rayon::current_num_threads(),
@@ -737,7 +744,8 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     }
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
-    let methods = parse_methods(&a.methods, &net, &a.model.name()).map_err(anyhow::Error::msg)?;
+    let methods =
+        parse_methods(&a.methods, &net, &a.model.name(), c.lk_steps).map_err(anyhow::Error::msg)?;
     let scans = pnlk::eval::scans::read_conf_scans(&conf)?;
     let cfg = pnlk::eval::scans::ScansConfig {
         errors_deg: a.errors.clone(),

@@ -3,7 +3,7 @@
 use super::model_args::ModelArgs;
 use super::{LoadArgs, print_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
-use pnlk::lk::{JacobianKind, LkConfig};
+use pnlk::lk::{JacobianKind, LkConfig, StepRule};
 use pnlk::model::FusedPointNet;
 use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk_io::transform::to_json_rows;
@@ -36,6 +36,11 @@ pub struct Args {
     /// The Jacobian: finite differences (the original) or analytic (Revisited; max pooling).
     #[arg(long, default_value = "fd", value_name = "fd|analytic")]
     jacobian: JacobianKind,
+    /// The step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and keeps the
+    /// smallest feature residual (three forwards per update); `plain` takes it as it is (the
+    /// references).
+    #[arg(long, default_value = "search", value_name = "search|plain")]
+    steps: StepRule,
     /// Points per cloud for the features (0: all).
     #[arg(long, default_value_t = 1000, value_name = "N")]
     points: usize,
@@ -99,6 +104,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             xtol: a.xtol,
             delta: a.delta,
             jacobian: a.jacobian,
+            steps: a.steps,
             record_trajectory: a.trajectory,
         },
         points: a.points,

@@ -2,7 +2,7 @@
 //! PointNetLK refined by ICP, each with the iteration budget of the protocol.
 
 use crate::icp::{IcpConfig, IcpMethod, icp};
-use crate::lk::LkConfig;
+use crate::lk::{LkConfig, StepRule};
 use crate::model::FeatureExtractor;
 use crate::register::{RegisterOptions, register};
 use pnlk_geom::{GeomError, PointCloud, Se3};
@@ -10,12 +10,12 @@ use pnlk_geom::{GeomError, PointCloud, Se3};
 /// What a method does.
 #[derive(Clone, Copy)]
 pub enum Kind<'a> {
-    /// PointNetLK with this model.
-    Lk(&'a dyn FeatureExtractor),
+    /// PointNetLK with this model and step rule.
+    Lk(&'a dyn FeatureExtractor, StepRule),
     /// ICP from the centroid alignment (or the identity, see [`Budget`]).
     Icp(IcpMethod),
     /// PointNetLK, then ICP from its estimate.
-    LkIcp(&'a dyn FeatureExtractor, IcpMethod),
+    LkIcp(&'a dyn FeatureExtractor, StepRule, IcpMethod),
 }
 
 /// A named method.
@@ -72,10 +72,11 @@ impl Method<'_> {
         template: &PointCloud,
         budget: &Budget,
     ) -> Result<Se3, GeomError> {
-        let lk = RegisterOptions {
+        let lk = |steps| RegisterOptions {
             points: 0,
             lk: LkConfig {
                 max_iterations: budget.lk_iterations,
+                steps,
                 ..LkConfig::default()
             },
             ..RegisterOptions::default()
@@ -87,7 +88,7 @@ impl Method<'_> {
             ..IcpConfig::default()
         };
         Ok(match self.kind {
-            Kind::Lk(net) => register(net, source, template, &lk)?.transform,
+            Kind::Lk(net, steps) => register(net, source, template, &lk(steps))?.transform,
             Kind::Icp(m) => {
                 let init = if budget.icp_from_centroids {
                     centroid_alignment(source, template)?
@@ -96,8 +97,8 @@ impl Method<'_> {
                 };
                 icp(source, template, &init, &icp_cfg(m))?.transform
             }
-            Kind::LkIcp(net, m) => {
-                let coarse = register(net, source, template, &lk)?;
+            Kind::LkIcp(net, steps, m) => {
+                let coarse = register(net, source, template, &lk(steps))?;
                 icp(source, template, &coarse.transform, &icp_cfg(m))?.transform
             }
         })
@@ -105,18 +106,19 @@ impl Method<'_> {
 }
 
 /// Parses a comma-separated method list (`lk`, `icp`, `icp-pl`, `lk+icp`, `lk+icp-pl`) for a
-/// model named `model_name`.
+/// model named `model_name`, whose PointNetLK runs with `steps`.
 pub fn parse_methods<'a>(
     list: &str,
     net: &'a dyn FeatureExtractor,
     model_name: &str,
+    steps: StepRule,
 ) -> Result<Vec<Method<'a>>, String> {
     list.split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|m| {
             let (name, kind) = match m {
-                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net)),
+                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net, steps)),
                 "icp" => (
                     "ICP point-to-point".to_string(),
                     Kind::Icp(IcpMethod::PointToPoint),
@@ -127,11 +129,11 @@ pub fn parse_methods<'a>(
                 ),
                 "lk+icp" => (
                     format!("PointNetLK ({model_name}) + ICP"),
-                    Kind::LkIcp(net, IcpMethod::PointToPoint),
+                    Kind::LkIcp(net, steps, IcpMethod::PointToPoint),
                 ),
                 "lk+icp-pl" => (
                     format!("PointNetLK ({model_name}) + ICP point-to-plane"),
-                    Kind::LkIcp(net, IcpMethod::PointToPlane),
+                    Kind::LkIcp(net, steps, IcpMethod::PointToPlane),
                 ),
                 other => {
                     return Err(format!(
