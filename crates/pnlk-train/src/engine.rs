@@ -47,9 +47,9 @@ impl BurnEngine {
         s: &TrainLkSettings,
         device: &Device,
     ) -> Result<Self, TrainError> {
-        if s.translation_weight != 1.0 || s.feature_weight != 1.0 {
+        if s.translation_weight != 1.0 || s.feature_weight != 1.0 || s.pose_norm {
             return Err(TrainError::Invalid(
-                "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 (the fused engine has both)".into(),
+                "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 and pose_norm false (the fused engine has them)".into(),
             ));
         }
         let adam = AdamConfig::new().with_grad_clipping(
@@ -164,6 +164,7 @@ impl FusedEngine {
                 normalise_features: s.normalise_features,
                 feature_weight: s.feature_weight,
                 translation_weight: s.translation_weight,
+                pose_norm: s.pose_norm,
             },
             clip: s.clip_norm,
         })

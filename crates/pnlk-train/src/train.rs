@@ -94,6 +94,10 @@ pub struct TrainLkSettings {
     /// The weight of the translation part of the pose term (the reference: 1; fused engine).
     #[config(default = 1.0)]
     pub translation_weight: f64,
+    /// The pose term per pair as `‖G·igt − I‖_F` (the paper) instead of its square (the
+    /// reference code; fused engine).
+    #[config(default = false)]
+    pub pose_norm: bool,
     /// The training engine: `fused` (pnlk's CPU kernels with a hand-written reverse pass,
     /// BatchNorm folded) or `burn` (burn's autodiff, BatchNorm as the reference handles it).
     #[config(default = "String::from(\"fused\")")]

@@ -51,10 +51,10 @@ fn grad(g: &MlpGrads, layer: usize, i: usize, bias: bool) -> f64 {
 /// Compares the analytic gradient with central differences on 40 random parameters; returns
 /// how many agree.
 fn check(pooling: Pooling, detach: bool) -> (usize, usize) {
-    check_it(pooling, detach, 3)
+    check_it(pooling, detach, 3, false)
 }
 
-fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize) {
+fn check_it(pooling: Pooling, detach: bool, iterations: usize, pose_norm: bool) -> (usize, usize) {
     let mlp = small_mlp(pooling, 3);
     let n = 64;
     let t = [cloud(n, 10), cloud(n, 11)];
@@ -90,6 +90,7 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize) -> (usize, usize)
         normalise_features: false,
         feature_weight: 0.01,
         translation_weight: 3.0,
+        pose_norm,
     };
     let out = lk_step(&mlp, &pairs, &cfg).unwrap();
     assert!(out.loss.iter().all(|v| v.is_finite()));
@@ -151,6 +152,12 @@ fn full_gradient_matches_finite_differences_max_pool() {
 }
 
 #[test]
+fn full_gradient_matches_finite_differences_with_the_norm_pose_term() {
+    let (agree, n) = check_it(Pooling::Max, false, 3, true);
+    assert!(agree * 10 >= n * 9, "{agree}/{n} agree");
+}
+
+#[test]
 fn full_gradient_matches_finite_differences_avg_pool() {
     let (agree, n) = check(Pooling::Avg, false);
     assert!(agree * 10 >= n * 9, "{agree}/{n} agree");
@@ -176,6 +183,7 @@ fn detached_jacobian_gives_a_different_gradient() {
         normalise_features: true,
         feature_weight: 1.0,
         translation_weight: 1.0,
+        pose_norm: false,
     };
     let full = lk_step(&mlp, &pairs, &cfg).unwrap();
     cfg.detach_jacobian = true;

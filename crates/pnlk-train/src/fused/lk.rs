@@ -19,6 +19,9 @@ pub struct TrainPair<'a> {
     pub igt: Se3,
 }
 
+/// ε in the norm pose term `√(‖·‖² + ε)`.
+const POSE_NORM_EPS: f64 = 1e-8;
+
 /// Settings of the differentiable loop and its loss.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepConfig {
@@ -37,6 +40,10 @@ pub struct StepConfig {
     /// to a few degrees of rotation), so the network never learns to correct the centroid
     /// noise of independently sampled clouds; a larger weight makes it.
     pub translation_weight: f64,
+    /// The pose term per pair as the Frobenius norm `‖G·igt − I‖` (the paper's loss) instead
+    /// of its square (the reference code's): every pair's gradient then has the same size, so
+    /// the small errors near the success threshold weigh as much as the gross failures.
+    pub pose_norm: bool,
 }
 
 /// The loss of a batch and its gradient.
@@ -284,8 +291,16 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
         for r in 0..3 {
             dw[(r, 3)] *= cfg.translation_weight;
         }
-        pose += d.component_mul(&dw).sum() / b as f64;
-        let est_bar = dw * igt.transpose() * (2.0 / b as f64);
+        let squared = d.component_mul(&dw).sum();
+        let est_bar = if cfg.pose_norm {
+            // d/dd √(q + ε) = dw / √(q + ε); ε keeps an exact solution differentiable.
+            let norm = (squared + POSE_NORM_EPS).sqrt();
+            pose += norm / b as f64;
+            dw * igt.transpose() * (1.0 / (norm * b as f64))
+        } else {
+            pose += squared / b as f64;
+            dw * igt.transpose() * (2.0 / b as f64)
+        };
         g_bar.push(t0.transpose() * est_bar * t1.transpose());
         estimates.push(Se3::from_matrix(&est).unwrap_or_else(|_| Se3::identity()));
     }
