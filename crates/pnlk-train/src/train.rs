@@ -8,7 +8,7 @@ use burn::prelude::*;
 use pnlk::data::loader::BatchLoader;
 use pnlk::data::procedural::ProceduralSet;
 use pnlk::data::{Dataset, Sample};
-use pnlk::lk::{LkConfig, StepRule, prepare_template, register_batch};
+use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FusedPointNet, PointNetWeights};
 use pnlk::report::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::metrics::PoseError;
@@ -65,10 +65,10 @@ pub struct TrainLkSettings {
     /// Validation angles run from 0° to this in ten steps.
     #[config(default = 90.0)]
     pub val_max_angle_deg: f64,
-    /// The step rule of the validation loop: `search` (as `pnlk register` runs) or `plain`
-    /// (as the training loop steps).
-    #[config(default = "String::from(\"search\")")]
-    pub val_steps: String,
+    /// The validation loop: `default` (pnlk's, as `pnlk register` runs it) or `reference`
+    /// (plain steps, every channel alike, as the training loop steps).
+    #[config(default = "String::from(\"default\")")]
+    pub val_loop: String,
     /// Stop gradients at the Jacobian (Revisited).
     #[config(default = false)]
     pub detach_jacobian: bool,
@@ -236,20 +236,19 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
     (template, source, igt)
 }
 
-/// Validation: the inference loop (fused CPU path, 10 updates with `steps`) on fresh seen
-/// shapes, with the test perturbations at ten angles from 0° to `max_angle`.
+/// Validation: the inference loop `lk` (fused CPU path, 10 updates) on fresh seen shapes, with
+/// the test perturbations at ten angles from 0° to `max_angle`.
 fn validate(
     weights: &PointNetWeights,
     val: &ProceduralSet,
     points: usize,
     max_angle: f64,
-    steps: StepRule,
+    lk: LkConfig,
 ) -> Result<Summary, TrainError> {
     let net = FusedPointNet::new(weights).map_err(|e| TrainError::Invalid(e.0))?;
     let lk = LkConfig {
         max_iterations: 10,
-        steps,
-        ..LkConfig::default()
+        ..lk
     };
     let mut errors = Vec::new();
     for i in 0..val.len() {
@@ -363,10 +362,15 @@ pub fn train_lk(
             )));
         }
     };
-    let val_steps: StepRule = settings
-        .val_steps
-        .parse()
-        .map_err(|e: String| TrainError::Invalid(format!("val_steps: {e}")))?;
+    let val_loop = match settings.val_loop.as_str() {
+        "default" => LkConfig::default(),
+        "reference" => LkConfig::reference(),
+        other => {
+            return Err(TrainError::Invalid(format!(
+                "unknown val_loop {other:?} (expected default or reference)"
+            )));
+        }
+    };
     if resume && files.state().exists() {
         let text = std::fs::read_to_string(files.state()).map_err(io(&files.state()))?;
         state = serde_json::from_str(&text).map_err(io(&files.state()))?;
@@ -437,7 +441,7 @@ pub fn train_lk(
             &val_set,
             settings.val_points.max(8),
             settings.val_max_angle_deg,
-            val_steps,
+            val_loop,
         )?;
         let n = steps.max(1) as f64;
         let entry = EpochLog {

@@ -4,7 +4,7 @@
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use pnlk::lk::{LkConfig, StepRule, register_points};
+use pnlk::lk::{LkConfig, register_points};
 use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
 use pnlk_geom::{Se3, Twist, rng, shapes};
 use pnlk_train::lk::{TrainLkConfig, lk_forward, lk_loss};
@@ -112,8 +112,7 @@ fn the_burn_loop_computes_what_the_inference_loop_does() {
         &LkConfig {
             max_iterations: 5,
             xtol: -1.0,
-            steps: StepRule::Plain,
-            ..LkConfig::default()
+            ..LkConfig::reference()
         },
     )
     .unwrap();

@@ -1,7 +1,7 @@
 //! The workloads of `pnlk bench` and the criterion benches: registration at several sizes,
 //! batch throughput and the φ forward, timed as medians over repeats.
 
-use crate::lk::{LkConfig, StepRule, prepare_template, register_batch};
+use crate::lk::{LkConfig, prepare_template, register_batch};
 use crate::model::{FeatureExtractor, FusedPointNet};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
 use std::time::Instant;
@@ -37,14 +37,13 @@ pub fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     t[t.len() / 2]
 }
 
-/// The LK settings of the benches: 10 plain updates (the reference's loop, for comparable
-/// timings), no early stop, finite differences.
+/// The LK settings of the benches: the reference's loop (for comparable timings), 10 updates,
+/// no early stop, finite differences.
 pub fn bench_lk() -> LkConfig {
     LkConfig {
         max_iterations: 10,
         xtol: -1.0,
-        steps: StepRule::Plain,
-        ..LkConfig::default()
+        ..LkConfig::reference()
     }
 }
 

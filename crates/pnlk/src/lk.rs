@@ -11,11 +11,16 @@
 //!    not applied), else `g ← exp(s·Δξ)·g`.
 //! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
 //!
-//! The step length s is 1 in the references ([`StepRule::Plain`]). pnlk's default
-//! ([`StepRule::Search`]) tries s = 1, 2 and 4 in one batched forward and keeps the one with the
-//! smallest feature residual: from large angles the Gauss–Newton step of a model linearised at
-//! the template falls short, and the search reaches in 10 updates what plain steps reach in
-//! about 20 (measured in the README).
+//! pnlk departs from the references in two ways by default ([`LkConfig::reference`] turns both
+//! off):
+//! - The step length s ([`StepRule`]): the references take s = 1; pnlk tries s = 1, 2 and 4 in
+//!   one batched forward and keeps the one with the smallest feature residual. From large
+//!   angles the Gauss–Newton step of features linearised at the template falls short.
+//! - The channel weights ([`FeatureWeights`]): the references solve with `P = (JᵀJ)⁻¹Jᵀ`; once
+//!   the updates are small, pnlk switches to `P = (JᵀWJ)⁻¹JᵀW` with W the inverse of each
+//!   channel's variance under resampling (estimated on random halves of the template), so
+//!   channels whose max-pooled value jumps with the sampling weigh less. Independently sampled
+//!   clouds register more precisely; far from the answer the equal weights keep their basin.
 
 use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
@@ -87,6 +92,50 @@ impl std::str::FromStr for StepRule {
     }
 }
 
+/// How the feature channels are weighted in the solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FeatureWeights {
+    /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
+    /// `W = diag(1 / (σ²_c + mean σ²))`, σ²_c the variance of channel c over [`NOISE_SUBSETS`]
+    /// random halves of the template: 4 extra forwards' worth of points, once per template.
+    #[default]
+    SamplingNoise,
+    /// Every channel alike (the references).
+    Equal,
+}
+
+impl FeatureWeights {
+    /// `noise` or `equal`, as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            FeatureWeights::SamplingNoise => "noise",
+            FeatureWeights::Equal => "equal",
+        }
+    }
+}
+
+impl std::str::FromStr for FeatureWeights {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "noise" => Ok(FeatureWeights::SamplingNoise),
+            "equal" => Ok(FeatureWeights::Equal),
+            _ => Err(format!(
+                "unknown feature weights {s:?} (expected noise or equal)"
+            )),
+        }
+    }
+}
+
+/// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve (about
+/// 1° of rotation or 0.02 of translation in the unit box). Weighting from the start loses the
+/// learning3d checkpoint on a bunny from 60°.
+pub const REFINE_BELOW: f64 = 0.02;
+
+/// The random halves of the template on which [`FeatureWeights::SamplingNoise`] measures
+/// each channel's variance.
+pub const NOISE_SUBSETS: usize = 8;
+
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LkConfig {
@@ -100,6 +149,8 @@ pub struct LkConfig {
     pub jacobian: JacobianKind,
     /// The step length of each update.
     pub steps: StepRule,
+    /// The channel weights of the solve.
+    pub weights: FeatureWeights,
     /// Keep the transform after every update.
     pub record_trajectory: bool,
 }
@@ -112,7 +163,19 @@ impl Default for LkConfig {
             delta: 0.01,
             jacobian: JacobianKind::FiniteDifference,
             steps: StepRule::Search,
+            weights: FeatureWeights::SamplingNoise,
             record_trajectory: false,
+        }
+    }
+}
+
+impl LkConfig {
+    /// The references' loop: plain steps, every channel alike (otherwise the defaults).
+    pub fn reference() -> Self {
+        Self {
+            steps: StepRule::Plain,
+            weights: FeatureWeights::Equal,
+            ..Self::default()
         }
     }
 }
@@ -169,8 +232,12 @@ pub struct Template {
     pub features: Vec<f32>,
     /// J, `K × 6` row-major.
     pub jacobian: Vec<f64>,
+    /// The channel weights W (all 1 for [`FeatureWeights::Equal`]).
+    pub channel_weights: Vec<f64>,
     /// P = (JᵀJ)⁻¹Jᵀ, `6 × K` row-major; `None` when JᵀJ is singular.
     pub pinv: Option<Vec<f64>>,
+    /// P = (JᵀWJ)⁻¹JᵀW, for the refining updates; `None` with equal weights.
+    pub pinv_weighted: Option<Vec<f64>>,
 }
 
 /// The mean of the points, and the points minus it. Fails on an empty cloud or a
@@ -289,13 +356,89 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
             (f0, j)
         }
     };
+    let channel_weights = match cfg.weights {
+        FeatureWeights::SamplingNoise => sampling_noise_weights(net, &q0),
+        FeatureWeights::Equal => vec![1.0; k],
+    };
     let pinv = pseudo_inverse(&jacobian, k);
+    let pinv_weighted = match cfg.weights {
+        FeatureWeights::SamplingNoise if pinv.is_some() => {
+            weighted_pseudo_inverse(&jacobian, &channel_weights)
+        }
+        _ => None,
+    };
     Ok(Template {
         mean,
         features,
         jacobian,
+        channel_weights,
         pinv,
+        pinv_weighted,
     })
+}
+
+/// `1 / (σ²_c + mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random halves of
+/// the (centred) template; all 1 for a template too small to halve.
+fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(net: &F, q0: &[[f32; 3]]) -> Vec<f64> {
+    use rand::seq::SliceRandom;
+    let k = net.dim();
+    let half = q0.len() / 2;
+    if half < 8 {
+        return vec![1.0; k];
+    }
+    let mut r = pnlk_geom::rng(0x5EED_4A1F);
+    let mut order: Vec<usize> = (0..q0.len()).collect();
+    let mut subset = |r: &mut pnlk_geom::SeededRng| -> Vec<[f32; 3]> {
+        order.shuffle(r);
+        order[..half].iter().map(|&i| q0[i]).collect()
+    };
+    let feats = if q0.len() <= BATCHED_JACOBIAN_POINTS {
+        let subsets: Vec<Vec<[f32; 3]>> = (0..NOISE_SUBSETS).map(|_| subset(&mut r)).collect();
+        let clouds: Vec<&[[f32; 3]]> = subsets.iter().map(|c| c.as_slice()).collect();
+        net.features(&clouds)
+    } else {
+        // One subset per forward, so memory stays at half a template.
+        let mut feats = Vec::with_capacity(NOISE_SUBSETS * k);
+        for _ in 0..NOISE_SUBSETS {
+            feats.extend(net.features(&[&subset(&mut r)]));
+        }
+        feats
+    };
+    let n = NOISE_SUBSETS as f64;
+    let var: Vec<f64> = (0..k)
+        .map(|c| {
+            let mean = (0..NOISE_SUBSETS)
+                .map(|s| feats[s * k + c] as f64)
+                .sum::<f64>()
+                / n;
+            (0..NOISE_SUBSETS)
+                .map(|s| (feats[s * k + c] as f64 - mean).powi(2))
+                .sum::<f64>()
+                / (n - 1.0)
+        })
+        .collect();
+    let floor = var.iter().sum::<f64>() / k as f64;
+    if !(floor > 0.0 && floor.is_finite()) {
+        return vec![1.0; k];
+    }
+    var.iter().map(|v| 1.0 / (v + floor)).collect()
+}
+
+/// `(JᵀWJ)⁻¹JᵀW` for diagonal weights, through [`pseudo_inverse`] of `W^½·J`.
+fn weighted_pseudo_inverse(j: &[f64], w: &[f64]) -> Option<Vec<f64>> {
+    let k = w.len();
+    if w.iter().all(|&v| v == 1.0) {
+        return pseudo_inverse(j, k);
+    }
+    let s: Vec<f64> = w.iter().map(|v| v.sqrt()).collect();
+    let js: Vec<f64> = j.iter().enumerate().map(|(i, v)| v * s[i / 6]).collect();
+    let mut p = pseudo_inverse(&js, k)?;
+    for row in p.chunks_mut(k) {
+        for (v, sc) in row.iter_mut().zip(&s) {
+            *v *= sc;
+        }
+    }
+    Some(p)
 }
 
 struct Active<'a> {
@@ -311,6 +454,8 @@ struct Active<'a> {
     residual: f64,
     status: Option<LkStatus>,
     trajectory: Vec<Se3>,
+    /// An update has been smaller than [`REFINE_BELOW`]: solve with the channel weights.
+    refining: bool,
 }
 
 impl Active<'_> {
@@ -320,7 +465,10 @@ impl Active<'_> {
 
     /// The Gauss–Newton step `Δξ = −P·r`.
     fn step(&self, k: usize) -> Option<Twist> {
-        let p = self.template.pinv.as_ref()?;
+        let p = match (&self.template.pinv_weighted, self.refining) {
+            (Some(p), true) => p,
+            _ => self.template.pinv.as_ref()?,
+        };
         Some(Twist::from_fn(|row, _| {
             -(0..k).map(|c| p[row * k + c] * self.r[c]).sum::<f64>()
         }))
@@ -362,6 +510,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
                 residual: f64::NAN,
                 status: singular.then_some(LkStatus::SingularJacobian),
                 trajectory: Vec::new(),
+                refining: false,
             })
         })
         .collect::<Result<_, GeomError>>()?;
@@ -390,6 +539,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
                     if dx.norm() < cfg.xtol {
                         a.status = Some(LkStatus::Converged);
                     } else {
+                        a.refining |= dx.norm() < REFINE_BELOW;
                         steps.push((i, dx));
                     }
                 }

@@ -99,3 +99,76 @@ fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
     let mean = |f: fn(&(f64, f64)) -> f64| e.iter().map(f).sum::<f64>() / e.len() as f64;
     assert!(mean(|x| x.0) < 1.5 * mean(|x| x.1) + 0.5, "{e:?}");
 }
+
+#[test]
+fn noise_weights_give_a_left_inverse_and_more_precise_translations() {
+    use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_points};
+    let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
+    let set = pnlk::demo::unseen_set(4, 9).unwrap();
+    let (mut equal, mut noise) = (Vec::new(), Vec::new());
+    for (i, cloud) in set.clouds.iter().enumerate() {
+        let spec = pnlk::pairs::PairSpec {
+            angle_deg: 10.0,
+            resample: Some(1000),
+            seed: 30 + i as u64,
+            ..Default::default()
+        };
+        let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
+        let template = cloud
+            .resample(1000, &mut pnlk_geom::rng(60 + i as u64))
+            .unwrap();
+        for (weights, out) in [
+            (FeatureWeights::Equal, &mut equal),
+            (FeatureWeights::SamplingNoise, &mut noise),
+        ] {
+            let cfg = LkConfig {
+                max_iterations: 10,
+                weights,
+                ..LkConfig::default()
+            };
+            let t = prepare_template(&net, template.points(), &cfg).unwrap();
+            assert!(t.channel_weights.iter().all(|w| *w > 0.0 && w.is_finite()));
+            // P = (JᵀWJ)⁻¹JᵀW is a left inverse of J whatever W is.
+            assert_eq!(
+                t.pinv_weighted.is_some(),
+                weights == FeatureWeights::SamplingNoise
+            );
+            let (j, k) = (&t.jacobian, t.features.len());
+            for p in [t.pinv.as_ref(), t.pinv_weighted.as_ref()]
+                .into_iter()
+                .flatten()
+            {
+                for r in 0..6 {
+                    for c in 0..6 {
+                        let v: f64 = (0..k).map(|x| p[r * k + x] * j[x * 6 + c]).sum();
+                        let want = if r == c { 1.0 } else { 0.0 };
+                        assert!((v - want).abs() < 1e-6, "(PJ)[{r}][{c}] = {v}");
+                    }
+                }
+            }
+            let r = register_points(&net, pair.source.points(), template.points(), &cfg).unwrap();
+            out.push(PoseError::between(&r.transform, &pair.truth).translation);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (e, n) = (median(&mut equal), median(&mut noise));
+    println!(
+        "median translation error over {} pairs: equal {e:.4}, noise {n:.4}",
+        equal.len()
+    );
+    assert!(n < 0.8 * e, "noise-weighted {n:.4} against equal {e:.4}");
+}
+
+#[test]
+fn a_template_too_small_to_halve_weighs_every_channel_alike() {
+    use pnlk::lk::{LkConfig, prepare_template};
+    let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
+    let pts: Vec<[f32; 3]> = (0..10)
+        .map(|i| [i as f32 * 0.1, (i * i) as f32 * 0.01, (i % 3) as f32 * 0.2])
+        .collect();
+    let t = prepare_template(&net, &pts, &LkConfig::default()).unwrap();
+    assert!(t.channel_weights.iter().all(|w| *w == 1.0));
+}

@@ -3,7 +3,7 @@
 //! fixture bunny, for max and average pooling. Skips, saying why, when ../shared is absent.
 
 use pnlk::checkpoint::{Layout, load_model, model_bytes, parse_model};
-use pnlk::lk::{LkConfig, StepRule, prepare_template, register_points};
+use pnlk::lk::{LkConfig, prepare_template, register_points};
 use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, Pooling};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -100,9 +100,8 @@ fn check_pooling(pooling: Pooling, file: &str) {
         max_iterations: 10,
         xtol: 1e-7,
         delta: 0.01,
-        steps: StepRule::Plain,
         record_trajectory: true,
-        ..LkConfig::default()
+        ..LkConfig::reference()
     };
 
     // φ of the template and of the perturbed templates.

@@ -4,7 +4,7 @@ use super::model_args::ModelArgs;
 use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
 use pnlk::eval::methods::{Kind, Method};
 use pnlk::icp::IcpMethod;
-use pnlk::lk::StepRule;
+use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::report::table;
 use std::io::{IsTerminal, Write};
@@ -33,6 +33,11 @@ pub struct Args {
     /// checkpoint always runs plain, as in its reference loop).
     #[arg(long, default_value = "search", value_name = "search|plain")]
     steps: StepRule,
+    /// The default model's channel weights: `noise` weighs each feature channel by the inverse
+    /// of its variance over random halves of the template; `equal` weighs all alike (the
+    /// learning3d checkpoint always runs the reference loop).
+    #[arg(long, default_value = "noise", value_name = "noise|equal")]
+    weights: FeatureWeights,
     /// ICP iterations at most (alone, and after PointNetLK).
     #[arg(long, default_value_t = 50)]
     icp_iterations: usize,
@@ -75,27 +80,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     println!(
         "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates \
-         (steps: {}), point-to-point ICP up to {} iterations from the centroid alignment.",
+         (steps: {}, channel weights: {}), point-to-point ICP up to {} iterations from the centroid alignment.",
         cfg.points,
         cfg.lk_iterations,
         a.steps.name(),
+        a.weights.name(),
         cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());
     let p2p = IcpMethod::PointToPoint;
+    let lk = LkConfig {
+        steps: a.steps,
+        weights: a.weights,
+        ..LkConfig::default()
+    };
     let mut methods = vec![
         ("ICP", Kind::Icp(p2p)),
-        ("LK", Kind::Lk(&net as &dyn FeatureExtractor, a.steps)),
+        ("LK", Kind::Lk(&net as &dyn FeatureExtractor, lk)),
         (
             "LK+ICP",
-            Kind::LkIcp(&net as &dyn FeatureExtractor, a.steps, p2p),
+            Kind::LkIcp(&net as &dyn FeatureExtractor, lk, p2p),
         ),
     ];
     if let Some(r) = &reference {
         println!("learning3d: {} (for comparison).", reference_path.display());
         methods.push((
             "learning3d",
-            Kind::Lk(r as &dyn FeatureExtractor, StepRule::Plain),
+            Kind::Lk(r as &dyn FeatureExtractor, LkConfig::reference()),
         ));
     }
     println!();

@@ -10,7 +10,7 @@ use pnlk::eval::output::{
 };
 use pnlk::eval::{CellSummary, Protocol, Trial, summarise};
 use pnlk::icp::IcpMethod;
-use pnlk::lk::StepRule;
+use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::plot::{Chart, Series};
 use std::io::{IsTerminal, Write};
@@ -55,6 +55,10 @@ pub struct Common {
     /// keeps the smallest feature residual; `plain` takes it as it is (the references).
     #[arg(long, default_value = "search", value_name = "search|plain")]
     lk_steps: StepRule,
+    /// PointNetLK's channel weights: `noise` weighs each feature channel by the inverse of its
+    /// variance over random halves of the template; `equal` weighs all alike (the references).
+    #[arg(long, default_value = "noise", value_name = "noise|equal")]
+    lk_weights: FeatureWeights,
     /// ICP iterations at most.
     #[arg(long, default_value_t = 10)]
     icp_iterations: usize,
@@ -63,6 +67,13 @@ pub struct Common {
 impl Common {
     fn thresholds(&self) -> (f64, f64) {
         (self.max_rotation_deg, self.max_translation)
+    }
+    fn lk(&self) -> LkConfig {
+        LkConfig {
+            steps: self.lk_steps,
+            weights: self.lk_weights,
+            ..LkConfig::default()
+        }
     }
     fn budget(&self) -> Budget {
         Budget {
@@ -412,7 +423,7 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
     let methods =
-        parse_methods(&a.methods, &net, &a.model.name(), c.lk_steps).map_err(anyhow::Error::msg)?;
+        parse_methods(&a.methods, &net, &a.model.name(), c.lk()).map_err(anyhow::Error::msg)?;
     let groups = groups(&a.data, c.seed)?;
     let cfg = AngleConfig {
         angles: (0..)
@@ -456,11 +467,12 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
         "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
 uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
 the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
-updates (steps: {}), ICP at most {} iterations from the centroid alignment. Model: {}.",
+updates (steps: {}, channel weights: {}), ICP at most {} iterations from the centroid alignment. Model: {}.",
         a.data.points,
         a.trials,
         c.lk_iterations,
         c.lk_steps.name(),
+        c.lk_weights.name(),
         c.icp_iterations,
         a.model.name()
     );
@@ -492,7 +504,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<()> {
         .iter()
         .map(|(n, net)| Method {
             name: format!("PointNetLK {n}"),
-            kind: Kind::Lk(net as &dyn FeatureExtractor, c.lk_steps),
+            kind: Kind::Lk(net as &dyn FeatureExtractor, c.lk()),
         })
         .collect();
     methods.push(Method {
@@ -745,7 +757,7 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
     let methods =
-        parse_methods(&a.methods, &net, &a.model.name(), c.lk_steps).map_err(anyhow::Error::msg)?;
+        parse_methods(&a.methods, &net, &a.model.name(), c.lk()).map_err(anyhow::Error::msg)?;
     let scans = pnlk::eval::scans::read_conf_scans(&conf)?;
     let cfg = pnlk::eval::scans::ScansConfig {
         errors_deg: a.errors.clone(),

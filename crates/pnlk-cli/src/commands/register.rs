@@ -3,7 +3,7 @@
 use super::model_args::ModelArgs;
 use super::{LoadArgs, print_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
-use pnlk::lk::{JacobianKind, LkConfig, StepRule};
+use pnlk::lk::{FeatureWeights, JacobianKind, LkConfig, StepRule};
 use pnlk::model::FusedPointNet;
 use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk_io::transform::to_json_rows;
@@ -41,6 +41,10 @@ pub struct Args {
     /// references).
     #[arg(long, default_value = "search", value_name = "search|plain")]
     steps: StepRule,
+    /// The channel weights: `noise` weighs each feature channel by the inverse of its variance
+    /// over random halves of the template; `equal` weighs all alike (the references).
+    #[arg(long, default_value = "noise", value_name = "noise|equal")]
+    weights: FeatureWeights,
     /// Points per cloud for the features (0: all).
     #[arg(long, default_value_t = 1000, value_name = "N")]
     points: usize,
@@ -105,6 +109,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             delta: a.delta,
             jacobian: a.jacobian,
             steps: a.steps,
+            weights: a.weights,
             record_trajectory: a.trajectory,
         },
         points: a.points,

@@ -2,7 +2,7 @@
 //! PointNetLK refined by ICP, each with the iteration budget of the protocol.
 
 use crate::icp::{IcpConfig, IcpMethod, icp};
-use crate::lk::{LkConfig, StepRule};
+use crate::lk::LkConfig;
 use crate::model::FeatureExtractor;
 use crate::register::{RegisterOptions, register};
 use pnlk_geom::{GeomError, PointCloud, Se3};
@@ -10,12 +10,12 @@ use pnlk_geom::{GeomError, PointCloud, Se3};
 /// What a method does.
 #[derive(Clone, Copy)]
 pub enum Kind<'a> {
-    /// PointNetLK with this model and step rule.
-    Lk(&'a dyn FeatureExtractor, StepRule),
+    /// PointNetLK with this model and loop (its `max_iterations` comes from the [`Budget`]).
+    Lk(&'a dyn FeatureExtractor, LkConfig),
     /// ICP from the centroid alignment (or the identity, see [`Budget`]).
     Icp(IcpMethod),
     /// PointNetLK, then ICP from its estimate.
-    LkIcp(&'a dyn FeatureExtractor, StepRule, IcpMethod),
+    LkIcp(&'a dyn FeatureExtractor, LkConfig, IcpMethod),
 }
 
 /// A named method.
@@ -72,12 +72,11 @@ impl Method<'_> {
         template: &PointCloud,
         budget: &Budget,
     ) -> Result<Se3, GeomError> {
-        let lk = |steps| RegisterOptions {
+        let options = |lk: LkConfig| RegisterOptions {
             points: 0,
             lk: LkConfig {
                 max_iterations: budget.lk_iterations,
-                steps,
-                ..LkConfig::default()
+                ..lk
             },
             ..RegisterOptions::default()
         };
@@ -88,7 +87,7 @@ impl Method<'_> {
             ..IcpConfig::default()
         };
         Ok(match self.kind {
-            Kind::Lk(net, steps) => register(net, source, template, &lk(steps))?.transform,
+            Kind::Lk(net, lk) => register(net, source, template, &options(lk))?.transform,
             Kind::Icp(m) => {
                 let init = if budget.icp_from_centroids {
                     centroid_alignment(source, template)?
@@ -97,8 +96,8 @@ impl Method<'_> {
                 };
                 icp(source, template, &init, &icp_cfg(m))?.transform
             }
-            Kind::LkIcp(net, steps, m) => {
-                let coarse = register(net, source, template, &lk(steps))?;
+            Kind::LkIcp(net, lk, m) => {
+                let coarse = register(net, source, template, &options(lk))?;
                 icp(source, template, &coarse.transform, &icp_cfg(m))?.transform
             }
         })
@@ -106,19 +105,20 @@ impl Method<'_> {
 }
 
 /// Parses a comma-separated method list (`lk`, `icp`, `icp-pl`, `lk+icp`, `lk+icp-pl`) for a
-/// model named `model_name`, whose PointNetLK runs with `steps`.
+/// model named `model_name`, whose PointNetLK runs the loop `lk` (its `max_iterations`
+/// comes from the [`Budget`]).
 pub fn parse_methods<'a>(
     list: &str,
     net: &'a dyn FeatureExtractor,
     model_name: &str,
-    steps: StepRule,
+    lk: LkConfig,
 ) -> Result<Vec<Method<'a>>, String> {
     list.split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .map(|m| {
             let (name, kind) = match m {
-                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net, steps)),
+                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net, lk)),
                 "icp" => (
                     "ICP point-to-point".to_string(),
                     Kind::Icp(IcpMethod::PointToPoint),
@@ -129,11 +129,11 @@ pub fn parse_methods<'a>(
                 ),
                 "lk+icp" => (
                     format!("PointNetLK ({model_name}) + ICP"),
-                    Kind::LkIcp(net, steps, IcpMethod::PointToPoint),
+                    Kind::LkIcp(net, lk, IcpMethod::PointToPoint),
                 ),
                 "lk+icp-pl" => (
                     format!("PointNetLK ({model_name}) + ICP point-to-plane"),
-                    Kind::LkIcp(net, steps, IcpMethod::PointToPlane),
+                    Kind::LkIcp(net, lk, IcpMethod::PointToPlane),
                 ),
                 other => {
                     return Err(format!(
