@@ -43,6 +43,26 @@ fn the_built_in_model_registers_unseen_shapes() {
     assert!(ok * 10 >= n * 6, "{ok}/{n} within 5°");
 }
 
+/// A source moved by `angle` and a template, each an independent sample of 1000 points.
+fn resampled_pair(
+    cloud: &pnlk_geom::PointCloud,
+    angle: f64,
+    seed: u64,
+    template_seed: u64,
+) -> (pnlk::pairs::Pair, pnlk_geom::PointCloud) {
+    let spec = pnlk::pairs::PairSpec {
+        angle_deg: angle,
+        resample: Some(1000),
+        seed,
+        ..Default::default()
+    };
+    let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
+    let template = cloud
+        .resample(1000, &mut pnlk_geom::rng(template_seed))
+        .unwrap();
+    (pair, template)
+}
+
 /// Pairs of unseen shapes from `angle`: (rotation errors with searched steps, with plain
 /// steps), 10 updates each.
 fn errors_by_step_rule(angle: f64) -> Vec<(f64, f64)> {
@@ -51,16 +71,7 @@ fn errors_by_step_rule(angle: f64) -> Vec<(f64, f64)> {
     let set = pnlk::demo::unseen_set(4, 5).unwrap();
     let mut out = Vec::new();
     for (i, cloud) in set.clouds.iter().enumerate() {
-        let spec = pnlk::pairs::PairSpec {
-            angle_deg: angle,
-            resample: Some(1000),
-            seed: 7 + i as u64,
-            ..Default::default()
-        };
-        let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
-        let template = cloud
-            .resample(1000, &mut pnlk_geom::rng(50 + i as u64))
-            .unwrap();
+        let (pair, template) = resampled_pair(cloud, angle, 7 + i as u64, 50 + i as u64);
         let run = |steps| {
             let cfg = LkConfig {
                 max_iterations: 10,
@@ -107,16 +118,7 @@ fn noise_weights_give_a_left_inverse_and_more_precise_translations() {
     let set = pnlk::demo::unseen_set(4, 9).unwrap();
     let (mut equal, mut noise) = (Vec::new(), Vec::new());
     for (i, cloud) in set.clouds.iter().enumerate() {
-        let spec = pnlk::pairs::PairSpec {
-            angle_deg: 10.0,
-            resample: Some(1000),
-            seed: 30 + i as u64,
-            ..Default::default()
-        };
-        let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
-        let template = cloud
-            .resample(1000, &mut pnlk_geom::rng(60 + i as u64))
-            .unwrap();
+        let (pair, template) = resampled_pair(cloud, 10.0, 30 + i as u64, 60 + i as u64);
         for (weights, out) in [
             (FeatureWeights::Equal, &mut equal),
             (FeatureWeights::SamplingNoise, &mut noise),
