@@ -232,7 +232,8 @@ pub struct Template {
     pub features: Vec<f32>,
     /// J, `K × 6` row-major.
     pub jacobian: Vec<f64>,
-    /// The channel weights W (all 1 for [`FeatureWeights::Equal`]).
+    /// The channel weights W (all 1 for [`FeatureWeights::Equal`], or where they cannot be
+    /// measured).
     pub channel_weights: Vec<f64>,
     /// P = (JᵀJ)⁻¹Jᵀ, `6 × K` row-major; `None` when JᵀJ is singular.
     pub pinv: Option<Vec<f64>>,
@@ -356,17 +357,15 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
             (f0, j)
         }
     };
-    let channel_weights = match cfg.weights {
-        FeatureWeights::SamplingNoise => sampling_noise_weights(net, &q0),
-        FeatureWeights::Equal => vec![1.0; k],
-    };
     let pinv = pseudo_inverse(&jacobian, k);
-    let pinv_weighted = match cfg.weights {
-        FeatureWeights::SamplingNoise if pinv.is_some() => {
-            weighted_pseudo_inverse(&jacobian, &channel_weights)
-        }
+    let noise = match cfg.weights {
+        FeatureWeights::SamplingNoise if pinv.is_some() => sampling_noise_weights(net, &q0),
         _ => None,
     };
+    let pinv_weighted = noise
+        .as_ref()
+        .and_then(|w| weighted_pseudo_inverse(&jacobian, w));
+    let channel_weights = noise.unwrap_or_else(|| vec![1.0; k]);
     Ok(Template {
         mean,
         features,
@@ -378,13 +377,16 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
 }
 
 /// `1 / (σ²_c + mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random halves of
-/// the (centred) template; all 1 for a template too small to halve.
-fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(net: &F, q0: &[[f32; 3]]) -> Vec<f64> {
+/// the (centred) template; `None` for a template too small to halve or with no variance.
+fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    q0: &[[f32; 3]],
+) -> Option<Vec<f64>> {
     use rand::seq::SliceRandom;
     let k = net.dim();
     let half = q0.len() / 2;
     if half < 8 {
-        return vec![1.0; k];
+        return None;
     }
     let mut r = pnlk_geom::rng(0x5EED_4A1F);
     let mut order: Vec<usize> = (0..q0.len()).collect();
@@ -418,18 +420,12 @@ fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(net: &F, q0: &[[f32; 3]]
         })
         .collect();
     let floor = var.iter().sum::<f64>() / k as f64;
-    if !(floor > 0.0 && floor.is_finite()) {
-        return vec![1.0; k];
-    }
-    var.iter().map(|v| 1.0 / (v + floor)).collect()
+    (floor > 0.0 && floor.is_finite()).then(|| var.iter().map(|v| 1.0 / (v + floor)).collect())
 }
 
 /// `(JᵀWJ)⁻¹JᵀW` for diagonal weights, through [`pseudo_inverse`] of `W^½·J`.
 fn weighted_pseudo_inverse(j: &[f64], w: &[f64]) -> Option<Vec<f64>> {
     let k = w.len();
-    if w.iter().all(|&v| v == 1.0) {
-        return pseudo_inverse(j, k);
-    }
     let s: Vec<f64> = w.iter().map(|v| v.sqrt()).collect();
     let js: Vec<f64> = j.iter().enumerate().map(|(i, v)| v * s[i / 6]).collect();
     let mut p = pseudo_inverse(&js, k)?;

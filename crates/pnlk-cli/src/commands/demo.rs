@@ -1,10 +1,11 @@
 //! `pnlk demo`.
 
+use super::LoopArgs;
 use super::model_args::ModelArgs;
 use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
 use pnlk::eval::methods::{Kind, Method};
 use pnlk::icp::IcpMethod;
-use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
+use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::report::table;
 use std::io::{IsTerminal, Write};
@@ -28,16 +29,9 @@ pub struct Args {
     /// PointNetLK updates.
     #[arg(long, default_value_t = 10)]
     iterations: usize,
-    /// The default model's step length: `search` tries 1, 2 and 4 times the Gauss–Newton
-    /// step and keeps the smallest feature residual; `plain` takes it as it is (the learning3d
-    /// checkpoint always runs plain, as in its reference loop).
-    #[arg(long, default_value = "search", value_name = "search|plain")]
-    steps: StepRule,
-    /// The default model's channel weights: `noise` weighs each feature channel by the inverse
-    /// of its variance over random halves of the template; `equal` weighs all alike (the
-    /// learning3d checkpoint always runs the reference loop).
-    #[arg(long, default_value = "noise", value_name = "noise|equal")]
-    weights: FeatureWeights,
+    /// The default model's loop (the learning3d checkpoint always runs the references').
+    #[command(flatten)]
+    lk: LoopArgs,
     /// ICP iterations at most (alone, and after PointNetLK).
     #[arg(long, default_value_t = 50)]
     icp_iterations: usize,
@@ -80,20 +74,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     println!(
         "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates \
-         (steps: {}, channel weights: {}), point-to-point ICP up to {} iterations from the centroid alignment.",
+         ({}), point-to-point ICP up to {} iterations from the centroid alignment.",
         cfg.points,
         cfg.lk_iterations,
-        a.steps.name(),
-        a.weights.name(),
+        a.lk.describe(),
         cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());
     let p2p = IcpMethod::PointToPoint;
-    let lk = LkConfig {
-        steps: a.steps,
-        weights: a.weights,
-        ..LkConfig::default()
-    };
+    let lk = a.lk.lk();
     let mut methods = vec![
         ("ICP", Kind::Icp(p2p)),
         ("LK", Kind::Lk(&net as &dyn FeatureExtractor, lk)),

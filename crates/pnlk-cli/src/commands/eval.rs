@@ -1,5 +1,6 @@
 //! `pnlk eval`: the paper's experiments, each writing CSV, JSON, plots and a report.
 
+use super::LoopArgs;
 use super::model_args::ModelArgs;
 use anyhow::Context;
 use pnlk::eval::angle::{AngleConfig, Group, modelnet_groups, procedural_groups};
@@ -10,7 +11,7 @@ use pnlk::eval::output::{
 };
 use pnlk::eval::{CellSummary, Protocol, Trial, summarise};
 use pnlk::icp::IcpMethod;
-use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
+use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk::plot::{Chart, Series};
 use std::io::{IsTerminal, Write};
@@ -51,14 +52,8 @@ pub struct Common {
     /// PointNetLK updates.
     #[arg(long, default_value_t = 10)]
     lk_iterations: usize,
-    /// PointNetLK's step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and
-    /// keeps the smallest feature residual; `plain` takes it as it is (the references).
-    #[arg(long, default_value = "search", value_name = "search|plain")]
-    lk_steps: StepRule,
-    /// PointNetLK's channel weights: `noise` weighs each feature channel by the inverse of its
-    /// variance over random halves of the template; `equal` weighs all alike (the references).
-    #[arg(long, default_value = "noise", value_name = "noise|equal")]
-    lk_weights: FeatureWeights,
+    #[command(flatten)]
+    lk: LoopArgs,
     /// ICP iterations at most.
     #[arg(long, default_value_t = 10)]
     icp_iterations: usize,
@@ -69,11 +64,7 @@ impl Common {
         (self.max_rotation_deg, self.max_translation)
     }
     fn lk(&self) -> LkConfig {
-        LkConfig {
-            steps: self.lk_steps,
-            weights: self.lk_weights,
-            ..LkConfig::default()
-        }
+        self.lk.lk()
     }
     fn budget(&self) -> Budget {
         Budget {
@@ -467,12 +458,11 @@ fn angle(a: AngleArgs) -> anyhow::Result<()> {
         "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
 uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
 the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
-updates (steps: {}, channel weights: {}), ICP at most {} iterations from the centroid alignment. Model: {}.",
+updates ({}), ICP at most {} iterations from the centroid alignment. Model: {}.",
         a.data.points,
         a.trials,
         c.lk_iterations,
-        c.lk_steps.name(),
-        c.lk_weights.name(),
+        c.lk.describe(),
         c.icp_iterations,
         a.model.name()
     );

@@ -13,6 +13,7 @@ pub mod render;
 pub mod sample;
 pub mod train;
 
+use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
 use pnlk_io::{LoadOptions, Loaded};
 use std::path::Path;
 
@@ -34,6 +35,42 @@ impl LoadArgs {
                 skip_invalid: self.skip_invalid,
             },
         )?)
+    }
+}
+
+/// The flags where pnlk's LK loop departs from the references', shared by `register`, `demo`
+/// and `eval`.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct LoopArgs {
+    /// PointNetLK's step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and
+    /// keeps the smallest feature residual (three forwards per update); `plain` takes it as it
+    /// is (the references).
+    #[arg(long, default_value = "search", value_name = "search|plain")]
+    pub lk_steps: StepRule,
+    /// PointNetLK's channel weights: `noise` weighs each feature channel, once the updates are
+    /// small, by the inverse of its variance over random halves of the template; `equal` weighs
+    /// all alike (the references).
+    #[arg(long, default_value = "noise", value_name = "noise|equal")]
+    pub lk_weights: FeatureWeights,
+}
+
+impl LoopArgs {
+    /// The loop these flags ask for (the other settings at their defaults).
+    pub fn lk(&self) -> LkConfig {
+        LkConfig {
+            steps: self.lk_steps,
+            weights: self.lk_weights,
+            ..LkConfig::default()
+        }
+    }
+
+    /// `steps: …, channel weights: …`, for reports.
+    pub fn describe(&self) -> String {
+        format!(
+            "steps: {}, channel weights: {}",
+            self.lk_steps.name(),
+            self.lk_weights.name()
+        )
     }
 }
 

@@ -1,9 +1,9 @@
 //! `pnlk register`.
 
 use super::model_args::ModelArgs;
-use super::{LoadArgs, print_json};
+use super::{LoadArgs, LoopArgs, print_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
-use pnlk::lk::{FeatureWeights, JacobianKind, LkConfig, StepRule};
+use pnlk::lk::{JacobianKind, LkConfig};
 use pnlk::model::FusedPointNet;
 use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk_io::transform::to_json_rows;
@@ -36,15 +36,8 @@ pub struct Args {
     /// The Jacobian: finite differences (the original) or analytic (Revisited; max pooling).
     #[arg(long, default_value = "fd", value_name = "fd|analytic")]
     jacobian: JacobianKind,
-    /// The step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and keeps the
-    /// smallest feature residual (three forwards per update); `plain` takes it as it is (the
-    /// references).
-    #[arg(long, default_value = "search", value_name = "search|plain")]
-    steps: StepRule,
-    /// The channel weights: `noise` weighs each feature channel by the inverse of its variance
-    /// over random halves of the template; `equal` weighs all alike (the references).
-    #[arg(long, default_value = "noise", value_name = "noise|equal")]
-    weights: FeatureWeights,
+    #[command(flatten)]
+    lk: LoopArgs,
     /// Points per cloud for the features (0: all).
     #[arg(long, default_value_t = 1000, value_name = "N")]
     points: usize,
@@ -108,9 +101,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             xtol: a.xtol,
             delta: a.delta,
             jacobian: a.jacobian,
-            steps: a.steps,
-            weights: a.weights,
             record_trajectory: a.trajectory,
+            ..a.lk.lk()
         },
         points: a.points,
         seed: a.seed,
