@@ -15,7 +15,10 @@
 //! off):
 //! - The step length s ([`StepRule`]): the references take s = 1; pnlk tries s = 1, 2 and 4 in
 //!   one batched forward and keeps the one with the smallest feature residual. From large
-//!   angles the Gauss–Newton step of features linearised at the template falls short.
+//!   angles the Gauss–Newton step of features linearised at the template falls short. Once the
+//!   updates are small, a step is taken only if it lowers the residual, and the loop stops when
+//!   none does ([`LkStatus::Stalled`]): near the answer, sampling noise otherwise lets the
+//!   updates creep (on nearly symmetric shapes, about their axis, by degrees).
 //! - The channel weights ([`FeatureWeights`]): the references solve with `P = (JᵀJ)⁻¹Jᵀ`; once
 //!   the updates are small, pnlk switches to `P = (JᵀWJ)⁻¹JᵀW` with W the inverse of each
 //!   channel's variance under resampling (estimated on random halves of the template), so
@@ -52,7 +55,9 @@ impl std::str::FromStr for JacobianKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum StepRule {
     /// Try `Δξ`, `2·Δξ` and `4·Δξ` (one batched forward) and keep the one with the smallest
-    /// feature residual; three forwards per update instead of one.
+    /// feature residual; three forwards per update instead of one. Once an update is smaller
+    /// than [`REFINE_BELOW`], keep one only if it lowers the residual (weighted as the solve
+    /// is), and stop when none does.
     #[default]
     Search,
     /// `Δξ` as it is (the references).
@@ -96,8 +101,8 @@ impl std::str::FromStr for StepRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FeatureWeights {
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
-    /// `W = diag(1 / (σ²_c + mean σ²))`, σ²_c the variance of channel c over [`NOISE_SUBSETS`]
-    /// random halves of the template: 4 extra forwards' worth of points, once per template.
+    /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over
+    /// [`NOISE_SUBSETS`] random halves of the template: 8 extra forwards' worth of points, once per template.
     #[default]
     SamplingNoise,
     /// Every channel alike (the references).
@@ -127,14 +132,20 @@ impl std::str::FromStr for FeatureWeights {
     }
 }
 
-/// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve (about
-/// 1° of rotation or 0.02 of translation in the unit box). Weighting from the start loses the
-/// learning3d checkpoint on a bunny from 60°.
+/// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve and
+/// [`StepRule::Search`] to descent only (about 1° of rotation or 0.02 of translation in the
+/// unit box). Weighting from the start loses the learning3d checkpoint on a bunny from 60°;
+/// descent only from the start loses pairs from large angles, whose residual rises before it
+/// falls.
 pub const REFINE_BELOW: f64 = 0.02;
 
 /// The random halves of the template on which [`FeatureWeights::SamplingNoise`] measures
 /// each channel's variance.
-pub const NOISE_SUBSETS: usize = 8;
+pub const NOISE_SUBSETS: usize = 16;
+
+/// The variance added to every channel's, as a fraction of the mean channel variance, so that
+/// no channel's weight rests on a variance estimated near zero.
+const NOISE_FLOOR: f64 = 0.3;
 
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -192,6 +203,9 @@ pub enum LkStatus {
     SingularJacobian,
     /// The features became NaN or infinite.
     NonFinite,
+    /// Refining, no step length lowered the residual: the loop is at the noise floor of its
+    /// features ([`StepRule::Search`]).
+    Stalled,
 }
 
 impl LkStatus {
@@ -202,6 +216,7 @@ impl LkStatus {
             LkStatus::MaxIterations => "max-iterations",
             LkStatus::SingularJacobian => "singular-jacobian",
             LkStatus::NonFinite => "non-finite",
+            LkStatus::Stalled => "stalled",
         }
     }
 }
@@ -213,7 +228,7 @@ pub struct LkResult {
     pub transform: Se3,
     /// Updates applied.
     pub iterations: usize,
-    /// Whether `|Δξ| < xtol` ended the loop.
+    /// Whether the loop ended on its own: `|Δξ| < xtol`, or no step lowered the residual.
     pub converged: bool,
     /// Why the loop ended.
     pub status: LkStatus,
@@ -376,8 +391,8 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
     })
 }
 
-/// `1 / (σ²_c + mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random halves of
-/// the (centred) template; `None` for a template too small to halve or with no variance.
+/// `1 / (σ²_c + NOISE_FLOOR·mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random
+/// halves of the (centred) template; `None` for a template too small to halve or with no variance.
 fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
     net: &F,
     q0: &[[f32; 3]],
@@ -419,7 +434,7 @@ fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
                 / (n - 1.0)
         })
         .collect();
-    let floor = var.iter().sum::<f64>() / k as f64;
+    let floor = NOISE_FLOOR * var.iter().sum::<f64>() / k as f64;
     (floor > 0.0 && floor.is_finite()).then(|| var.iter().map(|v| 1.0 / (v + floor)).collect())
 }
 
@@ -459,10 +474,25 @@ impl Active<'_> {
         Se3::from_translation(self.template.mean) * *g * Se3::from_translation(-self.mean)
     }
 
+    /// Whether the solve uses the channel weights.
+    fn weighted(&self) -> bool {
+        self.refining && self.template.pinv_weighted.is_some()
+    }
+
+    /// `|r|` in the norm the solve minimises: weighted by the channel weights when refining.
+    fn norm(&self, r: &[f64]) -> f64 {
+        if self.weighted() {
+            let w = &self.template.channel_weights;
+            r.iter().zip(w).map(|(v, w)| v * v * w).sum::<f64>().sqrt()
+        } else {
+            r.iter().map(|v| v * v).sum::<f64>().sqrt()
+        }
+    }
+
     /// The Gauss–Newton step `Δξ = −P·r`.
     fn step(&self, k: usize) -> Option<Twist> {
-        let p = match (&self.template.pinv_weighted, self.refining) {
-            (Some(p), true) => p,
+        let p = match &self.template.pinv_weighted {
+            Some(p) if self.weighted() => p,
             _ => self.template.pinv.as_ref()?,
         };
         Some(Twist::from_fn(|row, _| {
@@ -563,21 +593,29 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
         let mut candidates = candidates.into_iter();
         for (n, (i, _)) in steps.iter().enumerate() {
             let a = &mut state[*i];
+            // Refining with searched steps, staying put is a candidate too.
+            let descent_only = a.refining && cfg.steps == StepRule::Search;
+            let mut current = a.norm(&a.r);
             // The first length wins ties; a non-finite residual never beats a finite one.
             let mut best: Option<(Se3, Vec<[f32; 3]>)> = None;
             for c in 0..lengths.len() {
                 let candidate = candidates.next().expect("one per length");
                 let at = (n * lengths.len() + c) * k;
                 let (r, norm) = residual(&f[at..at + k], a.template);
-                let better = best.is_none()
-                    || norm < a.residual
-                    || (!a.residual.is_finite() && norm.is_finite());
+                let measured = a.norm(&r);
+                let better = (best.is_none() && !descent_only)
+                    || measured < current
+                    || (!current.is_finite() && measured.is_finite());
                 if better {
-                    (a.r, a.residual) = (r, norm);
+                    (a.r, a.residual, current) = (r, norm, measured);
                     best = Some(candidate);
                 }
             }
-            (a.g, a.moved) = best.expect("at least one length");
+            let Some(best) = best else {
+                a.status = Some(LkStatus::Stalled);
+                continue;
+            };
+            (a.g, a.moved) = best;
             a.updates += 1;
             if !a.residual.is_finite() {
                 a.status = Some(LkStatus::NonFinite);
@@ -595,7 +633,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             LkResult {
                 transform: a.raw(&a.g),
                 iterations: a.updates,
-                converged: status == LkStatus::Converged,
+                converged: matches!(status, LkStatus::Converged | LkStatus::Stalled),
                 status,
                 residual: a.residual,
                 trajectory: a.trajectory,

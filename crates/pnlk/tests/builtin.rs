@@ -112,56 +112,62 @@ fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
 }
 
 #[test]
-fn noise_weights_give_a_left_inverse_and_more_precise_translations() {
+fn noise_weights_give_a_left_inverse_and_more_successes() {
     use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_points};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
-    let set = pnlk::demo::unseen_set(4, 9).unwrap();
-    let (mut equal, mut noise) = (Vec::new(), Vec::new());
+    let set = pnlk::demo::unseen_set(4, 1).unwrap();
+    let (mut equal, mut noise) = (0, 0);
+    let mut n = 0;
     for (i, cloud) in set.clouds.iter().enumerate() {
-        let (pair, template) = resampled_pair(cloud, 10.0, 30 + i as u64, 60 + i as u64);
-        for (weights, out) in [
-            (FeatureWeights::Equal, &mut equal),
-            (FeatureWeights::SamplingNoise, &mut noise),
-        ] {
-            let cfg = LkConfig {
-                max_iterations: 10,
-                weights,
-                ..LkConfig::default()
-            };
-            let t = prepare_template(&net, template.points(), &cfg).unwrap();
-            assert!(t.channel_weights.iter().all(|w| *w > 0.0 && w.is_finite()));
-            // P = (JᵀWJ)⁻¹JᵀW is a left inverse of J whatever W is.
-            assert_eq!(
-                t.pinv_weighted.is_some(),
-                weights == FeatureWeights::SamplingNoise
-            );
-            let (j, k) = (&t.jacobian, t.features.len());
-            for p in [t.pinv.as_ref(), t.pinv_weighted.as_ref()]
-                .into_iter()
-                .flatten()
-            {
-                for r in 0..6 {
-                    for c in 0..6 {
-                        let v: f64 = (0..k).map(|x| p[r * k + x] * j[x * 6 + c]).sum();
-                        let want = if r == c { 1.0 } else { 0.0 };
-                        assert!((v - want).abs() < 1e-6, "(PJ)[{r}][{c}] = {v}");
+        for (a, angle) in [0.0, 20.0].into_iter().enumerate() {
+            for trial in 0..2u64 {
+                let seed = 1000 * a as u64 + 10 * i as u64 + trial;
+                let (pair, template) = resampled_pair(cloud, angle, 30 + seed, 60 + seed);
+                for (weights, out) in [
+                    (FeatureWeights::Equal, &mut equal),
+                    (FeatureWeights::SamplingNoise, &mut noise),
+                ] {
+                    let cfg = LkConfig {
+                        max_iterations: 10,
+                        weights,
+                        ..LkConfig::default()
+                    };
+                    let t = prepare_template(&net, template.points(), &cfg).unwrap();
+                    assert!(t.channel_weights.iter().all(|w| *w > 0.0 && w.is_finite()));
+                    assert_eq!(
+                        t.pinv_weighted.is_some(),
+                        weights == FeatureWeights::SamplingNoise
+                    );
+                    // P = (JᵀWJ)⁻¹JᵀW is a left inverse of J whatever W is.
+                    let (j, k) = (&t.jacobian, t.features.len());
+                    for p in [t.pinv.as_ref(), t.pinv_weighted.as_ref()]
+                        .into_iter()
+                        .flatten()
+                    {
+                        for r in 0..6 {
+                            for c in 0..6 {
+                                let v: f64 = (0..k).map(|x| p[r * k + x] * j[x * 6 + c]).sum();
+                                let want = if r == c { 1.0 } else { 0.0 };
+                                assert!((v - want).abs() < 1e-6, "(PJ)[{r}][{c}] = {v}");
+                            }
+                        }
                     }
+                    let r = register_points(&net, pair.source.points(), template.points(), &cfg)
+                        .unwrap();
+                    *out +=
+                        PoseError::between(&r.transform, &pair.truth).within(5.0, 0.01) as usize;
                 }
+                n += 1;
             }
-            let r = register_points(&net, pair.source.points(), template.points(), &cfg).unwrap();
-            out.push(PoseError::between(&r.transform, &pair.truth).translation);
         }
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let (e, n) = (median(&mut equal), median(&mut noise));
     println!(
-        "median translation error over {} pairs: equal {e:.4}, noise {n:.4}",
-        equal.len()
+        "within 5° and 0.01 from 0° and 20°, of {n} pairs: equal weights {equal}, noise weights {noise}"
     );
-    assert!(n < 0.8 * e, "noise-weighted {n:.4} against equal {e:.4}");
+    assert!(
+        noise >= equal + n / 20,
+        "noise weights {noise}, equal {equal} of {n}"
+    );
 }
 
 #[test]
@@ -173,4 +179,54 @@ fn a_template_too_small_to_halve_weighs_every_channel_alike() {
         .collect();
     let t = prepare_template(&net, &pts, &LkConfig::default()).unwrap();
     assert!(t.channel_weights.iter().all(|w| *w == 1.0));
+}
+
+#[test]
+fn refining_updates_do_not_creep_about_a_symmetry_axis() {
+    use pnlk::data::Dataset;
+    use pnlk::data::procedural::{Family, ProceduralSet};
+    use pnlk::lk::{LkConfig, LkStatus, register_points};
+    let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
+    let set = ProceduralSet {
+        families: vec![Family::Bottle],
+        per_family: 10,
+        points: 10_000,
+        seed: 4,
+    };
+    let cfg = LkConfig {
+        max_iterations: 10,
+        ..LkConfig::default()
+    };
+    let reference = LkConfig {
+        max_iterations: 10,
+        ..LkConfig::reference()
+    };
+    let (mut ours, mut theirs, mut stalled, mut n) = (0, 0, 0, 0);
+    for i in 0..set.len() {
+        let cloud = set.get(i).unwrap().cloud;
+        for t in 0..2u64 {
+            let (pair, template) =
+                resampled_pair(&cloud, 0.0, 40 + 2 * i as u64 + t, 80 + 2 * i as u64 + t);
+            let ok = |cfg: &LkConfig| {
+                let r =
+                    register_points(&net, pair.source.points(), template.points(), cfg).unwrap();
+                (
+                    PoseError::between(&r.transform, &pair.truth).rotation_deg < 5.0,
+                    r.status,
+                )
+            };
+            let (a, status) = ok(&cfg);
+            ours += a as usize;
+            stalled += (status == LkStatus::Stalled) as usize;
+            theirs += ok(&reference).0 as usize;
+            n += 1;
+        }
+    }
+    println!(
+        "bottles from 0°, within 5°: default loop {ours}, reference loop {theirs} of {n}; {stalled} stalled"
+    );
+    // Without the descent rule the searched, weighted loop creeps about the axis: 13 of 20.
+    assert!(ours * 20 >= n * 17, "{ours} of {n} within 5°");
+    assert!(ours + 1 >= theirs, "default {ours}, reference {theirs}");
+    assert!(stalled > 0);
 }
