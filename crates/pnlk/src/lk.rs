@@ -17,7 +17,7 @@
 //!   one batched forward and keeps the one with the smallest feature residual. From large
 //!   angles the Gauss–Newton step of features linearised at the template falls short. Once the
 //!   updates are small, a step is taken only if it lowers the residual, and the loop stops when
-//!   none does ([`LkStatus::Stalled`]): near the answer, sampling noise otherwise lets the
+//!   none does ([`LkStatus::Settled`]): near the answer, sampling noise otherwise lets the
 //!   updates creep (on nearly symmetric shapes, about their axis, by degrees).
 //! - The channel weights ([`FeatureWeights`]): the references solve with `P = (JᵀJ)⁻¹Jᵀ`; once
 //!   the updates are small, pnlk switches to `P = (JᵀWJ)⁻¹JᵀW` with W the inverse of each
@@ -205,7 +205,7 @@ pub enum LkStatus {
     NonFinite,
     /// Refining, no step length lowered the residual: the loop is at the noise floor of its
     /// features ([`StepRule::Search`]).
-    Stalled,
+    Settled,
 }
 
 impl LkStatus {
@@ -216,7 +216,7 @@ impl LkStatus {
             LkStatus::MaxIterations => "max-iterations",
             LkStatus::SingularJacobian => "singular-jacobian",
             LkStatus::NonFinite => "non-finite",
-            LkStatus::Stalled => "stalled",
+            LkStatus::Settled => "settled",
         }
     }
 }
@@ -612,7 +612,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
                 }
             }
             let Some(best) = best else {
-                a.status = Some(LkStatus::Stalled);
+                a.status = Some(LkStatus::Settled);
                 continue;
             };
             (a.g, a.moved) = best;
@@ -633,7 +633,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             LkResult {
                 transform: a.raw(&a.g),
                 iterations: a.updates,
-                converged: matches!(status, LkStatus::Converged | LkStatus::Stalled),
+                converged: matches!(status, LkStatus::Converged | LkStatus::Settled),
                 status,
                 residual: a.residual,
                 trajectory: a.trajectory,

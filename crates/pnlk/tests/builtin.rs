@@ -201,7 +201,7 @@ fn refining_updates_do_not_creep_about_a_symmetry_axis() {
         max_iterations: 10,
         ..LkConfig::reference()
     };
-    let (mut ours, mut theirs, mut stalled, mut n) = (0, 0, 0, 0);
+    let (mut ours, mut theirs, mut settled, mut n) = (0, 0, 0, 0);
     for i in 0..set.len() {
         let cloud = set.get(i).unwrap().cloud;
         for t in 0..2u64 {
@@ -217,16 +217,16 @@ fn refining_updates_do_not_creep_about_a_symmetry_axis() {
             };
             let (a, status) = ok(&cfg);
             ours += a as usize;
-            stalled += (status == LkStatus::Stalled) as usize;
+            settled += (status == LkStatus::Settled) as usize;
             theirs += ok(&reference).0 as usize;
             n += 1;
         }
     }
     println!(
-        "bottles from 0°, within 5°: default loop {ours}, reference loop {theirs} of {n}; {stalled} stalled"
+        "bottles from 0°, within 5°: default loop {ours}, reference loop {theirs} of {n}; {settled} settled"
     );
     // Without the descent rule the searched, weighted loop creeps about the axis: 13 of 20.
     assert!(ours * 20 >= n * 17, "{ours} of {n} within 5°");
     assert!(ours + 1 >= theirs, "default {ours}, reference {theirs}");
-    assert!(stalled > 0);
+    assert!(settled > 0);
 }

@@ -44,7 +44,7 @@ impl LoadArgs {
 pub struct LoopArgs {
     /// PointNetLK's step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and
     /// keeps the smallest feature residual (three forwards per update), and once the updates
-    /// are small takes a step only if it lowers the residual (the loop stops, `stalled`, when
+    /// are small takes a step only if it lowers the residual (the loop stops, `settled`, when
     /// none does); `plain` takes it as it is (the references).
     #[arg(long, default_value = "search", value_name = "search|plain")]
     pub lk_steps: StepRule,

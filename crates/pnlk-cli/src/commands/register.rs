@@ -28,7 +28,7 @@ pub struct Args {
     #[arg(long, default_value_t = 20)]
     max_iter: usize,
     /// Stop when the update's norm |Δξ| falls below this (negative: never; `--lk-steps search`
-    /// also stops, `stalled`, once no small step lowers the residual).
+    /// also stops, `settled`, once no small step lowers the residual).
     #[arg(long, default_value_t = 1e-7)]
     xtol: f64,
     /// The finite-difference step of the Jacobian (twist units).
