@@ -132,6 +132,45 @@ impl std::str::FromStr for FeatureWeights {
     }
 }
 
+/// Which ways [`crate::register::register`] solves a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Directions {
+    /// Source onto template, and template onto source (its template prepared on the source):
+    /// where the two estimates agree within [`AGREE_DEG`] their midpoint, otherwise the one
+    /// with the smaller feature residual. Twice the cost; the two solves' sampling noise
+    /// partly cancels, and from large angles one of them often finds the basin the other
+    /// misses.
+    #[default]
+    Both,
+    /// Source onto template only (the references).
+    One,
+}
+
+/// The rotation between the two ways' estimates below which [`Directions::Both`] takes their
+/// midpoint, degrees.
+pub const AGREE_DEG: f64 = 5.0;
+
+impl Directions {
+    /// `both` or `one`, as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Directions::Both => "both",
+            Directions::One => "one",
+        }
+    }
+}
+
+impl std::str::FromStr for Directions {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "both" => Ok(Directions::Both),
+            "one" => Ok(Directions::One),
+            _ => Err(format!("unknown directions {s:?} (expected both or one)")),
+        }
+    }
+}
+
 /// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve and
 /// [`StepRule::Search`] to descent only (about 1° of rotation or 0.02 of translation in the
 /// unit box). Weighting from the start loses the learning3d checkpoint on a bunny from 60°;
@@ -162,6 +201,9 @@ pub struct LkConfig {
     pub steps: StepRule,
     /// The channel weights of the solve.
     pub weights: FeatureWeights,
+    /// Which ways [`crate::register::register`] solves a pair ([`register_batch`] and
+    /// [`register_points`] run the loop one way).
+    pub directions: Directions,
     /// Keep the transform after every update.
     pub record_trajectory: bool,
 }
@@ -175,17 +217,20 @@ impl Default for LkConfig {
             jacobian: JacobianKind::FiniteDifference,
             steps: StepRule::Search,
             weights: FeatureWeights::SamplingNoise,
+            directions: Directions::Both,
             record_trajectory: false,
         }
     }
 }
 
 impl LkConfig {
-    /// The references' loop: plain steps, every channel alike (otherwise the defaults).
+    /// The references' loop: plain steps, every channel alike, one way (otherwise the
+    /// defaults).
     pub fn reference() -> Self {
         Self {
             steps: StepRule::Plain,
             weights: FeatureWeights::Equal,
+            directions: Directions::One,
             ..Self::default()
         }
     }

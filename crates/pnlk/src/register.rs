@@ -5,7 +5,7 @@
 //! features, registered by the LK loop, and the result is scaled back: the transform applies
 //! to the full clouds in their own units.
 
-use crate::lk::{LkConfig, LkResult, prepare_template, register_batch};
+use crate::lk::{AGREE_DEG, Directions, LkConfig, LkResult, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
@@ -96,6 +96,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
     let start = Instant::now();
     let mut scales = Vec::with_capacity(pairs.len());
     let mut templates = Vec::with_capacity(pairs.len());
+    let mut templates_points = Vec::with_capacity(pairs.len());
     let mut sources = Vec::with_capacity(pairs.len());
     for (i, (s, t)) in pairs.iter().enumerate() {
         t.validate()?;
@@ -109,6 +110,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         let seed = opts.seed.wrapping_add(2 * i as u64);
         let tp = scaled_subsample(t, scale, opts.points, seed)?;
         templates.push(prepare_template(net, &tp, &opts.lk)?);
+        templates_points.push(tp);
         sources.push(scaled_subsample(s, scale, opts.points, seed + 1)?);
         scales.push(scale);
     }
@@ -117,7 +119,25 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .zip(&sources)
         .map(|(t, s)| (t, s.as_slice()))
         .collect();
-    let results = register_batch(net, &batch, &opts.lk)?;
+    let mut results = register_batch(net, &batch, &opts.lk)?;
+    if opts.lk.directions == Directions::Both {
+        // The template onto the source, its template prepared on the source's points.
+        let reversed_templates = sources
+            .iter()
+            .map(|s| prepare_template(net, s, &opts.lk))
+            .collect::<Result<Vec<_>, _>>()?;
+        let batch: Vec<(&_, &[[f32; 3]])> = reversed_templates
+            .iter()
+            .zip(&templates_points)
+            .map(|(t, s)| (t, s.as_slice()))
+            .collect();
+        let reversed = register_batch(net, &batch, &opts.lk)?;
+        results = results
+            .into_iter()
+            .zip(reversed)
+            .map(|(forward, reversed)| combine(forward, reversed))
+            .collect();
+    }
     let elapsed = start.elapsed();
     Ok(results
         .into_iter()
@@ -134,6 +154,31 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             }
         })
         .collect())
+}
+
+/// One pair's two ways ([`Directions::Both`]): their midpoint where they agree within
+/// [`AGREE_DEG`], otherwise the one with the smaller residual (the reversed one inverted).
+fn combine(forward: LkResult, reversed: LkResult) -> LkResult {
+    let back = reversed.transform.inverse();
+    let between = (forward.transform.inverse() * back).log();
+    let angle = (between[0].powi(2) + between[1].powi(2) + between[2].powi(2))
+        .sqrt()
+        .to_degrees();
+    if angle < AGREE_DEG {
+        let transform = forward.transform * Se3::exp(&(between * 0.5));
+        LkResult {
+            transform,
+            ..forward
+        }
+    } else if forward.residual <= reversed.residual || !reversed.residual.is_finite() {
+        forward
+    } else {
+        LkResult {
+            transform: back,
+            trajectory: reversed.trajectory.iter().map(Se3::inverse).collect(),
+            ..reversed
+        }
+    }
 }
 
 /// PointNetLK followed by ICP from its result: the coarse stage's own figures and the

@@ -230,3 +230,36 @@ fn refining_updates_do_not_creep_about_a_symmetry_axis() {
     assert!(ours + 1 >= theirs, "default {ours}, reference {theirs}");
     assert!(settled > 0);
 }
+
+#[test]
+fn both_ways_find_more_basins_from_large_angles() {
+    use pnlk::lk::{Directions, LkConfig};
+    let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
+    let set = pnlk::demo::unseen_set(4, 1).unwrap();
+    let (mut one, mut both, mut n) = (0, 0, 0);
+    for (i, cloud) in set.clouds.iter().enumerate() {
+        for angle in [70.0, 90.0] {
+            let seed = 500 + 10 * i as u64 + angle as u64;
+            let (pair, template) = resampled_pair(cloud, angle, seed, seed + 7);
+            for (directions, out) in [(Directions::One, &mut one), (Directions::Both, &mut both)] {
+                let opts = RegisterOptions {
+                    points: 0,
+                    lk: LkConfig {
+                        max_iterations: 10,
+                        directions,
+                        ..LkConfig::default()
+                    },
+                    ..RegisterOptions::default()
+                };
+                let r = register(&net, &pair.source, &template, &opts).unwrap();
+                *out += PoseError::between(&r.transform, &pair.truth).within(5.0, 0.01) as usize;
+            }
+            n += 1;
+        }
+    }
+    println!("from 70° and 90°, within 5° and 0.01: one way {one}, both ways {both} of {n}");
+    assert!(
+        both >= one + n / 20,
+        "both ways {both}, one way {one} of {n}"
+    );
+}

@@ -13,7 +13,7 @@ pub mod render;
 pub mod sample;
 pub mod train;
 
-use pnlk::lk::{FeatureWeights, LkConfig, StepRule};
+use pnlk::lk::{Directions, FeatureWeights, LkConfig, StepRule};
 use pnlk_io::{LoadOptions, Loaded};
 use std::path::Path;
 
@@ -53,6 +53,12 @@ pub struct LoopArgs {
     /// all alike (the references).
     #[arg(long, default_value = "noise", value_name = "noise|equal")]
     pub lk_weights: FeatureWeights,
+    /// PointNetLK's directions: `both` also registers the template onto the source and takes
+    /// the midpoint of the two estimates where they agree within 5°, otherwise the one with
+    /// the smaller feature residual (twice the cost); `one` registers the source onto the
+    /// template only (the references).
+    #[arg(long, default_value = "both", value_name = "both|one")]
+    pub lk_directions: Directions,
 }
 
 impl LoopArgs {
@@ -61,16 +67,18 @@ impl LoopArgs {
         LkConfig {
             steps: self.lk_steps,
             weights: self.lk_weights,
+            directions: self.lk_directions,
             ..LkConfig::default()
         }
     }
 
-    /// `steps: …, channel weights: …`, for reports.
+    /// `steps: …, channel weights: …, directions: …`, for reports.
     pub fn describe(&self) -> String {
         format!(
-            "steps: {}, channel weights: {}",
+            "steps: {}, channel weights: {}, directions: {}",
             self.lk_steps.name(),
-            self.lk_weights.name()
+            self.lk_weights.name(),
+            self.lk_directions.name()
         )
     }
 }
