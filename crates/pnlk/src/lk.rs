@@ -29,6 +29,34 @@ use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
 use pnlk_geom::{GeomError, Se3, Twist};
 
+/// `name()` (how the command line spells a setting) and `FromStr` for a settings enum.
+macro_rules! spelled {
+    ($ty:ident, $what:literal, { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// How the command line spells it.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name),+
+                }
+            }
+        }
+
+        impl std::str::FromStr for $ty {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($name => Ok($ty::$variant),)+
+                    _ => Err(format!(
+                        "unknown {} {s:?} (expected {})",
+                        $what,
+                        [$($name),+].join(" or ")
+                    )),
+                }
+            }
+        }
+    };
+}
+
 /// How the Jacobian of φ is obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum JacobianKind {
@@ -67,32 +95,13 @@ pub enum StepRule {
 /// The lengths [`StepRule::Search`] tries.
 const SEARCH_LENGTHS: [f64; 3] = [1.0, 2.0, 4.0];
 
-impl StepRule {
-    /// `search` or `plain`, as the command line spells it.
-    pub fn name(self) -> &'static str {
-        match self {
-            StepRule::Search => "search",
-            StepRule::Plain => "plain",
-        }
-    }
+spelled!(StepRule, "step rule", { Search => "search", Plain => "plain" });
 
+impl StepRule {
     fn lengths(self) -> &'static [f64] {
         match self {
             StepRule::Search => &SEARCH_LENGTHS,
             StepRule::Plain => &SEARCH_LENGTHS[..1],
-        }
-    }
-}
-
-impl std::str::FromStr for StepRule {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "search" => Ok(StepRule::Search),
-            "plain" => Ok(StepRule::Plain),
-            _ => Err(format!(
-                "unknown step rule {s:?} (expected search or plain)"
-            )),
         }
     }
 }
@@ -102,42 +111,22 @@ impl std::str::FromStr for StepRule {
 pub enum FeatureWeights {
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
     /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over
-    /// [`NOISE_SUBSETS`] random halves of the template: 8 extra forwards' worth of points, once per template.
+    /// [`NOISE_SUBSETS`] random halves of the template: 8 extra forwards' worth of points, once
+    /// per template.
     #[default]
     SamplingNoise,
     /// Every channel alike (the references).
     Equal,
 }
 
-impl FeatureWeights {
-    /// `noise` or `equal`, as the command line spells it.
-    pub fn name(self) -> &'static str {
-        match self {
-            FeatureWeights::SamplingNoise => "noise",
-            FeatureWeights::Equal => "equal",
-        }
-    }
-}
-
-impl std::str::FromStr for FeatureWeights {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "noise" => Ok(FeatureWeights::SamplingNoise),
-            "equal" => Ok(FeatureWeights::Equal),
-            _ => Err(format!(
-                "unknown feature weights {s:?} (expected noise or equal)"
-            )),
-        }
-    }
-}
+spelled!(FeatureWeights, "feature weights", { SamplingNoise => "noise", Equal => "equal" });
 
 /// Which ways [`crate::register::register`] solves a pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Directions {
     /// Source onto template, and template onto source (its template prepared on the source):
     /// where the two estimates agree within [`AGREE_DEG`] their midpoint, otherwise the one
-    /// with the smaller feature residual. Twice the cost; the two solves' sampling noise
+    /// with the smaller feature residual. About twice the cost; the two solves' sampling noise
     /// partly cancels, and from large angles one of them often finds the basin the other
     /// misses.
     #[default]
@@ -150,26 +139,7 @@ pub enum Directions {
 /// midpoint, degrees.
 pub const AGREE_DEG: f64 = 5.0;
 
-impl Directions {
-    /// `both` or `one`, as the command line spells it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Directions::Both => "both",
-            Directions::One => "one",
-        }
-    }
-}
-
-impl std::str::FromStr for Directions {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "both" => Ok(Directions::Both),
-            "one" => Ok(Directions::One),
-            _ => Err(format!("unknown directions {s:?} (expected both or one)")),
-        }
-    }
-}
+spelled!(Directions, "directions", { Both => "both", One => "one" });
 
 /// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve and
 /// [`StepRule::Search`] to descent only (about 1° of rotation or 0.02 of translation in the
