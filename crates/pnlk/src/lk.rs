@@ -11,8 +11,8 @@
 //!    not applied), else `g ← exp(s·Δξ)·g`.
 //! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
 //!
-//! pnlk departs from the references in two ways by default ([`LkConfig::reference`] turns both
-//! off):
+//! pnlk departs from the references in three ways by default ([`LkConfig::reference`] turns
+//! them off):
 //! - The step length s ([`StepRule`]): the references take s = 1; pnlk tries s = 1, 2 and 4 in
 //!   one batched forward and keeps the one with the smallest feature residual. From large
 //!   angles the Gauss–Newton step of features linearised at the template falls short. Once the
@@ -24,6 +24,8 @@
 //!   channel's variance under resampling (estimated on random halves of the template), so
 //!   channels whose max-pooled value jumps with the sampling weigh less. Independently sampled
 //!   clouds register more precisely; far from the answer the equal weights keep their basin.
+//! - The directions ([`Directions`], carried out by [`crate::register::register`]): the
+//!   template is registered onto the source too, and the two estimates combined.
 
 use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};

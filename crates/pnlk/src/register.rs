@@ -160,12 +160,9 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
 /// [`AGREE_DEG`], otherwise the one with the smaller residual (the reversed one inverted).
 fn combine(forward: LkResult, reversed: LkResult) -> LkResult {
     let back = reversed.transform.inverse();
-    let between = (forward.transform.inverse() * back).log();
-    let angle = (between[0].powi(2) + between[1].powi(2) + between[2].powi(2))
-        .sqrt()
-        .to_degrees();
-    if angle < AGREE_DEG {
-        let transform = forward.transform * Se3::exp(&(between * 0.5));
+    let between = forward.transform.inverse() * back;
+    if between.angle_deg() < AGREE_DEG {
+        let transform = forward.transform * Se3::exp(&(between.log() * 0.5));
         LkResult {
             transform,
             ..forward

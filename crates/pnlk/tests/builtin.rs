@@ -113,7 +113,7 @@ fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
 
 #[test]
 fn noise_weights_give_a_left_inverse_and_more_successes() {
-    use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_points};
+    use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_batch};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
     let set = pnlk::demo::unseen_set(4, 1).unwrap();
     let (mut equal, mut noise) = (0, 0);
@@ -152,8 +152,10 @@ fn noise_weights_give_a_left_inverse_and_more_successes() {
                             }
                         }
                     }
-                    let r = register_points(&net, pair.source.points(), template.points(), &cfg)
-                        .unwrap();
+                    // The template prepared above, not a second time.
+                    let r = register_batch(&net, &[(&t, pair.source.points())], &cfg)
+                        .unwrap()
+                        .remove(0);
                     *out +=
                         PoseError::between(&r.transform, &pair.truth).within(5.0, 0.01) as usize;
                 }
