@@ -285,3 +285,53 @@ fn mlp_backward_matches_finite_differences_at_the_weights() {
         }
     }
 }
+
+#[test]
+fn sparse_backward_over_many_blocks_equals_the_dense_one() {
+    // 1500 points (several of the reverse pass's blocks), two active channels per point: the
+    // sparse path must give what the dense path gives for the same output gradient.
+    let mlp = small_mlp(Pooling::Max, 7);
+    let pts = cloud(1500, 32);
+    let k = 32;
+    let outputs = |p: [f32; 3]| -> Vec<f64> {
+        let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
+        for l in 0..mlp.w.len() {
+            let cin = h.len();
+            h = (0..mlp.b[l].len())
+                .map(|o| {
+                    let z: f64 = (0..cin).map(|i| mlp.w[l][o * cin + i] as f64 * h[i]).sum();
+                    (z + mlp.b[l][o] as f64).max(0.0)
+                })
+                .collect();
+        }
+        h
+    };
+    let mut entries = Vec::new();
+    let mut dense = vec![0f32; pts.len() * k];
+    for (r, p) in pts.iter().enumerate() {
+        let y = outputs(*p);
+        let active: Vec<usize> = (0..k).filter(|&c| y[c] > 1e-3).collect();
+        for &c in active.iter().skip(r % 3).step_by(5).take(2) {
+            let g = ((r * 7 + c * 3) % 11) as f32 / 11.0 - 0.5;
+            entries.push((r, c, g));
+            dense[r * k + c] += g;
+        }
+    }
+    assert!(entries.len() > 2000, "{} entries", entries.len());
+    let (mut gs, mut gd) = (MlpGrads::zeros(&mlp), MlpGrads::zeros(&mlp));
+    let ps = mlp.backward_sparse(&pts, &entries, &mut gs, true);
+    let pd = mlp.backward(&pts, &dense, &mut gd, true);
+    assert_eq!(ps.len(), pts.len());
+    for (a, b) in ps.iter().zip(&pd) {
+        for d in 0..3 {
+            assert!((a[d] - b[d]).abs() <= 1e-5 * b[d].abs().max(1.0), "{a:?} vs {b:?}");
+        }
+    }
+    for (l, (a, b)) in gs.w.iter().zip(&gd.w).enumerate() {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-4 * y.abs().max(1.0), "layer {l}: {x} vs {y}");
+        }
+    }
+    let norm = gs.norm();
+    assert!(norm > 1.0, "the gradient should not vanish: {norm}");
+}

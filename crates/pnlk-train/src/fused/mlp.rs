@@ -3,7 +3,15 @@
 //! average pool). BatchNorm is folded into each layer's affine map, as at inference.
 
 use gemm::Parallelism;
+use multiversion::multiversion;
 use pnlk::model::{Layer, PointNetConfig, PointNetWeights};
+use rayon::prelude::*;
+
+/// Rows per block of the reverse pass: a block's activations stay in cache.
+const BLOCK: usize = 512;
+/// Groups of blocks run in parallel, each with its own gradients (a fixed number, so the sum
+/// is the same on any number of threads).
+const GROUPS: usize = 8;
 
 /// `W` (`out × in`, row-major) and `b` of every layer, input first.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,6 +60,18 @@ impl MlpGrads {
         }
     }
 
+    /// Adds `other` to these gradients.
+    pub fn add(&mut self, other: &MlpGrads) {
+        for (a, b) in self
+            .w
+            .iter_mut()
+            .zip(&other.w)
+            .chain(self.b.iter_mut().zip(&other.b))
+        {
+            add_to(a, b);
+        }
+    }
+
     /// Whether every gradient is finite.
     pub fn is_finite(&self) -> bool {
         self.w
@@ -95,8 +115,8 @@ impl Mlp {
     }
 
     /// The ReLU outputs of the first `layers` layers for `pts` (`rows × width` each), input
-    /// first.
-    fn activations(&self, pts: &[[f32; 3]], layers: usize) -> Vec<Vec<f32>> {
+    /// first; the GEMMs run with `par`.
+    fn activations(&self, pts: &[[f32; 3]], layers: usize, par: Parallelism) -> Vec<Vec<f32>> {
         let u = pts.len();
         let mut acts = vec![pts.iter().flatten().copied().collect::<Vec<f32>>()];
         for l in 0..layers {
@@ -112,11 +132,44 @@ impl Mlp {
                 true,
                 Strided::rows(&acts[l], cin),
                 Strided::cols(&self.w[l], cin),
+                par,
             );
-            z.iter_mut().for_each(|v| *v = v.max(0.0));
+            relu(&mut z);
             acts.push(z);
         }
         acts
+    }
+
+    /// Runs `block(b, grads)` for each block of [`BLOCK`] rows out of `u`, in parallel, and
+    /// returns the point gradients of the blocks in order. Blocks are split into a fixed number
+    /// of groups, each accumulating into its own gradients, and the groups are summed into
+    /// `grads` in order, so the result does not depend on the number of threads.
+    fn blockwise(
+        &self,
+        u: usize,
+        grads: &mut MlpGrads,
+        block: impl Fn(usize, &mut MlpGrads) -> Vec<[f32; 3]> + Sync,
+    ) -> Vec<[f32; 3]> {
+        let blocks = u.div_ceil(BLOCK);
+        let per_group = blocks.div_ceil(GROUPS);
+        let groups = blocks.div_ceil(per_group.max(1));
+        let parts: Vec<(MlpGrads, Vec<[f32; 3]>)> = (0..groups)
+            .into_par_iter()
+            .map(|gi| {
+                let mut g = MlpGrads::zeros(self);
+                let mut points = Vec::new();
+                for b in gi * per_group..((gi + 1) * per_group).min(blocks) {
+                    points.extend(block(b, &mut g));
+                }
+                (g, points)
+            })
+            .collect();
+        let mut points = Vec::with_capacity(u);
+        for (g, p) in parts {
+            grads.add(&g);
+            points.extend(p);
+        }
+        points
     }
 
     /// Accumulates into `grads` the gradient of a loss whose derivative with respect to the
@@ -129,18 +182,18 @@ impl Mlp {
         grads: &mut MlpGrads,
         want_points: bool,
     ) -> Vec<[f32; 3]> {
-        let u = pts.len();
-        if u == 0 {
-            return Vec::new();
-        }
         let n = self.w.len();
-        let acts = self.activations(pts, n);
-        let delta: Vec<f32> = grad_y
-            .iter()
-            .zip(&acts[n])
-            .map(|(&g, &a)| if a > 0.0 { g } else { 0.0 })
-            .collect();
-        self.backward_from(&acts, delta, n, grads, want_points)
+        let k = self.config.dim();
+        self.blockwise(pts.len(), grads, |b, g| {
+            let rows = b * BLOCK..((b + 1) * BLOCK).min(pts.len());
+            let acts = self.activations(&pts[rows.clone()], n, Parallelism::None);
+            let delta: Vec<f32> = grad_y[rows.start * k..rows.end * k]
+                .iter()
+                .zip(&acts[n])
+                .map(|(&g, &a)| if a > 0.0 { g } else { 0.0 })
+                .collect();
+            self.backward_from(&acts, delta, n, g, want_points)
+        })
     }
 
     /// [`Self::backward`] for a max pool, where each output channel takes its gradient from
@@ -155,45 +208,41 @@ impl Mlp {
         want_points: bool,
     ) -> Vec<[f32; 3]> {
         let u = pts.len();
-        if u == 0 {
-            return Vec::new();
+        let mut by_block: Vec<Vec<(usize, usize, f32)>> = vec![Vec::new(); u.div_ceil(BLOCK)];
+        for &(r, c, g) in entries {
+            by_block[r / BLOCK].push((r % BLOCK, c, g));
         }
         let n = self.w.len();
-        let acts = self.activations(pts, n - 1);
         let (cin, _) = self.dims(n - 1);
-        let a = &acts[n - 1];
-        let mut delta = vec![0f32; u * cin];
-        for &(r, c, g) in entries {
-            let w = &self.w[n - 1][c * cin..(c + 1) * cin];
-            let x = &a[r * cin..(r + 1) * cin];
-            let dw = &mut grads.w[n - 1][c * cin..(c + 1) * cin];
-            for ((d, &xv), (dd, &wv)) in dw
-                .iter_mut()
-                .zip(x)
-                .zip(delta[r * cin..(r + 1) * cin].iter_mut().zip(w))
-            {
-                *d += g * xv;
-                *dd += g * wv;
+        self.blockwise(u, grads, |b, grads| {
+            let pts = &pts[b * BLOCK..((b + 1) * BLOCK).min(u)];
+            let acts = self.activations(pts, n - 1, Parallelism::None);
+            let a = &acts[n - 1];
+            let mut delta = vec![0f32; pts.len() * cin];
+            for &(r, c, g) in &by_block[b] {
+                sparse_row(
+                    g,
+                    &a[r * cin..(r + 1) * cin],
+                    &self.w[n - 1][c * cin..(c + 1) * cin],
+                    &mut grads.w[n - 1][c * cin..(c + 1) * cin],
+                    &mut delta[r * cin..(r + 1) * cin],
+                );
+                grads.b[n - 1][c] += g;
             }
-            grads.b[n - 1][c] += g;
-        }
-        if n == 1 {
-            return if want_points {
-                delta.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
-            } else {
-                Vec::new()
-            };
-        }
-        for (d, &x) in delta.iter_mut().zip(a) {
-            if x <= 0.0 {
-                *d = 0.0;
+            if n == 1 {
+                return if want_points {
+                    delta.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+                } else {
+                    Vec::new()
+                };
             }
-        }
-        self.backward_from(&acts, delta, n - 1, grads, want_points)
+            relu_mask(&mut delta, a);
+            self.backward_from(&acts, delta, n - 1, grads, want_points)
+        })
     }
 
     /// The reverse pass from `delta`, the gradient at the pre-activations of layer
-    /// `top − 1`, down through layers `top − 1 … 0`.
+    /// `top − 1`, down through layers `top − 1 … 0`, for one block of rows.
     fn backward_from(
         &self,
         acts: &[Vec<f32>],
@@ -213,13 +262,9 @@ impl Mlp {
                 true,
                 Strided::cols(&delta, cout),
                 Strided::rows(&acts[l], cin),
+                Parallelism::None,
             );
-            let db = &mut grads.b[l];
-            for r in delta.chunks_exact(cout) {
-                for (g, d) in db.iter_mut().zip(r) {
-                    *g += d;
-                }
-            }
+            column_sums(&delta, &mut grads.b[l]);
             if l == 0 && !want_points {
                 break;
             }
@@ -231,16 +276,13 @@ impl Mlp {
                 false,
                 Strided::rows(&delta, cout),
                 Strided::rows(&self.w[l], cin),
+                Parallelism::None,
             );
             if l == 0 {
                 points = prev.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
                 break;
             }
-            for (d, &a) in prev.iter_mut().zip(&acts[l]) {
-                if a <= 0.0 {
-                    *d = 0.0;
-                }
-            }
+            relu_mask(&mut prev, &acts[l]);
             delta = prev;
         }
         points
@@ -252,7 +294,7 @@ impl Mlp {
     pub fn normalise_layers(&mut self, pts: &[[f32; 3]]) {
         for l in 0..self.w.len() {
             let (cin, cout) = self.dims(l);
-            let acts = self.activations(pts, l);
+            let acts = self.activations(pts, l, Parallelism::Rayon(0));
             let a = &acts[l];
             let u = pts.len().max(1) as f64;
             for o in 0..cout {
@@ -315,14 +357,16 @@ impl<T: AsRef<[f32]>> Strided<T> {
     }
 }
 
-/// `dst (m × n) (+)= lhs (m × k) · rhs (k × n)` with gemm on rayon's threads; with
-/// `accumulate` false the old content of `dst` is ignored. Panics if a matrix does not fit its slice.
+/// `dst (m × n) (+)= lhs (m × k) · rhs (k × n)` with gemm (`par`: on rayon's threads or this
+/// one); with `accumulate` false the old content of `dst` is ignored. Panics if a matrix does
+/// not fit its slice.
 fn matmul(
     (m, n, k): (usize, usize, usize),
     dst: Strided<&mut [f32]>,
     accumulate: bool,
     lhs: Strided<&[f32]>,
     rhs: Strided<&[f32]>,
+    par: Parallelism,
 ) {
     assert!(dst.fits(m, n) && lhs.fits(m, k) && rhs.fits(k, n));
     // SAFETY: the three matrices lie inside their slices (checked above) and `dst` is borrowed
@@ -347,7 +391,60 @@ fn matmul(
             false,
             false,
             false,
-            Parallelism::Rayon(0),
+            par,
         )
+    }
+}
+
+/// `dw += g·x` and `delta += g·w` over one row: a max-pooled channel's gradient at its point.
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn sparse_row(g: f32, x: &[f32], w: &[f32], dw: &mut [f32], delta: &mut [f32]) {
+    for ((d, &xv), (dd, &wv)) in dw.iter_mut().zip(x).zip(delta.iter_mut().zip(w)) {
+        *d += g * xv;
+        *dd += g * wv;
+    }
+}
+
+/// ReLU in place.
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn relu(y: &mut [f32]) {
+    for v in y {
+        *v = v.max(0.0);
+    }
+}
+
+/// Zeroes the gradient where the ReLU output `a` is 0 (the unit was inactive).
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn relu_mask(delta: &mut [f32], a: &[f32]) {
+    for (d, &x) in delta.iter_mut().zip(a) {
+        *d = if x > 0.0 { *d } else { 0.0 };
+    }
+}
+
+/// `sums[c] += Σ_r rows[r][c]` over rows of `sums.len()`.
+#[multiversion(targets(
+    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+    "x86_64+avx2+fma"
+))]
+fn column_sums(rows: &[f32], sums: &mut [f32]) {
+    for r in rows.chunks_exact(sums.len()) {
+        add_to(sums, r);
+    }
+}
+
+/// `a += b` element-wise.
+#[inline]
+fn add_to(a: &mut [f32], b: &[f32]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
     }
 }

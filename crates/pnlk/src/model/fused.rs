@@ -7,7 +7,7 @@
 //! parallel (rayon); the partition depends only on N, so results do not depend on the number
 //! of threads.
 
-use super::{FeatureExtractor, PointNetConfig, PointNetWeights, Pooling};
+use super::{FeatureExtractor, PointNetConfig, PointNetWeights, Pooling, kernels};
 use gemm::Parallelism;
 use rayon::prelude::*;
 
@@ -132,23 +132,13 @@ impl FusedPointNet {
             let c = first.cout;
             for p in pts {
                 let row = &mut s.c[..c];
-                row.copy_from_slice(&first.bias);
-                for k in 0..3 {
-                    axpy(row, p[k], &first.wt[k * c..(k + 1) * c]);
-                }
-                pool_rows(row, c, 1, self.config.pooling, acc);
+                kernels::first_layer(std::slice::from_ref(p), &first.wt, &first.bias, row, false);
+                kernels::pool_rows(row, self.config.pooling, acc);
             }
             return;
         }
         let c1 = first.cout;
-        for (i, p) in pts.iter().enumerate() {
-            let row = &mut s.a[i * c1..(i + 1) * c1];
-            row.copy_from_slice(&first.bias);
-            for k in 0..3 {
-                axpy(row, p[k], &first.wt[k * c1..(k + 1) * c1]);
-            }
-            relu(row);
-        }
+        kernels::first_layer(pts, &first.wt, &first.bias, &mut s.a[..t * c1], true);
         // Hidden layers: X (t × cin) · Wt (cin × cout) + bias, ReLU.
         for l in &self.layers[1..n_layers - 1] {
             let (x, y) = (&s.a[..t * l.cin], &mut s.b[..t * l.cout]);
@@ -169,7 +159,7 @@ impl FusedPointNet {
                     true,
                 )
             };
-            relu(y);
+            kernels::relu(y);
             std::mem::swap(&mut s.a, &mut s.b);
         }
         // Last layer, in chunks of output channels, with ReLU and pooling fused.
@@ -204,29 +194,11 @@ impl FusedPointNet {
             };
             let out = &mut acc[c0..c0 + w];
             if let (true, Some((arg, base))) = (max_pool, arg.as_mut()) {
-                let arg = &mut arg[c0..c0 + w];
-                for (i, r) in y[..t * w].chunks_exact(w).enumerate() {
-                    for (((a, v), b), g) in out.iter_mut().zip(r).zip(bias).zip(arg.iter_mut()) {
-                        let v = v + b;
-                        if v > *a {
-                            *a = v;
-                            *g = *base + i as u32;
-                        }
-                    }
-                }
+                kernels::argmax_rows(y, bias, out, &mut arg[c0..c0 + w], *base);
             } else if max_pool {
-                let m = &mut s.colmax[..w];
-                m.copy_from_slice(&y[..w]);
-                for r in y[w..t * w].chunks_exact(w) {
-                    for (a, v) in m.iter_mut().zip(r) {
-                        *a = a.max(*v);
-                    }
-                }
-                for ((a, v), b) in out.iter_mut().zip(m.iter()).zip(bias) {
-                    *a = a.max(v + b); // acc starts at 0: ReLU folded in
-                }
+                kernels::max_rows(y, bias, &mut s.colmax, out);
             } else {
-                pool_rows(y, w, t, self.config.pooling, out);
+                kernels::pool_rows(y, self.config.pooling, out);
             }
             c0 += w;
         }
@@ -454,40 +426,5 @@ unsafe fn gemm_rows(
             false,
             Parallelism::None,
         )
-    }
-}
-
-#[inline]
-fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
-    for (y, x) in y.iter_mut().zip(x) {
-        *y += a * x;
-    }
-}
-
-#[inline]
-fn relu(y: &mut [f32]) {
-    for v in y {
-        *v = v.max(0.0);
-    }
-}
-
-/// Pools `rows` rows of width `w` into `acc` (max with ReLU folded in, or the ReLU'd sum).
-#[inline]
-fn pool_rows(y: &[f32], w: usize, rows: usize, pooling: Pooling, acc: &mut [f32]) {
-    match pooling {
-        Pooling::Max => {
-            for r in y[..rows * w].chunks_exact(w) {
-                for (a, v) in acc.iter_mut().zip(r) {
-                    *a = a.max(*v);
-                }
-            }
-        }
-        Pooling::Avg => {
-            for r in y[..rows * w].chunks_exact(w) {
-                for (a, v) in acc.iter_mut().zip(r) {
-                    *a += v.max(0.0);
-                }
-            }
-        }
     }
 }

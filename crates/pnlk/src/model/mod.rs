@@ -3,6 +3,7 @@
 
 mod config;
 mod fused;
+mod kernels;
 mod weights;
 
 pub use config::{PointNetConfig, Pooling};
