@@ -324,12 +324,18 @@ fn sparse_backward_over_many_blocks_equals_the_dense_one() {
     assert_eq!(ps.len(), pts.len());
     for (a, b) in ps.iter().zip(&pd) {
         for d in 0..3 {
-            assert!((a[d] - b[d]).abs() <= 1e-5 * b[d].abs().max(1.0), "{a:?} vs {b:?}");
+            assert!(
+                (a[d] - b[d]).abs() <= 1e-5 * b[d].abs().max(1.0),
+                "{a:?} vs {b:?}"
+            );
         }
     }
     for (l, (a, b)) in gs.w.iter().zip(&gd.w).enumerate() {
         for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 1e-4 * y.abs().max(1.0), "layer {l}: {x} vs {y}");
+            assert!(
+                (x - y).abs() <= 1e-4 * y.abs().max(1.0),
+                "layer {l}: {x} vs {y}"
+            );
         }
     }
     let norm = gs.norm();
