@@ -32,6 +32,21 @@ fn small_mlp(pooling: Pooling, seed: u64) -> Mlp {
     m
 }
 
+/// The MLP's outputs at one point, in `f64`: the reference the reverse pass is checked against.
+fn outputs_f64(m: &Mlp, p: [f64; 3]) -> Vec<f64> {
+    let mut h = p.to_vec();
+    for l in 0..m.w.len() {
+        let cin = h.len();
+        h = (0..m.b[l].len())
+            .map(|o| {
+                let z: f64 = (0..cin).map(|i| m.w[l][o * cin + i] as f64 * h[i]).sum();
+                (z + m.b[l][o] as f64).max(0.0)
+            })
+            .collect();
+    }
+    h
+}
+
 fn get(m: &Mlp, layer: usize, i: usize, bias: bool) -> f32 {
     if bias { m.b[layer][i] } else { m.w[layer][i] }
 }
@@ -214,17 +229,11 @@ fn mlp_backward_matches_finite_differences_at_the_points() {
     let gp = mlp.backward(&pts, &gy, &mut g, true);
     // The same MLP in f64, point by point.
     let value = |p: [f64; 3]| -> f64 {
-        let mut h = p.to_vec();
-        for l in 0..mlp.w.len() {
-            let cin = h.len();
-            h = (0..mlp.b[l].len())
-                .map(|o| {
-                    let z: f64 = (0..cin).map(|i| mlp.w[l][o * cin + i] as f64 * h[i]).sum();
-                    (z + mlp.b[l][o] as f64).max(0.0)
-                })
-                .collect();
-        }
-        h.iter().zip(&wts).map(|(a, b)| a * *b as f64).sum()
+        outputs_f64(&mlp, p)
+            .iter()
+            .zip(&wts)
+            .map(|(a, b)| a * *b as f64)
+            .sum()
     };
     for (p, g) in pts.iter().zip(&gp) {
         let p = p.map(|v| v as f64);
@@ -255,16 +264,7 @@ fn mlp_backward_matches_finite_differences_at_the_weights() {
     let value = |m: &Mlp| -> f64 {
         let mut total = 0.0;
         for p in &pts {
-            let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
-            for l in 0..m.w.len() {
-                let cin = h.len();
-                h = (0..m.b[l].len())
-                    .map(|o| {
-                        let z: f64 = (0..cin).map(|i| m.w[l][o * cin + i] as f64 * h[i]).sum();
-                        (z + m.b[l][o] as f64).max(0.0)
-                    })
-                    .collect();
-            }
+            let h = outputs_f64(m, p.map(|v| v as f64));
             total += h.iter().zip(&wts).map(|(a, b)| a * *b as f64).sum::<f64>();
         }
         total
@@ -293,23 +293,10 @@ fn sparse_backward_over_many_blocks_equals_the_dense_one() {
     let mlp = small_mlp(Pooling::Max, 7);
     let pts = cloud(1500, 32);
     let k = 32;
-    let outputs = |p: [f32; 3]| -> Vec<f64> {
-        let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
-        for l in 0..mlp.w.len() {
-            let cin = h.len();
-            h = (0..mlp.b[l].len())
-                .map(|o| {
-                    let z: f64 = (0..cin).map(|i| mlp.w[l][o * cin + i] as f64 * h[i]).sum();
-                    (z + mlp.b[l][o] as f64).max(0.0)
-                })
-                .collect();
-        }
-        h
-    };
     let mut entries = Vec::new();
     let mut dense = vec![0f32; pts.len() * k];
     for (r, p) in pts.iter().enumerate() {
-        let y = outputs(*p);
+        let y = outputs_f64(&mlp, p.map(|v| v as f64));
         let active: Vec<usize> = (0..k).filter(|&c| y[c] > 1e-3).collect();
         for &c in active.iter().skip(r % 3).step_by(5).take(2) {
             let g = ((r * 7 + c * 3) % 11) as f32 / 11.0 - 0.5;
