@@ -45,6 +45,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The pairs are drawn as the demo's (its seed); the shapes are fresh.
     let cfg = DemoConfig {
         trials: 5,
+        points: 1000,
         ..DemoConfig::default()
     };
     println!(

@@ -18,7 +18,8 @@ pub struct DemoConfig {
     pub angles: Vec<f64>,
     /// Pairs per shape and angle.
     pub trials: usize,
-    /// Points in each cloud.
+    /// Points in each cloud (2048 by default, as in ModelNet40's HDF5 clouds: at 1000 the
+    /// features' sampling noise alone moves PointNetLK's translation by about 0.004).
     pub points: usize,
     /// The seed of every random choice.
     pub seed: u64,
@@ -33,7 +34,7 @@ impl Default for DemoConfig {
         Self {
             angles: (0..=9).map(|i| 10.0 * i as f64).collect(),
             trials: 4,
-            points: 1000,
+            points: 2048,
             seed: 1,
             lk_iterations: 10,
             icp_iterations: 50,

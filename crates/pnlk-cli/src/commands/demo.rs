@@ -23,8 +23,8 @@ pub struct Args {
     /// Pairs per shape and angle.
     #[arg(long, default_value_t = 4)]
     trials: usize,
-    /// Points per cloud.
-    #[arg(long, default_value_t = 1000)]
+    /// Points per cloud (2048, as in ModelNet40's HDF5 clouds; the same for every method).
+    #[arg(long, default_value_t = DemoConfig::default().points)]
     points: usize,
     /// PointNetLK updates.
     #[arg(long, default_value_t = 10)]

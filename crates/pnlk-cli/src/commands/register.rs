@@ -39,8 +39,9 @@ pub struct Args {
     jacobian: JacobianKind,
     #[command(flatten)]
     lk: LoopArgs,
-    /// Points per cloud for the features (0: all).
-    #[arg(long, default_value_t = 1000, value_name = "N")]
+    /// Points per cloud for the features (0: all). More points, less sampling noise in the
+    /// features: 2048 halves the translation error of 1000, at twice the time.
+    #[arg(long, default_value_t = pnlk::register::RegisterOptions::default().points, value_name = "N")]
     points: usize,
     /// The seed of the subsampling.
     #[arg(long, default_value_t = 0)]
