@@ -97,6 +97,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "learning3d",
             Kind::Lk(r as &dyn FeatureExtractor, LkConfig::reference()),
         ));
+    } else {
+        println!(
+            "learning3d: {} is absent, so the table has no learning3d column.",
+            reference_path.display()
+        );
     }
     println!();
     let mut sets = vec![unseen_set(a.shapes, a.seed)?, builtin_set()?];

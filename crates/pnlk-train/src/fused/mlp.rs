@@ -3,7 +3,7 @@
 //! average pool). BatchNorm is folded into each layer's affine map, as at inference.
 
 use gemm::Parallelism;
-use multiversion::multiversion;
+use pnlk::model::kernels::relu;
 use pnlk::model::{Layer, PointNetConfig, PointNetWeights};
 use rayon::prelude::*;
 
@@ -396,11 +396,8 @@ fn matmul(
     }
 }
 
+pnlk::simd_kernels! {
 /// `dw += g·x` and `delta += g·w` over one row: a max-pooled channel's gradient at its point.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 fn sparse_row(g: f32, x: &[f32], w: &[f32], dw: &mut [f32], delta: &mut [f32]) {
     for ((d, &xv), (dd, &wv)) in dw.iter_mut().zip(x).zip(delta.iter_mut().zip(w)) {
         *d += g * xv;
@@ -408,22 +405,7 @@ fn sparse_row(g: f32, x: &[f32], w: &[f32], dw: &mut [f32], delta: &mut [f32]) {
     }
 }
 
-/// ReLU in place.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
-fn relu(y: &mut [f32]) {
-    for v in y {
-        *v = v.max(0.0);
-    }
-}
-
 /// Zeroes the gradient where the ReLU output `a` is 0 (the unit was inactive).
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 fn relu_mask(delta: &mut [f32], a: &[f32]) {
     for (d, &x) in delta.iter_mut().zip(a) {
         *d = if x > 0.0 { *d } else { 0.0 };
@@ -431,14 +413,11 @@ fn relu_mask(delta: &mut [f32], a: &[f32]) {
 }
 
 /// `sums[c] += Σ_r rows[r][c]` over rows of `sums.len()`.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 fn column_sums(rows: &[f32], sums: &mut [f32]) {
     for r in rows.chunks_exact(sums.len()) {
         add_to(sums, r);
     }
+}
 }
 
 /// `a += b` element-wise.

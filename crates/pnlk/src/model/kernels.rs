@@ -5,15 +5,28 @@
 //!
 //! Each loop is written branch-free so that the compiler vectorises it.
 
-use super::Pooling;
-use multiversion::multiversion;
+/// Compiles each function given for x86-64-v4's vector features (AVX-512) and for AVX2 + FMA
+/// besides baseline x86-64, and picks the best the CPU has at run time (the `multiversion`
+/// crate, which the calling crate must depend on). pnlk's hot loops and the training engine's
+/// share it, so every kernel is built for the same targets.
+#[macro_export]
+macro_rules! simd_kernels {
+    ($($f:item)+) => {
+        $(
+            #[multiversion::multiversion(targets(
+                "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
+                "x86_64+avx2+fma"
+            ))]
+            $f
+        )+
+    };
+}
 
+use super::Pooling;
+
+crate::simd_kernels! {
 /// The first layer (3 inputs) for each point: `out[i] = b + Σ_k p_i[k]·Wt[k]` (rows of
 /// `bias.len()`), followed by ReLU when `relu`. A direct loop beats a GEMM of depth 3.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 pub(super) fn first_layer(pts: &[[f32; 3]], wt: &[f32], bias: &[f32], out: &mut [f32], relu: bool) {
     let c = bias.len();
     let (w0, w1, w2) = (&wt[..c], &wt[c..2 * c], &wt[2 * c..3 * c]);
@@ -26,11 +39,7 @@ pub(super) fn first_layer(pts: &[[f32; 3]], wt: &[f32], bias: &[f32], out: &mut 
 }
 
 /// ReLU in place.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
-pub(super) fn relu(y: &mut [f32]) {
+pub fn relu(y: &mut [f32]) {
     for v in y {
         *v = v.max(0.0);
     }
@@ -39,10 +48,6 @@ pub(super) fn relu(y: &mut [f32]) {
 /// Max pooling of `y` (rows of `bias.len()`) with the bias added once per channel:
 /// `acc[c] = max(acc[c], max_i y[i][c] + b[c])`, with `acc` starting at 0 so that ReLU is folded
 /// in. `colmax` is scratch of at least `bias.len()`.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 pub(super) fn max_rows(y: &[f32], bias: &[f32], colmax: &mut [f32], acc: &mut [f32]) {
     let w = bias.len();
     let m = &mut colmax[..w];
@@ -60,10 +65,6 @@ pub(super) fn max_rows(y: &[f32], bias: &[f32], colmax: &mut [f32], acc: &mut [f
 /// [`max_rows`] also tracking the point that sets each channel: where row `i` plus the bias
 /// exceeds `acc[c]`, `acc[c]` takes that value and `arg[c]` becomes `base + i` (the first such
 /// row on ties, as in a scalar scan).
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 pub(super) fn argmax_rows(y: &[f32], bias: &[f32], acc: &mut [f32], arg: &mut [u32], base: u32) {
     let w = bias.len();
     for (i, r) in y.chunks_exact(w).enumerate() {
@@ -79,10 +80,6 @@ pub(super) fn argmax_rows(y: &[f32], bias: &[f32], acc: &mut [f32], arg: &mut [u
 
 /// Pools rows of width `acc.len()` into `acc`: the running max (ReLU folded in, `acc` ≥ 0)
 /// or the sum of the ReLU outputs.
-#[multiversion(targets(
-    "x86_64+avx512f+avx512bw+avx512cd+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
 pub(super) fn pool_rows(y: &[f32], pooling: Pooling, acc: &mut [f32]) {
     let w = acc.len();
     match pooling {
@@ -101,6 +98,7 @@ pub(super) fn pool_rows(y: &[f32], pooling: Pooling, acc: &mut [f32]) {
             }
         }
     }
+}
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 mod config;
 mod fused;
-mod kernels;
+pub mod kernels;
 mod weights;
 
 pub use config::{PointNetConfig, Pooling};
