@@ -175,7 +175,7 @@ fn eval_scans_on_the_bunny() {
 #[test]
 fn render_draws_both_clouds_and_a_page_that_shows_them() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = pnlk::data::procedural::Family::Chair.make(&mut pnlk_geom::rng(2));
+    let mesh = pnlk_data::procedural::Family::Chair.make(&mut pnlk_geom::rng(2));
     let t = mesh
         .sample_surface(2000, &mut pnlk_geom::rng(3))
         .unwrap()

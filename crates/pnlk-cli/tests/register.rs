@@ -125,7 +125,7 @@ fn register_uses_the_built_in_model_by_default() {
     // A shape of a family training never saw (a chair), sampled twice independently; the
     // source turned by 30°.
     let dir = tempfile::tempdir().unwrap();
-    let mesh = pnlk::data::procedural::Family::Chair.make(&mut pnlk_geom::rng(5));
+    let mesh = pnlk_data::procedural::Family::Chair.make(&mut pnlk_geom::rng(5));
     let mut dense = mesh
         .sample_surface(20_000, &mut pnlk_geom::rng(6))
         .unwrap()
@@ -139,13 +139,13 @@ fn register_uses_the_built_in_model_by_default() {
     .unwrap();
     let mut successes = 0;
     for seed in 0..4 {
-        let spec = pnlk::pairs::PairSpec {
+        let spec = pnlk_data::pairs::PairSpec {
             angle_deg: 30.0,
             resample: Some(1000),
             seed,
             ..Default::default()
         };
-        let pair = pnlk::pairs::make_pair(&dense, &spec).unwrap();
+        let pair = pnlk_data::pairs::make_pair(&dense, &spec).unwrap();
         let source = dir.path().join(format!("s{seed}.ply"));
         pnlk_io::save(&source, &pair.source).unwrap();
         let out = ok(&["register", s(&source), s(&template), "--json"]);

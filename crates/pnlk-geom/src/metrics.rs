@@ -37,3 +37,61 @@ impl PoseError {
         self.rotation_deg < max_rotation_deg && self.translation < max_translation
     }
 }
+
+/// The paper's success thresholds: rotation error below 5°, translation error below 0.01 (unit box).
+pub const PAPER_THRESHOLDS: (f64, f64) = (5.0, 0.01);
+
+/// A summary of registration errors for one setting (one angle, one method).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Number of registrations.
+    pub count: usize,
+    /// The fraction within the thresholds.
+    pub success_rate: f64,
+    /// Median rotation error, degrees.
+    pub median_rotation_deg: f64,
+    /// Median translation error.
+    pub median_translation: f64,
+    /// Mean rotation error, degrees.
+    pub mean_rotation_deg: f64,
+    /// Mean translation error.
+    pub mean_translation: f64,
+}
+
+/// The median of `values` (the mean of the middle two for an even count; NaN when empty).
+pub fn median(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+impl Summary {
+    /// Summarises errors at the given thresholds (rotation degrees, translation).
+    pub fn of(errors: &[PoseError], thresholds: (f64, f64)) -> Self {
+        let n = errors.len();
+        let ok = errors
+            .iter()
+            .filter(|e| e.within(thresholds.0, thresholds.1))
+            .count();
+        Summary {
+            count: n,
+            success_rate: if n == 0 {
+                f64::NAN
+            } else {
+                ok as f64 / n as f64
+            },
+            median_rotation_deg: median(&errors.iter().map(|e| e.rotation_deg).collect::<Vec<_>>()),
+            median_translation: median(&errors.iter().map(|e| e.translation).collect::<Vec<_>>()),
+            mean_rotation_deg: errors.iter().map(|e| e.rotation_deg).sum::<f64>() / n.max(1) as f64,
+            mean_translation: errors.iter().map(|e| e.translation).sum::<f64>() / n.max(1) as f64,
+        }
+    }
+}

@@ -227,8 +227,8 @@ impl Engine for FusedEngine {
 /// A batch of `b` training pairs of `n` points (procedural shapes, independent samples, the
 /// reference perturbations): the workload of the step timings in `pnlk bench --train`.
 pub fn bench_batch(b: usize, n: usize, seed: u64) -> Result<Vec<Pair>, TrainError> {
-    use pnlk::data::Dataset;
-    let set = pnlk::data::procedural::ProceduralSet::seen(b.div_ceil(8).max(1), 2 * n, seed);
+    use pnlk_data::Dataset;
+    let set = pnlk_data::procedural::ProceduralSet::seen(b.div_ceil(8).max(1), 2 * n, seed);
     (0..b)
         .map(|i| {
             let s = set
@@ -237,7 +237,7 @@ pub fn bench_batch(b: usize, n: usize, seed: u64) -> Result<Vec<Pair>, TrainErro
             let pts = s.cloud.points();
             let igt = Se3::exp(&pnlk_geom::perturb::training_twist(
                 0.8,
-                &mut pnlk_geom::rng(seed + i as u64),
+                &mut pnlk_geom::rng(seed.wrapping_add(i as u64)),
             ));
             Ok((
                 pts[..n].to_vec(),

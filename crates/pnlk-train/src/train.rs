@@ -5,13 +5,13 @@
 use crate::engine::{BurnEngine, Engine, FusedEngine, Pair};
 use crate::pointnet::PointNetModelConfig;
 use burn::prelude::*;
-use pnlk::data::loader::BatchLoader;
-use pnlk::data::procedural::ProceduralSet;
-use pnlk::data::{Dataset, Sample};
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FusedPointNet, PointNetWeights};
-use pnlk::report::{PAPER_THRESHOLDS, Summary};
+use pnlk_data::loader::BatchLoader;
+use pnlk_data::procedural::ProceduralSet;
+use pnlk_data::{Dataset, Sample};
 use pnlk_geom::metrics::PoseError;
+use pnlk_geom::metrics::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{Se3, rng};
 use rand::Rng;

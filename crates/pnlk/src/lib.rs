@@ -1,24 +1,22 @@
 //! pnlk: learned, correspondence-free rigid registration (PointNetLK) and its baselines.
 //!
 //! The data path, one module a stage: files ([`pnlk_io`]) → clouds ([`pnlk_geom`]) →
-//! features ([`model`]) → Lucas–Kanade ([`lk`]) → transform ([`register`]) → reports
-//! ([`report`]). [`icp`] is the classical baseline, [`pairs`] makes pairs with ground truth,
-//! [`checkpoint`] reads and writes model files.
+//! features ([`model`]) → Lucas–Kanade ([`lk`]) → transform ([`register`]). [`icp`] is the
+//! classical baseline and refinement, [`checkpoint`] reads and writes model files, [`builtin`]
+//! is the model pnlk ships. [`align`] is the one call for the common case.
+//!
+//! The experiments (evaluations, demo, plots, reports) live in `pnlk-lab`, the data sets in
+//! `pnlk-data`; this crate needs neither.
 
-pub mod bench;
 pub mod builtin;
 pub mod checkpoint;
-pub mod data;
-pub mod demo;
-pub mod eval;
+mod error;
 pub mod icp;
 pub mod lk;
 pub mod model;
-pub mod pairs;
-pub mod plot;
 pub mod register;
-pub mod render;
-pub mod report;
 
+pub use error::Error;
 pub use pnlk_geom as geom;
 pub use pnlk_io as io;
+pub use register::align;

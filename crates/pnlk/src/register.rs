@@ -69,6 +69,26 @@ fn unscale(g: &Se3, scale: f64) -> Se3 {
     Se3::new(g.rotation, g.translation * scale)
 }
 
+/// Registers `source` onto `template` with the built-in model and the default settings: the
+/// one call for the common case. The transform maps the source onto the template, in the
+/// clouds' own units.
+///
+/// ```no_run
+/// # fn demo(source: &pnlk::geom::PointCloud, template: &pnlk::geom::PointCloud) -> Result<(), pnlk::Error> {
+/// let r = pnlk::align(source, template)?;
+/// println!("{:?}, residual {}", r.transform.to_rows(), r.lk.residual);
+/// # Ok(()) }
+/// ```
+pub fn align(source: &PointCloud, template: &PointCloud) -> Result<Registration, crate::Error> {
+    let net = crate::builtin::network()?;
+    Ok(register(
+        net,
+        source,
+        template,
+        &RegisterOptions::default(),
+    )?)
+}
+
 /// Registers `source` onto `template` with the feature network `net`.
 ///
 /// ```no_run
@@ -112,7 +132,12 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         let tp = scaled_subsample(t, scale, opts.points, seed)?;
         templates.push(prepare_template(net, &tp, &opts.lk)?);
         templates_points.push(tp);
-        sources.push(scaled_subsample(s, scale, opts.points, seed + 1)?);
+        sources.push(scaled_subsample(
+            s,
+            scale,
+            opts.points,
+            seed.wrapping_add(1),
+        )?);
         scales.push(scale);
     }
     let batch: Vec<(&_, &[[f32; 3]])> = templates

@@ -1,7 +1,7 @@
 //! ICP and pair making against known ground truth.
 
 use pnlk::icp::{IcpConfig, best_fit, icp};
-use pnlk::pairs::{PairSpec, make_pair};
+use pnlk_data::pairs::{PairSpec, make_pair};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{Se3, Twist, rng, shapes};
 

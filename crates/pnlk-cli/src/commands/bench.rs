@@ -2,12 +2,12 @@
 
 use super::model_args::ModelArgs;
 use super::print_json;
-use pnlk::bench::{
+use pnlk::icp::IcpMethod;
+use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
+use pnlk_lab::bench::{
     bench_cloud, bench_icp, bench_pair, forward_flops, forward_once, icp_once, median_ms,
     register_batch_once, register_once,
 };
-use pnlk::icp::IcpMethod;
-use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
 use serde_json::json;
 
 #[derive(clap::Args)]

@@ -2,12 +2,12 @@
 
 use super::LoopArgs;
 use super::model_args::ModelArgs;
-use pnlk::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
-use pnlk::eval::methods::{Kind, Method};
 use pnlk::icp::IcpMethod;
 use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
-use pnlk::report::table;
+use pnlk_lab::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
+use pnlk_lab::eval::methods::{Kind, Method};
+use pnlk_lab::report::table;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 

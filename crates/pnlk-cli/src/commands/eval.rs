@@ -3,17 +3,17 @@
 use super::LoopArgs;
 use super::model_args::ModelArgs;
 use anyhow::Context;
-use pnlk::eval::angle::{AngleConfig, Group, modelnet_groups, procedural_groups};
-use pnlk::eval::methods::{Budget, Kind, Method, parse_methods};
-use pnlk::eval::output::{
-    charts_by_group, distinct, markdown_table, summary_csv, trials_csv, twist_csv, write,
-    write_chart,
-};
-use pnlk::eval::{CellSummary, Protocol, Trial, summarise};
 use pnlk::icp::IcpMethod;
 use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
-use pnlk::plot::{Chart, Series};
+use pnlk_lab::eval::angle::{AngleConfig, Group, modelnet_groups, procedural_groups};
+use pnlk_lab::eval::methods::{Budget, Kind, Method, parse_methods};
+use pnlk_lab::eval::output::{
+    charts_by_group, distinct, markdown_table, summary_csv, trials_csv, twist_csv, write,
+    write_chart,
+};
+use pnlk_lab::eval::{CellSummary, Protocol, Trial, summarise};
+use pnlk_lab::plot::{Chart, Series};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
@@ -389,7 +389,7 @@ fn run_grid(
     x: impl Fn(&CellSummary) -> f64 + Copy,
 ) -> anyhow::Result<Grid> {
     let mut p = Progress::new(what, total);
-    let trials = pnlk::eval::angle::run(groups, methods, cfg, || p.tick())?;
+    let trials = pnlk_lab::eval::angle::run(groups, methods, cfg, || p.tick())?;
     p.finish();
     let cells = summarise(&trials, c.thresholds());
     let charts = success_charts(&cells, c.thresholds(), x_label, x);
@@ -542,7 +542,7 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
     prepare_out(&c.out)?;
     let model = a.model.load()?;
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
-    let cfg = pnlk::eval::time::TimeConfig {
+    let cfg = pnlk_lab::eval::time::TimeConfig {
         sizes: a.sizes.clone(),
         max_brute_force: a.max_brute_force,
         repeats: a.repeats,
@@ -554,7 +554,7 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
             .filter(|&&n| n <= cfg.max_brute_force)
             .count();
     let mut p = Progress::new("time", total);
-    let curves = pnlk::eval::time::run(&net, &cfg, |_, _, _| p.tick());
+    let curves = pnlk_lab::eval::time::run(&net, &cfg, |_, _, _| p.tick());
     p.finish();
     let mut csv = String::from("method,points,milliseconds\n");
     for cv in &curves {
@@ -634,16 +634,19 @@ fn cost(a: CostArgs) -> anyhow::Result<()> {
                     None => l.cloud.resample(a.points, &mut pnlk_geom::rng(c.seed))?,
                 }
             }
-            None => pnlk::data::procedural::Family::Chair
+            None => pnlk_data::procedural::Family::Chair
                 .make(&mut pnlk_geom::rng(c.seed.wrapping_add(instance)))
-                .sample_surface(a.points, &mut pnlk_geom::rng(c.seed + 10 + instance))?
+                .sample_surface(
+                    a.points,
+                    &mut pnlk_geom::rng(c.seed.wrapping_add(10 + instance)),
+                )?
                 .without_normals(),
         };
         cloud.normalize_unit_box()?;
         Ok(cloud)
     };
     let (ra, fb) = (load(&a.rotated, 1)?, load(&a.fixed, 2)?);
-    let pts = pnlk::eval::cost::run(&net, &ra, &fb, a.steps)?;
+    let pts = pnlk_lab::eval::cost::run(&net, &ra, &fb, a.steps)?;
     let mut csv = String::from("angle_deg,feature_residual,icp_cost\n");
     for p in &pts {
         csv.push_str(&format!(
@@ -748,8 +751,8 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
     let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
     let methods =
         parse_methods(&a.methods, &net, &a.model.name(), c.lk()).map_err(anyhow::Error::msg)?;
-    let scans = pnlk::eval::scans::read_conf_scans(&conf)?;
-    let cfg = pnlk::eval::scans::ScansConfig {
+    let scans = pnlk_lab::eval::scans::read_conf_scans(&conf)?;
+    let cfg = pnlk_lab::eval::scans::ScansConfig {
         errors_deg: a.errors.clone(),
         trials: a.trials,
         points: a.points,
@@ -763,9 +766,9 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
         seed: c.seed,
         ..Default::default()
     };
-    let pairs = pnlk::eval::scans::overlapping_pairs(&scans, &cfg);
+    let pairs = pnlk_lab::eval::scans::overlapping_pairs(&scans, &cfg);
     let mut p = Progress::new("scans", pairs.len() * cfg.errors_deg.len() * cfg.trials);
-    let trials = pnlk::eval::scans::run(&scans, &methods, &cfg, || p.tick())?;
+    let trials = pnlk_lab::eval::scans::run(&scans, &methods, &cfg, || p.tick())?;
     p.finish();
     // Per pair and error, and over all pairs per error.
     let mut all: Vec<Trial> = trials.clone();

@@ -2,7 +2,7 @@
 
 use super::{LoadArgs, print_json};
 use anyhow::Context;
-use pnlk::pairs::{PairSpec, make_pair};
+use pnlk_data::pairs::{PairSpec, make_pair};
 use pnlk_io::transform::{to_json_rows, write_transform};
 use serde_json::json;
 use std::path::PathBuf;

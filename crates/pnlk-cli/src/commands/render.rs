@@ -40,13 +40,13 @@ pub fn write_views(
     title: &str,
 ) -> anyhow::Result<()> {
     if let Some(p) = png {
-        pnlk_io::write_atomic(p, &pnlk::render::render_png(source, template, g))
+        pnlk_io::write_atomic(p, &pnlk_lab::render::render_png(source, template, g))
             .with_context(|| format!("cannot write {}", p.display()))?;
     }
     if let Some(p) = html {
         pnlk_io::write_atomic(
             p,
-            pnlk::render::render_html(source, template, g, title).as_bytes(),
+            pnlk_lab::render::render_html(source, template, g, title).as_bytes(),
         )
         .with_context(|| format!("cannot write {}", p.display()))?;
     }

@@ -16,18 +16,18 @@ fn the_built_in_model_loads_with_the_papers_architecture() {
 #[test]
 fn the_built_in_model_registers_unseen_shapes() {
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
-    let set = pnlk::demo::unseen_set(1, 3).unwrap();
+    let set = pnlk_lab::demo::unseen_set(1, 3).unwrap();
     let mut ok = 0;
     let mut n = 0;
     for (i, cloud) in set.clouds.iter().enumerate() {
         for seed in 0..2u64 {
-            let spec = pnlk::pairs::PairSpec {
+            let spec = pnlk_data::pairs::PairSpec {
                 angle_deg: 20.0,
                 resample: Some(1000),
                 seed: seed + 10 * i as u64,
                 ..Default::default()
             };
-            let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
+            let pair = pnlk_data::pairs::make_pair(cloud, &spec).unwrap();
             let template = cloud
                 .resample(1000, &mut pnlk_geom::rng(99 + seed))
                 .unwrap();
@@ -49,14 +49,14 @@ fn resampled_pair(
     angle: f64,
     seed: u64,
     template_seed: u64,
-) -> (pnlk::pairs::Pair, pnlk_geom::PointCloud) {
-    let spec = pnlk::pairs::PairSpec {
+) -> (pnlk_data::pairs::Pair, pnlk_geom::PointCloud) {
+    let spec = pnlk_data::pairs::PairSpec {
         angle_deg: angle,
         resample: Some(1000),
         seed,
         ..Default::default()
     };
-    let pair = pnlk::pairs::make_pair(cloud, &spec).unwrap();
+    let pair = pnlk_data::pairs::make_pair(cloud, &spec).unwrap();
     let template = cloud
         .resample(1000, &mut pnlk_geom::rng(template_seed))
         .unwrap();
@@ -68,7 +68,7 @@ fn resampled_pair(
 fn errors_by_step_rule(angle: f64) -> Vec<(f64, f64)> {
     use pnlk::lk::{LkConfig, StepRule, register_points};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
-    let set = pnlk::demo::unseen_set(4, 5).unwrap();
+    let set = pnlk_lab::demo::unseen_set(4, 5).unwrap();
     let mut out = Vec::new();
     for (i, cloud) in set.clouds.iter().enumerate() {
         let (pair, template) = resampled_pair(cloud, angle, 7 + i as u64, 50 + i as u64);
@@ -115,7 +115,7 @@ fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
 fn noise_weights_give_a_left_inverse_and_more_successes() {
     use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_batch};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
-    let set = pnlk::demo::unseen_set(4, 1).unwrap();
+    let set = pnlk_lab::demo::unseen_set(4, 1).unwrap();
     let (mut equal, mut noise) = (0, 0);
     let mut n = 0;
     for (i, cloud) in set.clouds.iter().enumerate() {
@@ -185,9 +185,9 @@ fn a_template_too_small_to_halve_weighs_every_channel_alike() {
 
 #[test]
 fn refining_updates_do_not_creep_about_a_symmetry_axis() {
-    use pnlk::data::Dataset;
-    use pnlk::data::procedural::{Family, ProceduralSet};
     use pnlk::lk::{LkConfig, LkStatus, register_points};
+    use pnlk_data::Dataset;
+    use pnlk_data::procedural::{Family, ProceduralSet};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
     let set = ProceduralSet {
         families: vec![Family::Bottle],
@@ -237,7 +237,7 @@ fn refining_updates_do_not_creep_about_a_symmetry_axis() {
 fn both_ways_find_more_basins_from_large_angles() {
     use pnlk::lk::{Directions, LkConfig};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
-    let set = pnlk::demo::unseen_set(4, 1).unwrap();
+    let set = pnlk_lab::demo::unseen_set(4, 1).unwrap();
     let (mut one, mut both, mut n) = (0, 0, 0);
     for (i, cloud) in set.clouds.iter().enumerate() {
         for angle in [70.0, 90.0] {

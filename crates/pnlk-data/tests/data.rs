@@ -1,9 +1,9 @@
 //! The procedural data set and the ModelNet40 reader, on trees the tests write (and on the
 //! shared ModelNet meshes when present).
 
-use pnlk::data::Dataset;
-use pnlk::data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
-use pnlk::data::procedural::{Family, ProceduralSet};
+use pnlk_data::Dataset;
+use pnlk_data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
+use pnlk_data::procedural::{Family, ProceduralSet};
 use std::path::Path;
 
 fn unit_box(c: &pnlk_geom::PointCloud) {
@@ -192,7 +192,7 @@ fn shared_modelnet_meshes_load_as_a_flat_tree() {
 
 #[test]
 fn batches_come_in_order_from_worker_threads_and_cover_the_epoch() {
-    use pnlk::data::loader::BatchLoader;
+    use pnlk_data::loader::BatchLoader;
     use std::sync::Arc;
     let set = Arc::new(ProceduralSet::seen(5, 64, 9)); // 40 samples
     let collect = |epoch: u64, workers: usize| -> Vec<Vec<usize>> {

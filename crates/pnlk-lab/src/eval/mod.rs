@@ -15,7 +15,7 @@ pub mod time;
 
 use nalgebra::Matrix3;
 use pnlk_geom::Se3;
-use pnlk_geom::metrics::PoseError;
+use pnlk_geom::metrics::{PoseError, Summary};
 use serde::Serialize;
 
 /// How a source is made from a template.
@@ -114,19 +114,6 @@ pub struct CellSummary {
     pub mean_seconds: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// Summarises trials per (group, method, protocol, angle, noise), in first-seen order;
 /// `thresholds` = (degrees, translation).
 pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
@@ -156,6 +143,7 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
                 })
                 .collect();
             let errs: Vec<PoseError> = cell.iter().map(|t| t.error()).collect();
+            let summary = Summary::of(&errs, thresholds);
             let n = cell.len().max(1) as f64;
             let (mut e2, mut e1, mut t2, mut t1) = (0.0, 0.0, 0.0, 0.0);
             for t in &cell {
@@ -176,16 +164,12 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
                 protocol: k.2,
                 angle_deg: f64::from_bits(k.3),
                 noise: f64::from_bits(k.4),
-                count: cell.len(),
-                success_rate: errs
-                    .iter()
-                    .filter(|e| e.within(thresholds.0, thresholds.1))
-                    .count() as f64
-                    / n,
-                mean_rotation_deg: errs.iter().map(|e| e.rotation_deg).sum::<f64>() / n,
-                median_rotation_deg: median(errs.iter().map(|e| e.rotation_deg).collect()),
-                mean_translation: errs.iter().map(|e| e.translation).sum::<f64>() / n,
-                median_translation: median(errs.iter().map(|e| e.translation).collect()),
+                count: summary.count,
+                success_rate: summary.success_rate,
+                mean_rotation_deg: summary.mean_rotation_deg,
+                median_rotation_deg: summary.median_rotation_deg,
+                mean_translation: summary.mean_translation,
+                median_translation: summary.median_translation,
                 euler_rmse_deg: (e2 / (3.0 * n)).sqrt(),
                 euler_mae_deg: e1 / (3.0 * n),
                 translation_rmse: (t2 / (3.0 * n)).sqrt(),

@@ -1,10 +1,10 @@
 //! The registration methods compared: PointNetLK with a model, ICP of either kind, and
 //! PointNetLK refined by ICP, each with the iteration budget of the protocol.
 
-use crate::icp::{IcpConfig, IcpMethod, icp};
-use crate::lk::LkConfig;
-use crate::model::FeatureExtractor;
-use crate::register::{RegisterOptions, register};
+use pnlk::icp::{IcpConfig, IcpMethod, icp};
+use pnlk::lk::LkConfig;
+use pnlk::model::FeatureExtractor;
+use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{GeomError, PointCloud, Se3};
 
 /// What a method does.

@@ -1,8 +1,8 @@
 //! The workloads of `pnlk bench` and the criterion benches: registration at several sizes,
 //! batch throughput and the φ forward, timed as medians over repeats.
 
-use crate::lk::{LkConfig, prepare_template, register_batch};
-use crate::model::{FeatureExtractor, FusedPointNet};
+use pnlk::lk::{LkConfig, prepare_template, register_batch};
+use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
 use std::time::Instant;
 
@@ -72,11 +72,11 @@ pub fn register_batch_once(net: &FusedPointNet, pairs: &[(PointCloud, PointCloud
 
 /// ICP settings of the benches: `iterations` with early stop off.
 pub fn bench_icp(
-    method: crate::icp::IcpMethod,
+    method: pnlk::icp::IcpMethod,
     brute_force: bool,
     iterations: usize,
-) -> crate::icp::IcpConfig {
-    crate::icp::IcpConfig {
+) -> pnlk::icp::IcpConfig {
+    pnlk::icp::IcpConfig {
         method,
         brute_force,
         max_iterations: iterations,
@@ -86,9 +86,9 @@ pub fn bench_icp(
 }
 
 /// One ICP registration.
-pub fn icp_once(source: &PointCloud, template: &PointCloud, cfg: &crate::icp::IcpConfig) {
+pub fn icp_once(source: &PointCloud, template: &PointCloud, cfg: &pnlk::icp::IcpConfig) {
     std::hint::black_box(
-        crate::icp::icp(source, template, &Se3::identity(), cfg).expect("valid clouds"),
+        pnlk::icp::icp(source, template, &Se3::identity(), cfg).expect("valid clouds"),
     );
 }
 

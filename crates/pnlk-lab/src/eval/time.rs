@@ -4,8 +4,8 @@
 
 use crate::bench::{bench_icp, bench_pair, icp_once, median_ms, register_once};
 use crate::eval::log_log_slope;
-use crate::icp::IcpMethod;
-use crate::model::FusedPointNet;
+use pnlk::icp::IcpMethod;
+use pnlk::model::FusedPointNet;
 use serde::Serialize;
 
 /// Settings of the time experiment.

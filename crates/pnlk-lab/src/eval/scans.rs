@@ -136,11 +136,11 @@ pub fn run(
                 let template = a.cloud.resample(cfg.points, &mut rng(seed))?;
                 let in_a = b
                     .cloud
-                    .resample(cfg.points, &mut rng(seed + 1))?
+                    .resample(cfg.points, &mut rng(seed.wrapping_add(1)))?
                     .transformed(&b_to_a);
                 let c = in_a.centroid()?;
                 let c = Vector3::new(c[0], c[1], c[2]);
-                let p = TestPerturbation::sample(err, 0.0, &mut rng(seed + 2))?;
+                let p = TestPerturbation::sample(err, 0.0, &mut rng(seed.wrapping_add(2)))?;
                 // Turn about the centroid: x ↦ R(x − c) + c.
                 let r = p.transform();
                 let turn = Se3::new(r.rotation, c - r.rotation * c);

@@ -5,8 +5,8 @@
 //! a model, PointNetLK refined by ICP).
 
 use crate::eval::methods::{Budget, Method};
-use crate::pairs::{PairSpec, make_pair};
 use crate::report::{PAPER_THRESHOLDS, Summary};
+use pnlk_data::pairs::{PairSpec, make_pair};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{PointCloud, TriangleMesh, rng, shapes};
 use std::path::Path;
@@ -93,10 +93,10 @@ pub fn builtin_set() -> Result<DemoSet, pnlk_geom::GeomError> {
 /// Shapes of the procedural families that training never sees ([`Family::UNSEEN`]), `per_family`
 /// of each, dense and in the unit box.
 ///
-/// [`Family::UNSEEN`]: crate::data::procedural::Family::UNSEEN
-pub fn unseen_set(per_family: usize, seed: u64) -> Result<DemoSet, crate::data::DataError> {
-    use crate::data::Dataset;
-    let set = crate::data::procedural::ProceduralSet::unseen(per_family, 10_000, seed);
+/// [`Family::UNSEEN`]: pnlk_data::procedural::Family::UNSEEN
+pub fn unseen_set(per_family: usize, seed: u64) -> Result<DemoSet, pnlk_data::DataError> {
+    use pnlk_data::Dataset;
+    let set = pnlk_data::procedural::ProceduralSet::unseen(per_family, 10_000, seed);
     let clouds = (0..set.len())
         .map(|i| set.get(i).map(|s| s.cloud))
         .collect::<Result<_, _>>()?;

@@ -2,8 +2,8 @@
 //! z through 360°; PointNetLK's feature residual ‖φ(R·A) − φ(B)‖ and ICP's cost (the mean
 //! squared nearest-neighbour distance) against the angle. The ground-truth orientation is 0°.
 
-use crate::model::FeatureExtractor;
 use nalgebra::Vector3;
+use pnlk::model::FeatureExtractor;
 use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
 use pnlk_geom::{GeomError, PointCloud, Se3};
 use serde::Serialize;

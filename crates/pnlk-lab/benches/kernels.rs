@@ -2,10 +2,10 @@
 //! (Jacobian + 10 updates) and a batch of 32 pairs, at N = 1000, plus point-to-point ICP.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use pnlk::bench::{bench_cloud, bench_pair, forward_once, register_batch_once, register_once};
 use pnlk::icp::{IcpConfig, icp};
 use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
 use pnlk_geom::Se3;
+use pnlk_lab::bench::{bench_cloud, bench_pair, forward_once, register_batch_once, register_once};
 
 fn kernels(c: &mut Criterion) {
     let net = FusedPointNet::new(&PointNetWeights::random(PointNetConfig::default(), 1))

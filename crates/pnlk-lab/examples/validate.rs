@@ -13,12 +13,12 @@
 //! candidates (`crates/pnlk/models/README.md`); the unseen families, the ModelNet meshes and
 //! the scans stay for testing.
 
-use pnlk::data::Dataset;
-use pnlk::data::procedural::{Family, ProceduralSet};
-use pnlk::demo::{DemoConfig, DemoSet, run_set};
-use pnlk::eval::methods::{Kind, Method};
 use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
+use pnlk_data::Dataset;
+use pnlk_data::procedural::{Family, ProceduralSet};
+use pnlk_lab::demo::{DemoConfig, DemoSet, run_set};
+use pnlk_lab::eval::methods::{Kind, Method};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args: Vec<String> = std::env::args().skip(1).collect();

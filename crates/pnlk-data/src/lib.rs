@@ -1,8 +1,9 @@
-//! Training and evaluation data: procedural CAD-like shapes made by pnlk itself (no download),
-//! and ModelNet40 for those who have it.
+//! Data sets for training and evaluation: procedural CAD-like shapes made by pnlk itself (no
+//! download), ModelNet40 for those who have it, and registration [`pairs`] with known ground truth.
 
 pub mod loader;
 pub mod modelnet;
+pub mod pairs;
 pub mod procedural;
 
 use pnlk_geom::PointCloud;

@@ -4,10 +4,10 @@
 
 use super::methods::{Budget, Method};
 use super::{Protocol, Trial};
-use crate::data::Dataset;
-use crate::data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
-use crate::data::procedural::ProceduralSet;
-use crate::pairs::{PairSpec, make_pair};
+use pnlk_data::Dataset;
+use pnlk_data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
+use pnlk_data::pairs::{PairSpec, make_pair};
+use pnlk_data::procedural::ProceduralSet;
 use pnlk_geom::{GeomError, PointCloud, rng};
 use rand::Rng;
 use std::path::Path;
@@ -64,11 +64,8 @@ impl Default for AngleConfig {
 
 /// The procedural families, seen and unseen in training, `per_family` fresh shapes of each
 /// (the seed differs from training's).
-pub fn procedural_groups(
-    per_family: usize,
-    seed: u64,
-) -> Result<Vec<Group>, crate::data::DataError> {
-    let mk = |name: &str, set: ProceduralSet| -> Result<Group, crate::data::DataError> {
+pub fn procedural_groups(per_family: usize, seed: u64) -> Result<Vec<Group>, pnlk_data::DataError> {
+    let mk = |name: &str, set: ProceduralSet| -> Result<Group, pnlk_data::DataError> {
         Ok(Group {
             name: name.into(),
             clouds: (0..set.len())
@@ -95,7 +92,7 @@ pub fn modelnet_groups(
     root: &Path,
     per_category: usize,
     seed: u64,
-) -> Result<Vec<Group>, crate::data::DataError> {
+) -> Result<Vec<Group>, pnlk_data::DataError> {
     let mut out = Vec::new();
     for (name, cats) in [("seen", &HALF1), ("unseen", &HALF2)] {
         let set = ModelNetSet::open(root, Split::Test, cats, 10_000, PointSource::Surface, seed)
@@ -118,7 +115,7 @@ pub fn modelnet_groups(
         });
     }
     if out.is_empty() {
-        return Err(crate::data::DataError::Layout(format!(
+        return Err(pnlk_data::DataError::Layout(format!(
             "{}: no ModelNet40 meshes (expected <root>/<category>/test/*.off or <root>/<category>/*.off)",
             root.display()
         )));

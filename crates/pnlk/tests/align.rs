@@ -1,0 +1,47 @@
+//! `pnlk::align`, the one-call registration with the built-in model: it finds a known pose in
+//! the clouds' own units and names bad input instead of returning NaN.
+
+use pnlk::geom::{GeomError, PointCloud, Se3, Twist, rng, shapes};
+
+fn chair_like(n: usize, seed: u64) -> PointCloud {
+    let mesh = shapes::cuboid([0.5, 0.5, 0.08])
+        .merge(&shapes::cuboid([0.5, 0.08, 0.6]).translated([0.0, 0.21, 0.3]))
+        .merge(&shapes::cylinder(0.03, 0.45, 8).translated([0.2, -0.2, -0.25]))
+        .merge(&shapes::cylinder(0.03, 0.45, 8).translated([-0.2, -0.2, -0.25]));
+    mesh.sample_surface(n, &mut rng(seed))
+        .unwrap()
+        .without_normals()
+}
+
+#[test]
+fn align_recovers_a_known_pose_in_the_clouds_units() {
+    // A template 40 units across, and an independent sample of it moved by 20° and 3 units.
+    let scale = 40.0f32;
+    let scaled =
+        |c: PointCloud| PointCloud::new(c.points().iter().map(|p| p.map(|v| v * scale)).collect());
+    let template = scaled(chair_like(3000, 1));
+    let truth = Se3::exp(&Twist::new(0.2, -0.25, 0.1, 2.0, -1.0, 3.0));
+    let source = scaled(chair_like(3000, 2)).transformed(&truth.inverse());
+    let r = pnlk::align(&source, &template).unwrap();
+    let e = pnlk::geom::metrics::PoseError::between(&r.transform, &truth);
+    assert!(e.rotation_deg < 3.0, "rotation error {}°", e.rotation_deg);
+    assert!(
+        e.translation < 0.02 * scale as f64,
+        "translation error {}",
+        e.translation
+    );
+}
+
+#[test]
+fn align_names_an_empty_or_flat_cloud() {
+    let template = chair_like(500, 3);
+    let empty = PointCloud::new(Vec::new());
+    assert!(pnlk::align(&empty, &template).is_err());
+    assert!(pnlk::align(&template, &empty).is_err());
+    let one_point = PointCloud::new(vec![[0.5, 0.5, 0.5]; 100]);
+    let err = pnlk::align(&template, &one_point).unwrap_err();
+    assert!(
+        matches!(err, pnlk::Error::Geom(GeomError::ZeroExtent)),
+        "{err}"
+    );
+}
