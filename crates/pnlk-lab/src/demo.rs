@@ -4,12 +4,15 @@
 //! Each pair is registered by every [`Method`] asked for (point-to-point ICP, PointNetLK with
 //! a model, PointNetLK refined by ICP).
 
-use crate::eval::methods::{Budget, Method};
+use crate::eval::methods::{Budget, Kind, Method};
 use crate::report::{PAPER_THRESHOLDS, Summary};
+use pnlk::icp::IcpMethod;
+use pnlk::lk::LkConfig;
+use pnlk::model::FeatureExtractor;
 use pnlk_data::pairs::{PairSpec, make_pair};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{PointCloud, TriangleMesh, rng, shapes};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Demo settings.
 #[derive(Debug, Clone)]
@@ -27,17 +30,35 @@ pub struct DemoConfig {
     pub lk_iterations: usize,
     /// ICP iterations at most (ICP starts from the centroid alignment, as LK does).
     pub icp_iterations: usize,
+    /// Shapes per unseen procedural family.
+    pub shapes_per_family: usize,
 }
 
 impl Default for DemoConfig {
+    /// The quick demo: 0°, 30°, 60° and 90°, one pair per shape (about a minute on two cores
+    /// with the shared data).
     fn default() -> Self {
         Self {
-            angles: (0..=9).map(|i| 10.0 * i as f64).collect(),
-            trials: 4,
+            angles: vec![0.0, 30.0, 60.0, 90.0],
+            trials: 1,
             points: 2048,
             seed: 1,
             lk_iterations: 10,
             icp_iterations: 50,
+            shapes_per_family: 1,
+        }
+    }
+}
+
+impl DemoConfig {
+    /// The README's large table: 0°–90° in steps of 10°, 5 pairs per shape, 4 shapes per
+    /// unseen family.
+    pub fn full() -> Self {
+        Self {
+            angles: (0..=9).map(|i| 10.0 * i as f64).collect(),
+            trials: 5,
+            shapes_per_family: 4,
+            ..Self::default()
         }
     }
 }
@@ -106,14 +127,34 @@ pub fn unseen_set(per_family: usize, seed: u64) -> Result<DemoSet, pnlk_data::Da
     })
 }
 
+/// A file of the shared data that could not be used, and why.
+#[derive(Debug, Clone)]
+pub struct Skipped {
+    /// The file.
+    pub path: PathBuf,
+    /// What was wrong with it.
+    pub reason: String,
+}
+
 /// Real shapes from a `shared/data` folder, where present: the ModelNet40 meshes under
 /// `modelnet/` (sorted), and the Stanford bunny and dragon reconstructions; one set each.
-pub fn shared_sets(data: &Path) -> Vec<DemoSet> {
-    let load = |p: &Path| -> Option<PointCloud> {
-        let mesh = pnlk_io::load_mesh(p).ok()?;
-        dense(&mesh, 7).ok()
+/// Files that do not load are returned beside them, with the reason.
+pub fn shared_sets(data: &Path) -> (Vec<DemoSet>, Vec<Skipped>) {
+    let mut skipped = Vec::new();
+    let mut load = |p: &Path| -> Option<PointCloud> {
+        let cloud = pnlk_io::load_mesh(p)
+            .map_err(|e| e.to_string())
+            .and_then(|mesh| dense(&mesh, 7).map_err(|e| e.to_string()));
+        cloud
+            .map_err(|reason| {
+                skipped.push(Skipped {
+                    path: p.to_path_buf(),
+                    reason,
+                })
+            })
+            .ok()
     };
-    let mut meshes: Vec<std::path::PathBuf> = std::fs::read_dir(data.join("modelnet"))
+    let mut meshes: Vec<PathBuf> = std::fs::read_dir(data.join("modelnet"))
         .into_iter()
         .flatten()
         .filter_map(|e| e.ok())
@@ -134,7 +175,8 @@ pub fn shared_sets(data: &Path) -> Vec<DemoSet> {
             scans.iter().map(|f| data.join(f)).collect(),
         ),
     ];
-    sets.into_iter()
+    let sets = sets
+        .into_iter()
         .filter_map(|(name, files)| {
             let clouds: Vec<PointCloud> = files.iter().filter_map(|f| load(f)).collect();
             (!clouds.is_empty()).then(|| DemoSet {
@@ -142,7 +184,8 @@ pub fn shared_sets(data: &Path) -> Vec<DemoSet> {
                 clouds,
             })
         })
-        .collect()
+        .collect();
+    (sets, skipped)
 }
 
 /// Registers every pair of a set at every angle by every method and summarises per angle.
@@ -172,9 +215,9 @@ pub fn run_set(
                     ..PairSpec::default()
                 };
                 let pair = make_pair(cloud, &spec)?;
-                for (m, e) in methods.iter().zip(errors.iter_mut()) {
-                    let estimate = m.run(&pair.source, &template, &budget)?;
-                    e.push(PoseError::between(&estimate, &pair.truth));
+                let estimates = Method::run_all(methods, &pair.source, &template, &budget)?;
+                for (estimate, e) in estimates.iter().zip(errors.iter_mut()) {
+                    e.push(PoseError::between(&estimate.transform, &pair.truth));
                 }
                 tick();
             }
@@ -189,4 +232,89 @@ pub fn run_set(
         });
     }
     Ok(rows)
+}
+
+/// The methods of the demo: point-to-point ICP, PointNetLK with `net` and the loop `lk`,
+/// PointNetLK + ICP, and the learning3d checkpoint in the references' loop when given.
+pub fn methods<'a>(
+    net: &'a dyn FeatureExtractor,
+    lk: LkConfig,
+    reference: Option<&'a dyn FeatureExtractor>,
+) -> Vec<Method<'a>> {
+    let p2p = IcpMethod::PointToPoint;
+    let mut methods = vec![
+        ("ICP", Kind::Icp(p2p)),
+        ("LK", Kind::Lk(net, lk)),
+        ("LK+ICP", Kind::LkIcp(net, lk, p2p)),
+    ];
+    if let Some(r) = reference {
+        methods.push(("learning3d", Kind::Lk(r, LkConfig::reference())));
+    }
+    methods
+        .into_iter()
+        .map(|(name, kind)| Method {
+            name: name.into(),
+            kind,
+        })
+        .collect()
+}
+
+/// The demo's data: the unseen procedural families, the built-in shapes, and the shared
+/// data's sets when `data` is given (with the files that were skipped).
+pub fn sets(
+    cfg: &DemoConfig,
+    data: Option<&Path>,
+) -> Result<(Vec<DemoSet>, Vec<Skipped>), pnlk_data::DataError> {
+    let mut sets = vec![unseen_set(cfg.shapes_per_family, cfg.seed)?, builtin_set()?];
+    let mut skipped = Vec::new();
+    if let Some(dir) = data {
+        let (found, s) = shared_sets(dir);
+        sets.extend(found);
+        skipped = s;
+    }
+    Ok((sets, skipped))
+}
+
+/// The number of pairs [`run`] registers.
+pub fn pair_count(sets: &[DemoSet], cfg: &DemoConfig) -> usize {
+    sets.iter().map(|s| s.clouds.len()).sum::<usize>() * cfg.angles.len() * cfg.trials
+}
+
+/// Registers every set (see [`run_set`]); `tick` is called after each pair.
+pub fn run(
+    sets: &[DemoSet],
+    cfg: &DemoConfig,
+    methods: &[Method],
+    mut tick: impl FnMut(),
+) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
+    let mut rows = Vec::new();
+    for set in sets {
+        rows.extend(run_set(set, cfg, methods, &mut tick)?);
+    }
+    Ok(rows)
+}
+
+/// The demo table: per set and angle, each method's success rate and median rotation error.
+pub fn table(methods: &[Method], rows: &[DemoRow]) -> String {
+    let mut header = vec!["data", "angle", "pairs"];
+    header.extend(methods.iter().map(|m| m.name.as_str()));
+    let cells: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            let mut row = vec![
+                r.set.clone(),
+                format!("{:.0}°", r.angle_deg),
+                r.results.first().map_or(0, |s| s.count).to_string(),
+            ];
+            row.extend(r.results.iter().map(|s| {
+                format!(
+                    "{:>4.0}% {:>6.2}°",
+                    100.0 * s.success_rate,
+                    s.median_rotation_deg
+                )
+            }));
+            row
+        })
+        .collect();
+    crate::report::table(&header, &cells)
 }

@@ -315,3 +315,53 @@ fn large_templates_take_the_sequential_jacobian_path_with_the_same_result() {
         assert!((t.jacobian[ch * 6 + 2] - want).abs() < 1e-9, "channel {ch}");
     }
 }
+
+#[test]
+fn a_one_layer_model_has_an_analytic_jacobian_that_agrees_with_finite_differences() {
+    // One layer takes the forward's direct path; its arg-max must still name the points.
+    let w = PointNetWeights::random(
+        PointNetConfig {
+            widths: vec![3, 64],
+            pooling: Pooling::Max,
+            bn_eps: 1e-5,
+        },
+        8,
+    );
+    let net = FusedPointNet::new(&w).unwrap();
+    let mut q = cloud(300, 9);
+    q.centre().unwrap();
+    let (f, arg) = net.forward_argmax(&[q.points()]);
+    for (c, (&v, &a)) in f.iter().zip(&arg).enumerate() {
+        assert_eq!(
+            a == u32::MAX,
+            v == 0.0,
+            "channel {c}: value {v}, arg-max {a}"
+        );
+    }
+    let prepared = |jacobian| {
+        prepare_template(
+            &net,
+            q.points(),
+            &LkConfig {
+                jacobian,
+                delta: 1e-3,
+                ..LkConfig::default()
+            },
+        )
+        .unwrap()
+    };
+    let (fd, an) = (
+        prepared(JacobianKind::FiniteDifference),
+        prepared(JacobianKind::Analytic),
+    );
+    let num: f64 = fd
+        .jacobian
+        .iter()
+        .zip(&an.jacobian)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let den: f64 = fd.jacobian.iter().map(|a| a * a).sum::<f64>().sqrt();
+    assert!(den > 0.0, "a zero Jacobian");
+    assert!(num / den < 0.05, "relative difference {}", num / den);
+}

@@ -1,14 +1,10 @@
-//! `pnlk demo`.
+//! `pnlk demo`: parse, run the library's demo, print its table.
 
 use super::LoopArgs;
 use super::model_args::ModelArgs;
-use pnlk::icp::IcpMethod;
-use pnlk::lk::LkConfig;
+use crate::progress;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
-use pnlk_lab::demo::{DemoConfig, builtin_set, run_set, shared_sets, unseen_set};
-use pnlk_lab::eval::methods::{Kind, Method};
-use pnlk_lab::report::table;
-use std::io::{IsTerminal, Write};
+use pnlk_lab::demo::{self, DemoConfig};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -17,12 +13,20 @@ use std::path::PathBuf;
 source resampled independently from the same surface, rotated by the initial angle about a random axis and \
 translated by up to 0.3 per axis. Methods: point-to-point ICP from the centroid alignment, PointNetLK with the model \
 (the built-in one unless --model), PointNetLK followed by ICP, and the learning3d checkpoint when \
-../shared/fixtures has it. Success: rotation error < 5° and translation error < 0.01 (the paper's thresholds)."
+../shared/fixtures has it. Success: rotation error < 5° and translation error < 0.01 (the paper's thresholds).\n\n\
+By default a quick run (0°, 30°, 60°, 90°; one pair per shape; about a minute on two cores); --full gives \
+the README's large table (0°–90° in steps of 10°, --trials 5 --shapes 4; about 15 minutes)."
 )]
 pub struct Args {
-    /// Pairs per shape and angle.
-    #[arg(long, default_value_t = 4)]
-    trials: usize,
+    /// The large table: every 10° from 0° to 90°, 5 pairs per shape, 4 shapes per family.
+    #[arg(long)]
+    full: bool,
+    /// Pairs per shape and angle [default: 1, or 5 with --full].
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Shapes per unseen procedural family [default: 1, or 4 with --full].
+    #[arg(long)]
+    shapes: Option<usize>,
     /// Points per cloud (2048, as in ModelNet40's HDF5 clouds; the same for every method).
     #[arg(long, default_value_t = DemoConfig::default().points)]
     points: usize,
@@ -35,9 +39,6 @@ pub struct Args {
     /// ICP iterations at most (alone, and after PointNetLK).
     #[arg(long, default_value_t = 50)]
     icp_iterations: usize,
-    /// Shapes per unseen procedural family.
-    #[arg(long, default_value_t = 2)]
-    shapes: usize,
     /// The seed of every random choice.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -49,117 +50,82 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.points < 10 || a.trials == 0 || a.iterations == 0 || a.shapes == 0 {
-        anyhow::bail!(
-            "--points must be at least 10, and --trials, --iterations and --shapes at least 1"
-        );
-    }
+    let base = if a.full {
+        DemoConfig::full()
+    } else {
+        DemoConfig::default()
+    };
     let cfg = DemoConfig {
-        trials: a.trials,
+        trials: a.trials.unwrap_or(base.trials),
+        shapes_per_family: a.shapes.unwrap_or(base.shapes_per_family),
         points: a.points,
         seed: a.seed,
         lk_iterations: a.iterations,
         icp_iterations: a.icp_iterations,
-        ..DemoConfig::default()
+        ..base
     };
+    if cfg.points < 10 || cfg.trials == 0 || cfg.lk_iterations == 0 || cfg.shapes_per_family == 0 {
+        anyhow::bail!(
+            "--points must be at least 10, and --trials, --iterations and --shapes at least 1"
+        );
+    }
     let shared = PathBuf::from("../shared");
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
+    let net = FusedPointNet::new(&model.weights)?;
     let reference_path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
     let reference = if reference_path.is_file() {
         let m = pnlk::checkpoint::load_model(&reference_path, &Default::default())?;
-        Some(FusedPointNet::new(&m.weights).map_err(anyhow::Error::msg)?)
+        Some(FusedPointNet::new(&m.weights)?)
     } else {
         None
     };
+    let methods = demo::methods(
+        &net,
+        a.lk.lk(),
+        reference.as_ref().map(|r| r as &dyn FeatureExtractor),
+    );
+    let data = a.data.clone().unwrap_or_else(|| shared.join("data"));
+    let (sets, skipped) = demo::sets(&cfg, data.is_dir().then_some(data.as_path()))?;
+
+    let angles: Vec<String> = cfg.angles.iter().map(|a| format!("{a:.0}°")).collect();
     println!(
-        "pnlk demo: registration from initial angles 0°–90°, {} points per cloud; PointNetLK {} updates \
+        "pnlk demo: registration from initial angles {}, {} points per cloud; PointNetLK {} updates \
          ({}), point-to-point ICP up to {} iterations from the centroid alignment.",
+        angles.join(", "),
         cfg.points,
         cfg.lk_iterations,
         a.lk.describe(),
         cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());
-    let p2p = IcpMethod::PointToPoint;
-    let lk = a.lk.lk();
-    let mut methods = vec![
-        ("ICP", Kind::Icp(p2p)),
-        ("LK", Kind::Lk(&net as &dyn FeatureExtractor, lk)),
-        (
-            "LK+ICP",
-            Kind::LkIcp(&net as &dyn FeatureExtractor, lk, p2p),
-        ),
-    ];
-    if let Some(r) = &reference {
-        println!("learning3d: {} (for comparison).", reference_path.display());
-        methods.push((
-            "learning3d",
-            Kind::Lk(r as &dyn FeatureExtractor, LkConfig::reference()),
-        ));
-    } else {
-        println!(
+    match &reference {
+        Some(_) => println!("learning3d: {} (for comparison).", reference_path.display()),
+        None => println!(
             "learning3d: {} is absent, so the table has no learning3d column.",
             reference_path.display()
-        );
+        ),
     }
-    println!();
-    let mut sets = vec![unseen_set(a.shapes, a.seed)?, builtin_set()?];
-    let data = a.data.clone().unwrap_or_else(|| shared.join("data"));
-    if data.is_dir() {
-        let found = shared_sets(&data);
-        if found.is_empty() {
-            eprintln!("note: no usable shapes in {}", data.display());
-        }
-        sets.extend(found);
-    } else {
+    if !data.is_dir() {
         println!(
             "({} is absent: no real data, only shapes pnlk makes; pass --data DIR to add some)",
             data.display()
         );
     }
-    let tty = std::io::stderr().is_terminal();
-    let kinds: Vec<Method> = methods
-        .iter()
-        .map(|m| Method {
-            name: m.0.to_string(),
-            kind: m.1,
-        })
-        .collect();
-    let mut rows = Vec::new();
-    for set in &sets {
-        let total = cfg.angles.len() * set.clouds.len() * cfg.trials;
-        let mut done = 0;
-        for r in run_set(set, &cfg, &kinds, || {
-            done += 1;
-            if tty {
-                eprint!("\r{}: {done}/{total} pairs", set.name);
-                let _ = std::io::stderr().flush();
-            }
-        })? {
-            let mut row = vec![
-                r.set,
-                format!("{:.0}°", r.angle_deg),
-                r.results.first().map_or(0, |s| s.count).to_string(),
-            ];
-            for s in &r.results {
-                row.push(format!(
-                    "{:>4.0}% {:>6.2}°",
-                    100.0 * s.success_rate,
-                    s.median_rotation_deg
-                ));
-            }
-            rows.push(row);
-        }
-        if tty {
-            eprintln!();
-        }
+    for s in &skipped {
+        eprintln!("note: skipped {}: {}", s.path.display(), s.reason);
     }
-    let mut header = vec!["data", "angle", "pairs"];
-    header.extend(methods.iter().map(|m| m.0));
-    print!("{}", table(&header, &rows));
+    println!();
+    let bar = progress::bar(demo::pair_count(&sets, &cfg), "pairs");
+    let rows = demo::run(&sets, &cfg, &methods, || bar.inc(1))?;
+    bar.finish_and_clear();
+    print!("{}", demo::table(&methods, &rows));
     println!(
-        "\nEach method: success rate (rotation error < 5° and translation error < 0.01 in the unit box) and the median rotation error."
+        "\nEach method: success rate (rotation error < 5° and translation error < 0.01 in the unit box) and the median rotation error.{}",
+        if a.full {
+            ""
+        } else {
+            " A quick run; --full for every 10° and more pairs."
+        }
     );
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 use super::LoopArgs;
 use super::model_args::ModelArgs;
+use crate::progress;
 use anyhow::Context;
 use pnlk::icp::IcpMethod;
 use pnlk::lk::LkConfig;
@@ -14,7 +15,6 @@ use pnlk_lab::eval::output::{
 };
 use pnlk_lab::eval::{CellSummary, Protocol, Trial, summarise};
 use pnlk_lab::plot::{Chart, Series};
-use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Subcommand)]
@@ -204,54 +204,6 @@ pub struct ScansArgs {
     trim: f64,
 }
 
-/// A progress line on stderr (in place on a terminal).
-struct Progress {
-    total: usize,
-    done: usize,
-    what: String,
-    tty: bool,
-    start: std::time::Instant,
-}
-
-impl Progress {
-    fn new(what: &str, total: usize) -> Self {
-        Self {
-            total,
-            done: 0,
-            what: what.into(),
-            tty: std::io::stderr().is_terminal(),
-            start: std::time::Instant::now(),
-        }
-    }
-    fn tick(&mut self) {
-        self.done += 1;
-        let el = self.start.elapsed().as_secs_f64();
-        let eta = el / self.done as f64 * (self.total.saturating_sub(self.done)) as f64;
-        let width = 30;
-        let filled = (width * self.done / self.total.max(1)).min(width);
-        let line = format!(
-            "{} [{}{}] {}/{} ETA {:.0} s",
-            self.what,
-            "#".repeat(filled),
-            " ".repeat(width - filled),
-            self.done,
-            self.total,
-            eta
-        );
-        if self.tty {
-            eprint!("\r{line}\x1b[K");
-            let _ = std::io::stderr().flush();
-        } else if self.done == self.total || self.done.is_multiple_of((self.total / 10).max(1)) {
-            eprintln!("{line}");
-        }
-    }
-    fn finish(&self) {
-        if self.tty {
-            eprintln!();
-        }
-    }
-}
-
 pub fn run(e: Experiment) -> anyhow::Result<()> {
     match e {
         Experiment::Angle(a) => angle(a),
@@ -388,9 +340,9 @@ fn run_grid(
     x_label: &str,
     x: impl Fn(&CellSummary) -> f64 + Copy,
 ) -> anyhow::Result<Grid> {
-    let mut p = Progress::new(what, total);
-    let trials = pnlk_lab::eval::angle::run(groups, methods, cfg, || p.tick())?;
-    p.finish();
+    let p = progress::bar(total, what);
+    let trials = pnlk_lab::eval::angle::run(groups, methods, cfg, || p.inc(1))?;
+    p.finish_and_clear();
     let cells = summarise(&trials, c.thresholds());
     let charts = success_charts(&cells, c.thresholds(), x_label, x);
     Ok((trials, cells, charts))
@@ -553,9 +505,9 @@ fn time(a: TimeArgs) -> anyhow::Result<()> {
             .iter()
             .filter(|&&n| n <= cfg.max_brute_force)
             .count();
-    let mut p = Progress::new("time", total);
-    let curves = pnlk_lab::eval::time::run(&net, &cfg, |_, _, _| p.tick());
-    p.finish();
+    let p = progress::bar(total, "timings");
+    let curves = pnlk_lab::eval::time::run(&net, &cfg, |_, _, _| p.inc(1))?;
+    p.finish_and_clear();
     let mut csv = String::from("method,points,milliseconds\n");
     for cv in &curves {
         for (n, ms) in &cv.points {
@@ -767,9 +719,9 @@ fn scans(a: ScansArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let pairs = pnlk_lab::eval::scans::overlapping_pairs(&scans, &cfg);
-    let mut p = Progress::new("scans", pairs.len() * cfg.errors_deg.len() * cfg.trials);
-    let trials = pnlk_lab::eval::scans::run(&scans, &methods, &cfg, || p.tick())?;
-    p.finish();
+    let p = progress::bar(pairs.len() * cfg.errors_deg.len() * cfg.trials, "pairs");
+    let trials = pnlk_lab::eval::scans::run(&scans, &methods, &cfg, || p.inc(1))?;
+    p.finish_and_clear();
     // Per pair and error, and over all pairs per error.
     let mut all: Vec<Trial> = trials.clone();
     for t in &mut all {

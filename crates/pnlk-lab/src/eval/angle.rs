@@ -11,7 +11,6 @@ use pnlk_data::procedural::ProceduralSet;
 use pnlk_geom::{GeomError, PointCloud, rng};
 use rand::Rng;
 use std::path::Path;
-use std::time::Instant;
 
 /// Dense clouds (in the unit box) that templates and sources are drawn from.
 #[derive(Debug, Clone)]
@@ -165,9 +164,9 @@ pub fn run(
                             dense
                         };
                         let pair = make_pair(from, &spec)?;
-                        for m in methods {
-                            let start = Instant::now();
-                            let estimate = m.run(&pair.source, &template, &cfg.budget)?;
+                        let estimates =
+                            Method::run_all(methods, &pair.source, &template, &cfg.budget)?;
+                        for (m, estimate) in methods.iter().zip(estimates) {
                             trials.push(Trial {
                                 group: g.name.clone(),
                                 method: m.name.clone(),
@@ -175,9 +174,9 @@ pub fn run(
                                 angle_deg: angle,
                                 noise,
                                 index: t,
-                                estimate,
+                                estimate: estimate.transform,
                                 truth: pair.truth,
-                                seconds: start.elapsed().as_secs_f64(),
+                                seconds: estimate.seconds,
                             });
                         }
                         tick();

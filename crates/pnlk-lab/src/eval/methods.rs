@@ -6,6 +6,7 @@ use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
 use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{GeomError, PointCloud, Se3};
+use std::time::Instant;
 
 /// What a method does.
 #[derive(Clone, Copy)]
@@ -64,21 +65,48 @@ pub fn centroid_alignment(source: &PointCloud, template: &PointCloud) -> Result<
     )))
 }
 
+/// One method's estimate of a pair and the wall time it took.
+#[derive(Debug, Clone, Copy)]
+pub struct Estimate {
+    /// Source → template.
+    pub transform: Se3,
+    /// Seconds, the PointNetLK stage included for PointNetLK + ICP.
+    pub seconds: f64,
+}
+
 impl Method<'_> {
-    /// Registers `source` onto `template`: the estimate, source → template.
-    pub fn run(
-        &self,
+    /// Registers `source` onto `template` with every method. A PointNetLK stage that two
+    /// methods share (PointNetLK alone and PointNetLK + ICP with the same model and loop) runs
+    /// once: the loop is deterministic, so the estimates are those of separate runs, and its
+    /// time is counted in both.
+    pub fn run_all(
+        methods: &[Method],
         source: &PointCloud,
         template: &PointCloud,
         budget: &Budget,
-    ) -> Result<Se3, GeomError> {
-        let options = |lk: LkConfig| RegisterOptions {
-            points: 0,
-            lk: LkConfig {
-                max_iterations: budget.lk_iterations,
-                ..lk
-            },
-            ..RegisterOptions::default()
+    ) -> Result<Vec<Estimate>, GeomError> {
+        let mut coarse: Vec<(*const (), LkConfig, Estimate)> = Vec::new();
+        let mut lk_stage = |net: &dyn FeatureExtractor, lk: LkConfig| {
+            let key = (net as *const dyn FeatureExtractor).cast::<()>();
+            if let Some(&(_, _, e)) = coarse.iter().find(|c| c.0 == key && c.1 == lk) {
+                return Ok::<_, GeomError>(e);
+            }
+            let start = Instant::now();
+            let options = RegisterOptions {
+                points: 0,
+                lk: LkConfig {
+                    max_iterations: budget.lk_iterations,
+                    ..lk
+                },
+                ..RegisterOptions::default()
+            };
+            let transform = register(net, source, template, &options)?.transform;
+            let e = Estimate {
+                transform,
+                seconds: start.elapsed().as_secs_f64(),
+            };
+            coarse.push((key, lk, e));
+            Ok(e)
         };
         let icp_cfg = |method| IcpConfig {
             method,
@@ -86,21 +114,37 @@ impl Method<'_> {
             trim: budget.icp_trim,
             ..IcpConfig::default()
         };
-        Ok(match self.kind {
-            Kind::Lk(net, lk) => register(net, source, template, &options(lk))?.transform,
-            Kind::Icp(m) => {
-                let init = if budget.icp_from_centroids {
-                    centroid_alignment(source, template)?
-                } else {
-                    Se3::identity()
-                };
-                icp(source, template, &init, &icp_cfg(m))?.transform
-            }
-            Kind::LkIcp(net, lk, m) => {
-                let coarse = register(net, source, template, &options(lk))?;
-                icp(source, template, &coarse.transform, &icp_cfg(m))?.transform
-            }
-        })
+        methods
+            .iter()
+            .map(|m| {
+                Ok(match m.kind {
+                    Kind::Lk(net, lk) => lk_stage(net, lk)?,
+                    Kind::Icp(method) => {
+                        let start = Instant::now();
+                        let init = if budget.icp_from_centroids {
+                            centroid_alignment(source, template)?
+                        } else {
+                            Se3::identity()
+                        };
+                        let transform = icp(source, template, &init, &icp_cfg(method))?.transform;
+                        Estimate {
+                            transform,
+                            seconds: start.elapsed().as_secs_f64(),
+                        }
+                    }
+                    Kind::LkIcp(net, lk, method) => {
+                        let c = lk_stage(net, lk)?;
+                        let start = Instant::now();
+                        let transform =
+                            icp(source, template, &c.transform, &icp_cfg(method))?.transform;
+                        Estimate {
+                            transform,
+                            seconds: c.seconds + start.elapsed().as_secs_f64(),
+                        }
+                    }
+                })
+            })
+            .collect()
     }
 }
 

@@ -9,7 +9,6 @@ use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
 use pnlk_geom::perturb::TestPerturbation;
 use pnlk_geom::{PointCloud, Se3, rng};
 use std::path::Path;
-use std::time::Instant;
 
 /// Settings of the scans experiment.
 #[derive(Debug, Clone)]
@@ -146,9 +145,8 @@ pub fn run(
                 let turn = Se3::new(r.rotation, c - r.rotation * c);
                 let source = in_a.transformed(&turn);
                 let truth = turn.inverse();
-                for m in methods {
-                    let start = Instant::now();
-                    let estimate = m.run(&source, &template, &cfg.budget)?;
+                let estimates = Method::run_all(methods, &source, &template, &cfg.budget)?;
+                for (m, estimate) in methods.iter().zip(estimates) {
                     trials.push(Trial {
                         group: format!("{} → {}", b.name, a.name),
                         method: m.name.clone(),
@@ -156,9 +154,9 @@ pub fn run(
                         angle_deg: err,
                         noise: 0.0,
                         index: t,
-                        estimate: scaled(&estimate, scale),
+                        estimate: scaled(&estimate.transform, scale),
                         truth: scaled(&truth, scale),
-                        seconds: start.elapsed().as_secs_f64(),
+                        seconds: estimate.seconds,
                     });
                 }
                 tick();

@@ -6,6 +6,7 @@ use crate::bench::{bench_icp, bench_pair, icp_once, median_ms, register_once};
 use crate::eval::log_log_slope;
 use pnlk::icp::IcpMethod;
 use pnlk::model::FusedPointNet;
+use pnlk_geom::GeomError;
 use serde::Serialize;
 
 /// Settings of the time experiment.
@@ -42,12 +43,22 @@ pub struct TimeCurve {
     pub slope: Option<f64>,
 }
 
-/// Times every method at every size; `tick(method, n, ms)` after each measurement.
+/// The fewest points a timed cloud may have.
+pub const MIN_POINTS: usize = 16;
+
+/// Times every method at every size; `tick(method, n, ms)` after each measurement. Sizes
+/// below [`MIN_POINTS`], or none at all, are an error.
 pub fn run(
     net: &FusedPointNet,
     cfg: &TimeConfig,
     mut tick: impl FnMut(&str, usize, f64),
-) -> Vec<TimeCurve> {
+) -> Result<Vec<TimeCurve>, GeomError> {
+    if cfg.sizes.is_empty() || cfg.sizes.iter().any(|&n| n < MIN_POINTS) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the sizes must be given, each at least {MIN_POINTS} points (got {:?})",
+            cfg.sizes
+        )));
+    }
     let mut curves = vec![
         TimeCurve {
             method: "PointNetLK".into(),
@@ -90,5 +101,5 @@ pub fn run(
             .collect();
         c.slope = log_log_slope(&upper).map(|s| s.0);
     }
-    curves
+    Ok(curves)
 }

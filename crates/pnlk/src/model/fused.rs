@@ -130,10 +130,16 @@ impl FusedPointNet {
         // Layer 1 (3 inputs): a direct loop is faster than a GEMM of depth 3.
         if n_layers == 1 {
             let c = first.cout;
-            for p in pts {
+            let no_bias = vec![0f32; c];
+            for (i, p) in pts.iter().enumerate() {
                 let row = &mut s.c[..c];
                 kernels::first_layer(std::slice::from_ref(p), &first.wt, &first.bias, row, false);
-                kernels::pool_rows(row, self.config.pooling, acc);
+                match arg.as_mut() {
+                    Some((arg, base)) if self.config.pooling == Pooling::Max => {
+                        kernels::argmax_rows(row, &no_bias, acc, arg, *base + i as u32)
+                    }
+                    _ => kernels::pool_rows(row, self.config.pooling, acc),
+                }
             }
             return;
         }
