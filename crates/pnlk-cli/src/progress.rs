@@ -9,7 +9,7 @@ pub fn bar(total: usize, what: &str) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(total as u64), target());
     bar.set_style(
         ProgressStyle::with_template(&format!(
-            "{{bar:32}} {{pos}}/{{len}} {what} · {{elapsed}} elapsed, {{eta}} left {{msg}}"
+            "{{prefix}} {{bar:32}} {{pos}}/{{len}} {what} · {{elapsed}} elapsed, {{eta}} left {{msg}}"
         ))
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );

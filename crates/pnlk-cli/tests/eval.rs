@@ -134,8 +134,9 @@ fn eval_cost_finds_its_minimum_near_the_truth() {
 
 #[test]
 fn eval_scans_on_the_bunny() {
-    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
-        println!("skipped: ../shared beside the workspace is absent");
+    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
+        .map(|d| d.join(".."))
+    else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -224,6 +225,10 @@ fn render_draws_both_clouds_and_a_page_that_shows_them() {
         .into_iter()
         .find(|p| Path::new(p).exists());
     let Some(chromium) = chromium else {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "no chromium, and under CI=true the browser check must run (.ci/run installs it)"
+        );
         println!("skipped the browser check: no chromium here (apt-get install chromium)");
         return;
     };

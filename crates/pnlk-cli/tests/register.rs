@@ -9,11 +9,7 @@ use pnlk_geom::metrics::PoseError;
 use std::path::{Path, PathBuf};
 
 fn shared() -> Option<PathBuf> {
-    let s = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR")));
-    if s.is_none() {
-        println!("skipped: ../shared beside the workspace is absent");
-    }
-    s
+    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data").map(|p| p.join(".."))
 }
 
 fn transform(json: &str) -> Se3 {

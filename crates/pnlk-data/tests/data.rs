@@ -171,8 +171,9 @@ fn walk(p: &Path) -> Vec<(std::path::PathBuf, u64)> {
 
 #[test]
 fn shared_modelnet_meshes_load_as_a_flat_tree() {
-    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
-        println!("skipped: ../shared beside the workspace is absent");
+    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
+        .map(|d| d.join(".."))
+    else {
         return;
     };
     let root = shared.join("data/modelnet");

@@ -20,7 +20,7 @@ pub mod transform;
 mod write;
 mod xyz;
 
-pub use atomic::write_atomic;
+pub use atomic::{write_atomic, write_atomic_with};
 pub use error::{Error, Location, ReadError};
 pub use write::{PlyEncoding, save, write_ply, write_xyz};
 
@@ -337,4 +337,24 @@ pub fn find_shared(start: &Path) -> Option<std::path::PathBuf> {
             return None;
         }
     }
+}
+
+/// For tests that need `../shared/<sub>` (found as [`find_shared`] does): the folder, or
+/// `None` after printing why the test is skipped. Under `CI=true` an absent folder fails the
+/// test instead, so that CI never passes without checking.
+///
+/// # Panics
+/// Under `CI=true`, when the folder is absent.
+pub fn shared_for_test(start: &Path, sub: &str) -> Option<std::path::PathBuf> {
+    let found = find_shared(start)
+        .map(|s| s.join(sub))
+        .filter(|p| p.exists());
+    if found.is_none() {
+        let why = format!("../shared/{sub} beside the workspace is absent");
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("{why}, and under CI=true a test that needs it fails instead of skipping");
+        }
+        println!("skipped: {why}");
+    }
+    found
 }

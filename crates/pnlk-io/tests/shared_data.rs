@@ -11,13 +11,7 @@ use std::path::{Path, PathBuf};
 
 /// `../shared/data` beside the workspace root, or `None` (with a printed reason).
 fn shared_data() -> Option<PathBuf> {
-    let found = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))).map(|s| s.join("data"));
-    if found.is_none() {
-        println!(
-            "skipped: ../shared/data beside the workspace is absent (the real data is not on this machine)"
-        );
-    }
-    found
+    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
 }
 
 /// (path, format, points, faces) for every data file of `../shared/data/README.md`.

@@ -4,7 +4,8 @@
 
 use crate::engine::tensor3;
 use crate::pointnet::{PointNet, PointNetModelConfig};
-use crate::train::{TrainError, atomic, io};
+use crate::progress::Event;
+use crate::run::{TrainError, atomic};
 use burn::module::Module;
 use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, Linear, LinearConfig};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -126,6 +127,9 @@ pub struct ClassifierEpoch {
     /// Seconds of the epoch and per step.
     pub seconds: f64,
     pub step_seconds: f64,
+    /// Batches skipped for a non-finite loss.
+    #[serde(default)]
+    pub skipped: usize,
 }
 
 /// Augments a sample: a random rotation about z and Gaussian jitter, centred on its mean.
@@ -217,15 +221,15 @@ pub fn train_classifier(
     s: &TrainClassifierSettings,
     dir: &Path,
     device: &Device,
-    mut progress: impl FnMut(&str),
+    mut progress: impl FnMut(Event),
 ) -> Result<Vec<ClassifierEpoch>, TrainError> {
     if s.batch_size < 2 || s.points < 8 || s.epochs == 0 || s.shapes_per_family == 0 {
-        return Err(TrainError::Invalid(
+        return Err(TrainError::Settings(
             "batch_size must be ≥ 2 (BatchNorm), points ≥ 8, epochs and shapes_per_family ≥ 1"
                 .into(),
         ));
     }
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    std::fs::create_dir_all(dir).map_err(TrainError::io(dir))?;
     let files = ClassifierFiles {
         dir: dir.to_path_buf(),
     };
@@ -245,7 +249,7 @@ pub fn train_classifier(
     let val = mk(s.val_shapes_per_family.max(1), s.seed ^ 0x0C1A_55E5);
     let classes = families.len();
     let init = pnlk::model::PointNetWeights::random(s.model.to_pnlk(), s.seed);
-    let pointnet = PointNet::from_weights(&init, device).map_err(TrainError::Invalid)?;
+    let pointnet = PointNet::from_weights(&init, device).map_err(TrainError::Model)?;
     let mut model = Classifier::new(
         pointnet,
         s.model.to_pnlk().dim(),
@@ -267,9 +271,10 @@ pub fn train_classifier(
             true,
         );
         let batches = loader.batches();
-        let (mut sum, mut steps, mut right, mut seen) = (0.0, 0usize, 0usize, 0usize);
+        let (mut sum, mut steps, mut right, mut seen, mut skipped) =
+            (0.0, 0usize, 0usize, 0usize, 0usize);
         for (bi, batch) in loader.enumerate() {
-            let batch = batch.map_err(|e| TrainError::Invalid(e.to_string()))?;
+            let batch = batch?;
             if batch.len() < 2 {
                 continue; // BatchNorm needs two samples
             }
@@ -304,27 +309,25 @@ pub fn train_classifier(
                 .try_to_vec::<f32>()
                 .unwrap_or_default();
             let Some(&lv) = v.first().filter(|x| x.is_finite()) else {
-                progress(&format!(
-                    "epoch {}: batch {bi} skipped, non-finite loss",
-                    epoch + 1
-                ));
+                skipped += 1;
+                progress(Event::Skipped {
+                    epoch: epoch + 1,
+                    batch: bi + 1,
+                    reason: "a non-finite loss".into(),
+                });
                 continue;
             };
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(s.learning_rate, model, grads);
             sum += lv as f64;
             steps += 1;
-            let el = start.elapsed().as_secs_f64();
-            let rate = (bi + 1) as f64 / el;
-            progress(&format!(
-                "epoch {}/{} batch {}/{batches} loss {:.4} ({:.2} s/step, ETA {:.0} s)",
-                epoch + 1,
-                s.epochs,
-                bi + 1,
-                sum / steps as f64,
-                1.0 / rate,
-                (batches - bi - 1) as f64 / rate
-            ));
+            progress(Event::Step {
+                epoch: epoch + 1,
+                epochs: s.epochs,
+                batch: bi + 1,
+                batches,
+                loss: sum / steps as f64,
+            });
         }
         let step_seconds = start.elapsed().as_secs_f64() / steps.max(1) as f64;
         // Validation in inference mode (running statistics, no dropout).
@@ -333,8 +336,7 @@ pub fn train_classifier(
         for i in (0..val.len()).step_by(s.batch_size) {
             let samples: Vec<Sample> = (i..(i + s.batch_size).min(val.len()))
                 .map(|j| val.get(j))
-                .collect::<Result<_, _>>()
-                .map_err(|e| TrainError::Invalid(e.to_string()))?;
+                .collect::<Result<_, _>>()?;
             let clouds: Vec<Vec<[f32; 3]>> = samples
                 .iter()
                 .enumerate()
@@ -356,14 +358,9 @@ pub fn train_classifier(
             val_accuracy: vr as f64 / vn.max(1) as f64,
             seconds: start.elapsed().as_secs_f64(),
             step_seconds,
+            skipped,
         };
-        progress(&format!(
-            "epoch {}: loss {:.4}, train accuracy {:.0}%, validation accuracy {:.0}%",
-            e.epoch,
-            e.loss,
-            100.0 * e.train_accuracy,
-            100.0 * e.val_accuracy
-        ));
+        progress(Event::ClassifierEpoch(&e));
         if e.val_accuracy > best {
             best = e.val_accuracy;
             let w = model.pointnet.valid().to_weights(&s.model);
@@ -379,18 +376,7 @@ pub fn train_classifier(
             })?;
         }
         log.push(e);
-        let csv = std::iter::once(
-            "epoch,loss,train_accuracy,val_accuracy,seconds,step_seconds".to_string(),
-        )
-        .chain(log.iter().map(|e| {
-            format!(
-                "{},{},{},{},{},{}",
-                e.epoch, e.loss, e.train_accuracy, e.val_accuracy, e.seconds, e.step_seconds
-            )
-        }))
-        .collect::<Vec<_>>()
-        .join("\n")
-            + "\n";
+        let csv = crate::run::csv_bytes(&log).map_err(TrainError::io(&files.log_csv()))?;
         atomic(&files.log_csv(), |p| {
             std::fs::write(p, &csv).map_err(|e| e.to_string())
         })?;

@@ -4,7 +4,8 @@
 use crate::fused::{Adam, Mlp, StepConfig, TrainPair, lk_step};
 use crate::lk::{TrainLkConfig, lk_forward, lk_loss};
 use crate::pointnet::{PointNet, PointNetModelConfig};
-use crate::train::{RunFiles, TrainError, TrainLkSettings, atomic, io};
+use crate::run::{RunFiles, TrainError, atomic};
+use crate::settings::TrainLkSettings;
 use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -17,11 +18,20 @@ use pnlk_geom::Se3;
 /// A pair as the loop makes it: template, source, and igt (source = igt·template).
 pub type Pair = (Vec<[f32; 3]>, Vec<[f32; 3]>, Se3);
 
+/// The outcome of one optimisation step.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Step {
+    /// The step was taken: the loss terms `[total, features, pose]`.
+    Done([f64; 3]),
+    /// The batch was skipped and the model left unchanged, for this reason.
+    Skipped(String),
+}
+
 /// What the epoch loop needs from an engine.
 pub trait Engine {
-    /// One optimisation step; the loss terms `[total, features, pose]`, or `None` when the
-    /// loss or its gradient is not finite (the batch is skipped, the model left unchanged).
-    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Option<[f64; 3]>, TrainError>;
+    /// One optimisation step, or a skipped batch when the loss or its gradient is not finite
+    /// or a pair's Jacobian is singular.
+    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Step, TrainError>;
     /// The current model, for validation and saving.
     fn weights(&self) -> PointNetWeights;
     /// Writes what `--resume` needs beyond the model files.
@@ -48,7 +58,7 @@ impl BurnEngine {
         device: &Device,
     ) -> Result<Self, TrainError> {
         if s.translation_weight != 1.0 || s.feature_weight != 1.0 || s.pose_norm {
-            return Err(TrainError::Invalid(
+            return Err(TrainError::Model(
                 "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 and pose_norm false (the fused engine has them)".into(),
             ));
         }
@@ -56,7 +66,7 @@ impl BurnEngine {
             (s.clip_norm > 0.0).then_some(GradientClippingConfig::Norm(s.clip_norm as f32)),
         );
         Ok(Self {
-            model: PointNet::from_weights(init, device).map_err(TrainError::Invalid)?,
+            model: PointNet::from_weights(init, device).map_err(TrainError::Model)?,
             optim: adam.init(),
             cfg: TrainLkConfig {
                 iterations: s.iterations,
@@ -82,7 +92,7 @@ pub(crate) fn tensor3(clouds: &[&[[f32; 3]]], device: &Device) -> Tensor<3> {
 }
 
 impl Engine for BurnEngine {
-    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Option<[f64; 3]>, TrainError> {
+    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Step, TrainError> {
         let b = batch.len();
         let igts: Vec<f32> = batch
             .iter()
@@ -103,11 +113,15 @@ impl Engine for BurnEngine {
             .try_to_vec::<f32>()
             .unwrap_or_default();
         if values.len() != 3 || values.iter().any(|v| !v.is_finite()) {
-            return Ok(None);
+            return Ok(Step::Skipped(format!("a non-finite loss {values:?}")));
         }
         let grads = GradientsParams::from_grads(loss.backward(), &self.model);
         self.model = self.optim.step(lr, self.model.clone(), grads);
-        Ok(Some([values[0] as f64, values[1] as f64, values[2] as f64]))
+        Ok(Step::Done([
+            values[0] as f64,
+            values[1] as f64,
+            values[2] as f64,
+        ]))
     }
 
     fn weights(&self) -> PointNetWeights {
@@ -128,16 +142,16 @@ impl Engine for BurnEngine {
     }
 
     fn load(&mut self, files: &RunFiles) -> Result<(), TrainError> {
-        let record = ModuleRecord::load(files.module()).map_err(io(&files.module()))?;
+        let record = ModuleRecord::load(files.module()).map_err(TrainError::io(&files.module()))?;
         self.model = self
             .model
             .clone()
             .try_load_record(record)
-            .map_err(io(&files.module()))?;
+            .map_err(TrainError::io(&files.module()))?;
         let optim = std::mem::replace(&mut self.optim, AdamConfig::new().init());
         self.optim = optim
             .load(files.optimizer())
-            .map_err(io(&files.optimizer()))?;
+            .map_err(TrainError::io(&files.optimizer()))?;
         Ok(())
     }
 }
@@ -153,7 +167,7 @@ pub struct FusedEngine {
 impl FusedEngine {
     /// Starts from `init` (BatchNorm folded in).
     pub fn new(init: &PointNetWeights, s: &TrainLkSettings) -> Result<Self, TrainError> {
-        let mlp = Mlp::from_weights(init).map_err(TrainError::Invalid)?;
+        let mlp = Mlp::from_weights(init).map_err(TrainError::Model)?;
         Ok(Self {
             adam: Adam::new(&mlp),
             mlp,
@@ -178,7 +192,7 @@ impl FusedEngine {
 }
 
 impl Engine for FusedEngine {
-    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Option<[f64; 3]>, TrainError> {
+    fn step(&mut self, batch: &[Pair], lr: f64) -> Result<Step, TrainError> {
         let pairs: Vec<TrainPair> = batch
             .iter()
             .map(|p| TrainPair {
@@ -190,17 +204,20 @@ impl Engine for FusedEngine {
         let mut out = match lk_step(&self.mlp, &pairs, &self.cfg) {
             Ok(o) => o,
             // A singular Jacobian in one pair: skip the batch like a non-finite loss.
-            Err(_) => return Ok(None),
+            Err(e) => return Ok(Step::Skipped(e.to_string())),
         };
-        if out.loss.iter().any(|v| !v.is_finite()) || !out.grads.is_finite() {
-            return Ok(None);
+        if out.loss.iter().any(|v| !v.is_finite()) {
+            return Ok(Step::Skipped(format!("a non-finite loss {:?}", out.loss)));
+        }
+        if !out.grads.is_finite() {
+            return Ok(Step::Skipped("a non-finite gradient".into()));
         }
         let norm = out.grads.norm();
         if self.clip > 0.0 && norm > self.clip {
             out.grads.scale((self.clip / norm) as f32);
         }
         self.adam.step(&mut self.mlp, &out.grads, lr);
-        Ok(Some(out.loss))
+        Ok(Step::Done(out.loss))
     }
 
     fn weights(&self) -> PointNetWeights {
@@ -216,10 +233,10 @@ impl Engine for FusedEngine {
 
     fn load(&mut self, files: &RunFiles) -> Result<(), TrainError> {
         let m = pnlk::checkpoint::load_model(&files.last(), &self.mlp.config)
-            .map_err(io(&files.last()))?;
-        self.mlp = Mlp::from_weights(&m.weights).map_err(TrainError::Invalid)?;
-        let bytes = std::fs::read(files.adam()).map_err(io(&files.adam()))?;
-        self.adam = Adam::from_bytes(&self.mlp, &bytes).map_err(TrainError::Invalid)?;
+            .map_err(TrainError::io(&files.last()))?;
+        self.mlp = Mlp::from_weights(&m.weights).map_err(TrainError::Model)?;
+        let bytes = std::fs::read(files.adam()).map_err(TrainError::io(&files.adam()))?;
+        self.adam = Adam::from_bytes(&self.mlp, &bytes).map_err(TrainError::Model)?;
         Ok(())
     }
 }
@@ -231,9 +248,7 @@ pub fn bench_batch(b: usize, n: usize, seed: u64) -> Result<Vec<Pair>, TrainErro
     let set = pnlk_data::procedural::ProceduralSet::seen(b.div_ceil(8).max(1), 2 * n, seed);
     (0..b)
         .map(|i| {
-            let s = set
-                .get(i % set.len())
-                .map_err(|e| TrainError::Invalid(e.to_string()))?;
+            let s = set.get(i % set.len())?;
             let pts = s.cloud.points();
             let igt = Se3::exp(&pnlk_geom::perturb::training_twist(
                 0.8,

@@ -7,7 +7,10 @@ pub mod engine;
 pub mod fused;
 pub mod lk;
 pub mod pointnet;
+pub mod progress;
+pub mod run;
 pub mod se3;
+pub mod settings;
 pub mod train;
 
 pub use pointnet::{BurnFeatures, PointNet, PointNetModelConfig};

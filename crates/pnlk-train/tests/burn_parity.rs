@@ -79,8 +79,9 @@ fn burn_and_fused_agree_on_random_weights() {
 
 #[test]
 fn burn_and_fused_agree_on_the_learning3d_checkpoint() {
-    let Some(shared) = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))) else {
-        println!("skipped: ../shared beside the workspace is absent");
+    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "fixtures")
+        .map(|d| d.join(".."))
+    else {
         return;
     };
     let path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");

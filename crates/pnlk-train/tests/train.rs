@@ -3,7 +3,9 @@
 
 use burn::prelude::*;
 use pnlk_train::PointNetModelConfig;
-use pnlk_train::train::{TrainLkSettings, read_settings, train_lk};
+use pnlk_train::progress::Event;
+use pnlk_train::settings::{EngineKind, PointNetMode, TrainLkSettings, read_settings};
+use pnlk_train::train::train_lk;
 
 fn tiny() -> TrainLkSettings {
     TrainLkSettings::new()
@@ -18,16 +20,16 @@ fn tiny() -> TrainLkSettings {
 
 #[test]
 fn a_burn_run_writes_its_files_and_resumes_where_it_stopped() {
-    runs_and_resumes("burn", &["last.module.bpk", "last.optimizer.bpk"]);
+    runs_and_resumes(EngineKind::Burn, &["last.module.bpk", "last.optimizer.bpk"]);
 }
 
 #[test]
 fn a_fused_run_writes_its_files_and_resumes_where_it_stopped() {
-    runs_and_resumes("fused", &["last.adam.safetensors"]);
+    runs_and_resumes(EngineKind::Fused, &["last.adam.safetensors"]);
 }
 
-fn runs_and_resumes(engine: &str, engine_files: &[&str]) {
-    let tiny = || tiny().with_engine(engine.to_string());
+fn runs_and_resumes(engine: EngineKind, engine_files: &[&str]) {
+    let tiny = || tiny().with_engine(engine);
     let device = Device::flex().autodiff();
     let dir = tempfile::tempdir().unwrap();
     let straight = dir.path().join("straight");
@@ -72,8 +74,13 @@ fn runs_and_resumes(engine: &str, engine_files: &[&str]) {
     let split = dir.path().join("split");
     train_lk(&tiny().with_epochs(1), &split, false, &device, |_| {}).unwrap();
     let mut said = Vec::new();
-    let log2 = train_lk(&tiny(), &split, true, &device, |m| said.push(m.to_string())).unwrap();
-    assert!(said.iter().any(|m| m.contains("resuming after epoch 1")));
+    let log2 = train_lk(&tiny(), &split, true, &device, |e| {
+        if let Event::Resumed { epochs_done } = e {
+            said.push(epochs_done)
+        }
+    })
+    .unwrap();
+    assert_eq!(said, [1]);
     assert_eq!(log2.len(), 2);
     let a = pnlk::checkpoint::load_model(&straight.join("last.safetensors"), &Default::default())
         .unwrap()
@@ -136,7 +143,7 @@ fn a_fixed_pointnet_stays_as_it_was() {
     let s = tiny()
         .with_epochs(1)
         .with_init(Some(init_path.display().to_string()))
-        .with_pointnet("fixed".into());
+        .with_pointnet(PointNetMode::Fixed);
     train_lk(&s, dir.path(), false, &Device::flex().autodiff(), |_| {}).unwrap();
     let out =
         pnlk::checkpoint::load_model(&dir.path().join("last.safetensors"), &Default::default())
@@ -157,8 +164,6 @@ fn a_fixed_pointnet_stays_as_it_was() {
         .map(|(x, y)| (x - y).abs())
         .fold(0f32, f32::max);
     assert!(d < 1e-4, "a fixed PointNet changed by {d}");
-    let bad = tiny().with_pointnet("frozen".into());
-    assert!(train_lk(&bad, dir.path(), false, &Device::flex().autodiff(), |_| {}).is_err());
 }
 
 #[test]
@@ -209,4 +214,11 @@ fn settings_files_name_only_what_they_change() {
     std::fs::write(&p, "[model]\npooling = \"avg\"\ntranslation_weight = 3.0\n").unwrap();
     let e = read_settings(&p).unwrap_err().to_string();
     assert!(e.contains("model.translation_weight"), "{e}");
+    // An engine or mode that does not exist is named.
+    std::fs::write(&p, "pointnet = \"frozen\"\n").unwrap();
+    let e = read_settings(&p).unwrap_err().to_string();
+    assert!(e.contains("frozen") && e.contains("tune"), "{e}");
+    std::fs::write(&p, "engine = \"burn\"\nval_loop = \"reference\"\n").unwrap();
+    let s = read_settings(&p).unwrap();
+    assert_eq!(s.engine, EngineKind::Burn);
 }

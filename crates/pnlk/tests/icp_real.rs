@@ -12,11 +12,7 @@ use pnlk_io::transform::read_transform;
 use std::path::{Path, PathBuf};
 
 fn data() -> Option<PathBuf> {
-    let d = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))).map(|s| s.join("data"));
-    if d.is_none() {
-        println!("skipped: ../shared/data beside the workspace is absent");
-    }
-    d
+    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
 }
 
 /// The fraction of `src` points (moved by `g`) within `radius` of `dst`, and the median

@@ -9,11 +9,7 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 fn fixtures() -> Option<PathBuf> {
-    let f = pnlk_io::find_shared(Path::new(env!("CARGO_MANIFEST_DIR"))).map(|s| s.join("fixtures"));
-    if f.is_none() {
-        println!("skipped: ../shared/fixtures beside the workspace is absent");
-    }
-    f
+    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "fixtures")
 }
 
 fn points(path: &Path) -> Vec<[f32; 3]> {

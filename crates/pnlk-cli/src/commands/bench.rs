@@ -53,7 +53,7 @@ fn peak_rss_mb() -> Option<f64> {
 fn train_step_ms(engine: &str, repeats: usize) -> anyhow::Result<(f64, Option<f64>)> {
     use burn::prelude::*;
     use pnlk_train::engine::{BurnEngine, Engine, FusedEngine, bench_batch};
-    use pnlk_train::train::TrainLkSettings;
+    use pnlk_train::settings::TrainLkSettings;
     let s = TrainLkSettings::new()
         .with_batch_size(32)
         .with_points(1024)

@@ -1,8 +1,13 @@
 //! `pnlk train`.
 
+use crate::progress;
+use indicatif::ProgressBar;
 use pnlk_train::classifier::{TrainClassifierSettings, train_classifier};
-use pnlk_train::train::{TrainLkSettings, read_json_or_toml, read_settings, train_lk};
-use std::io::{IsTerminal, Write};
+use pnlk_train::progress::Event;
+use pnlk_train::settings::{
+    EngineKind, PointNetMode, TrainLkSettings, read_json_or_toml, read_settings,
+};
+use pnlk_train::train::train_lk;
 use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
@@ -88,14 +93,14 @@ pub struct LkArgs {
     /// Override: the engine, `fused` (pnlk's CPU kernels, fast) or `burn` (burn autodiff,
     /// BatchNorm as the reference).
     #[arg(long)]
-    engine: Option<String>,
+    engine: Option<EngineKind>,
     /// Override: start from this model (a classifier or PointNetLK checkpoint).
     #[arg(long, value_name = "FILE")]
     init: Option<PathBuf>,
     /// Override: `tune` trains the PointNet through the LK loop, `fixed` keeps the --init
     /// PointNet as it is (epochs only validate).
-    #[arg(long, value_name = "tune|fixed")]
-    pointnet: Option<String>,
+    #[arg(long)]
+    pointnet: Option<PointNetMode>,
     /// Override: stop gradients at the Jacobian (PointNetLK Revisited).
     #[arg(long)]
     detach_jacobian: Option<bool>,
@@ -124,20 +129,65 @@ pub fn run(w: What) -> anyhow::Result<()> {
     }
 }
 
-/// Prints progress lines: steps in place on a terminal, everything else on its own line.
-fn reporter() -> impl FnMut(&str) {
-    let tty = std::io::stderr().is_terminal();
-    move |line: &str| {
-        if line.starts_with("epoch") && line.contains(" batch ") {
-            if tty {
-                eprint!("\r{line}\x1b[K");
-                let _ = std::io::stderr().flush();
+/// Renders a run's events: the steps of each epoch as a progress bar (on a terminal), the
+/// rest as lines on standard error.
+fn reporter() -> impl FnMut(Event) {
+    let mut bar: Option<(usize, ProgressBar)> = None;
+    move |event: Event| {
+        let line = match event {
+            Event::Step {
+                epoch,
+                epochs,
+                batch,
+                batches,
+                loss,
+            } => {
+                if bar.as_ref().is_none_or(|(e, _)| *e != epoch) {
+                    if let Some((_, b)) = bar.take() {
+                        b.finish_and_clear();
+                    }
+                    let b = progress::bar(batches, "batches");
+                    b.set_prefix(format!("epoch {epoch}/{epochs}"));
+                    bar = Some((epoch, b));
+                }
+                if let Some((_, b)) = &bar {
+                    b.set_position(batch as u64);
+                    b.set_message(format!("loss {loss:.4}"));
+                }
+                return;
             }
-        } else {
-            if tty {
-                eprintln!();
-            }
-            eprintln!("{line}");
+            Event::Resumed { epochs_done } => format!("resuming after epoch {epochs_done}"),
+            Event::Skipped {
+                epoch,
+                batch,
+                reason,
+            } => format!("epoch {epoch}: batch {batch} skipped ({reason})"),
+            Event::LkEpoch(e) => format!(
+                "epoch {}: loss {:.4} (features {:.4}, pose {:.4}), validation success {:.0}%, median errors {:.2}° / {:.4}{}",
+                e.epoch,
+                e.loss,
+                e.loss_features,
+                e.loss_pose,
+                100.0 * e.val_success,
+                e.val_rotation_deg,
+                e.val_translation,
+                if e.val_failed > 0 {
+                    format!(" ({} validation registrations failed)", e.val_failed)
+                } else {
+                    String::new()
+                }
+            ),
+            Event::ClassifierEpoch(e) => format!(
+                "epoch {}: loss {:.4}, train accuracy {:.0}%, validation accuracy {:.0}%",
+                e.epoch,
+                e.loss,
+                100.0 * e.train_accuracy,
+                100.0 * e.val_accuracy
+            ),
+        };
+        match &bar {
+            Some((_, b)) if !b.is_hidden() => b.println(line),
+            _ => eprintln!("{line}"),
         }
     }
 }
@@ -233,7 +283,7 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
         s.halve_every = v;
     }
     let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
-    if a.device != "cpu" && s.engine != "burn" {
+    if a.device != "cpu" && s.engine != EngineKind::Burn {
         anyhow::bail!(
             "--device {} needs --engine burn (the fused engine runs on the CPU)",
             a.device
