@@ -214,20 +214,24 @@ fn help_explains_every_command_and_flag() {
 
 #[test]
 fn demo_prints_a_row_per_angle() {
-    let out = ok(&[
-        "demo",
-        "--trials",
-        "1",
-        "--points",
-        "200",
-        "--data",
-        "/nonexistent",
-    ]);
-    let rows: Vec<&str> = out
-        .lines()
-        .filter(|l| l.contains("built-in shapes"))
-        .collect();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["demo", "--trials", "1", "--points", "200", "--data", "/nonexistent"];
+        args.extend_from_slice(extra);
+        let out = ok(&args);
+        let rows: Vec<String> = out
+            .lines()
+            .filter(|l| l.contains("built-in shapes"))
+            .map(String::from)
+            .collect();
+        assert!(out.contains("ICP"), "the demo says which method it ran");
+        (out, rows)
+    };
+    // Quick by default: 0°, 30°, 60°, 90°.
+    let (out, rows) = run(&[]);
+    assert_eq!(rows.len(), 4, "{out}");
+    assert!(rows[1].contains("30°") && rows[3].contains("90°"), "{out}");
+    // --full: every 10°.
+    let (out, rows) = run(&["--full"]);
     assert_eq!(rows.len(), 10, "{out}");
     assert!(rows[0].contains("0°") && rows[9].contains("90°"), "{out}");
-    assert!(out.contains("ICP"), "the demo says which method it ran");
 }

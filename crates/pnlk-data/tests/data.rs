@@ -97,7 +97,7 @@ fn modelnet_tree_is_read_in_place() {
     .unwrap();
     assert_eq!(train.len(), 3);
     assert_eq!(
-        train.files().iter().map(|f| f.1).collect::<Vec<_>>(),
+        train.labels(),
         vec![0, 0, 2]
     );
     for i in 0..3 {
@@ -216,4 +216,91 @@ fn batches_come_in_order_from_worker_threads_and_cover_the_epoch() {
     let mut early = BatchLoader::new(set, 6, 0, 1, 2, false);
     assert!(early.next().unwrap().is_ok());
     drop(early);
+}
+
+/// Writes `ply_data_<split>0.h5` as h5py writes the modelnet40_ply_hdf5_2048 files: `data`
+/// (shapes × points × 3, f32) and `label` (shapes × 1, u8).
+fn write_h5(dir: &Path, split: &str, clouds: &[Vec<[f32; 3]>], labels: &[u8]) {
+    let points = clouds[0].len() as u64;
+    let data: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+    let mut b = hdf5_pure::FileBuilder::new();
+    b.create_dataset("data")
+        .with_f32_data(&data)
+        .with_shape(&[clouds.len() as u64, points, 3]);
+    b.create_dataset("label")
+        .with_data(labels)
+        .with_shape(&[labels.len() as u64, 1]);
+    b.write(dir.join(format!("ply_data_{split}0.h5"))).unwrap();
+}
+
+/// A cloud of `n` points on a box of the given size (to tell the shapes apart by extent).
+fn box_cloud(n: usize, size: [f32; 3], seed: u64) -> Vec<[f32; 3]> {
+    let mut r = pnlk_geom::rng(seed);
+    (0..n)
+        .map(|_| {
+            let mut p = [0f32; 3];
+            for (v, s) in p.iter_mut().zip(size) {
+                *v = (rand::Rng::random::<f32>(&mut r) - 0.5) * s;
+            }
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn modelnet_hdf5_release_is_read_with_the_same_category_halves() {
+    let dir = tempfile::tempdir().unwrap();
+    // shape_names.txt: label 0 airplane (half 1), 1 bathtub (half 1), 2 toilet (half 2).
+    std::fs::write(dir.path().join("shape_names.txt"), "airplane\nbathtub\ntoilet\n").unwrap();
+    let clouds = [
+        box_cloud(64, [2.0, 1.0, 1.0], 1),
+        box_cloud(64, [1.0, 3.0, 1.0], 2),
+        box_cloud(64, [1.0, 1.0, 4.0], 3),
+        box_cloud(64, [5.0, 1.0, 1.0], 4),
+    ];
+    write_h5(dir.path(), "train", &clouds, &[2, 0, 1, 0]);
+    write_h5(dir.path(), "test", &clouds[..2], &[1, 2]);
+    let before = walk(dir.path());
+
+    let train = ModelNetSet::open(dir.path(), Split::Train, &HALF1, 0, PointSource::Surface, 1)
+        .unwrap();
+    assert!(train.is_hdf5());
+    // The airplanes (release label 0) first, in file order, then the bathtub; no toilet.
+    assert_eq!(train.labels(), vec![0, 0, 1]);
+    let classes: Vec<String> = (0..3).map(|i| train.get(i).unwrap().class).collect();
+    assert_eq!(classes, ["airplane", "airplane", "bathtub"]);
+    // Each shape is its own points in the unit box: the long axis tells them apart.
+    let longest = |i: usize| {
+        let c = train.get(i).unwrap().cloud;
+        assert_eq!(c.len(), 64);
+        let b = c.bounding_box().unwrap();
+        assert!((b.max_extent() - 1.0).abs() < 1e-5);
+        let e = b.extent();
+        (0..3).max_by(|&a, &b| e[a].total_cmp(&e[b])).unwrap()
+    };
+    assert_eq!((longest(0), longest(1), longest(2)), (1, 0, 2));
+
+    let unseen = ModelNetSet::open(dir.path(), Split::Test, &HALF2, 32, PointSource::Surface, 1)
+        .unwrap();
+    assert_eq!(unseen.len(), 1);
+    let s = unseen.get(0).unwrap();
+    assert_eq!((s.class.as_str(), s.cloud.len()), ("toilet", 32));
+    let all = ModelNetSet::open(dir.path(), Split::Flat, &HALF1, 0, PointSource::Surface, 1)
+        .unwrap();
+    assert_eq!(all.len(), 4);
+    assert_eq!(walk(dir.path()), before, "read in place, nothing written");
+
+    // A label beyond shape_names.txt, or a file without `data`, is named.
+    write_h5(dir.path(), "test", &clouds[..1], &[7]);
+    let e = ModelNetSet::open(dir.path(), Split::Test, &HALF2, 0, PointSource::Surface, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("label 7") && e.contains("ply_data_test0.h5"), "{e}");
+    let mut b = hdf5_pure::FileBuilder::new();
+    b.create_dataset("points").with_f32_data(&[0.0; 3]);
+    b.write(dir.path().join("ply_data_test0.h5")).unwrap();
+    let e = ModelNetSet::open(dir.path(), Split::Test, &HALF2, 0, PointSource::Surface, 1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`data`"), "{e}");
 }

@@ -98,14 +98,18 @@ pub fn modelnet_groups(
             .or_else(|_| {
                 ModelNetSet::open(root, Split::Flat, cats, 10_000, PointSource::Surface, seed)
             });
-        let Ok(set) = set else { continue };
+        let Ok(mut set) = set else { continue };
+        if set.is_hdf5() {
+            // 2048 points a shape: all of them, not resampled with repeats to 10 000.
+            set.points = 0;
+        }
         let mut count = vec![0usize; cats.len()];
         let mut clouds = Vec::new();
-        for (i, (_, label)) in set.files().iter().enumerate() {
-            if count[*label] >= per_category {
+        for (i, label) in set.labels().into_iter().enumerate() {
+            if count[label] >= per_category {
                 continue;
             }
-            count[*label] += 1;
+            count[label] += 1;
             clouds.push(set.get(i)?.cloud);
         }
         out.push(Group {
@@ -115,7 +119,7 @@ pub fn modelnet_groups(
     }
     if out.is_empty() {
         return Err(pnlk_data::DataError::Layout(format!(
-            "{}: no ModelNet40 meshes (expected <root>/<category>/test/*.off or <root>/<category>/*.off)",
+            "{}: no ModelNet40 shapes (expected <root>/<category>/test/*.off, <root>/<category>/*.off, or the HDF5 release: shape_names.txt and ply_data_test*.h5)",
             root.display()
         )));
     }
