@@ -89,6 +89,29 @@ for name, (shape, vals) in sorted(tensors.items()):
 h = _json.dumps(header).encode()
 h += b" " * ((8 - len(h) % 8) % 8)
 put("model", "tiny.safetensors", struct.pack("<Q", len(h)) + h + data)
+# The same tensors as a PyTorch >= 1.6 zip checkpoint (torch.save's layout, pickle by hand).
+import io as _io, zipfile as _zipfile
+def _x(s):
+    return b"X" + struct.pack("<I", len(s)) + s.encode()
+def _j(v):
+    return b"J" + struct.pack("<i", v)
+pkl = b"\x80\x02ccollections\nOrderedDict\n)R("
+for key, (name, (shape, vals)) in enumerate(sorted(tensors.items())):
+    stride = [1] * len(shape)
+    for d in range(len(shape) - 2, -1, -1):
+        stride[d] = stride[d + 1] * shape[d + 1]
+    pkl += _x(name) + b"ctorch._utils\n_rebuild_tensor_v2\n((" + _x("storage")
+    pkl += b"ctorch\nFloatStorage\n" + _x(str(key)) + _x("cpu") + _j(len(vals)) + b"tQ" + _j(0)
+    pkl += b"(" + b"".join(_j(v) for v in shape) + b"t(" + b"".join(_j(v) for v in stride) + b"t"
+    pkl += b"\x89ccollections\nOrderedDict\n)RtR"
+pkl += b"u."
+buf = _io.BytesIO()
+with _zipfile.ZipFile(buf, "w", _zipfile.ZIP_STORED) as z:
+    z.writestr("archive/data.pkl", pkl)
+    z.writestr("archive/byteorder", "little")
+    for key, (name, (shape, vals)) in enumerate(sorted(tensors.items())):
+        z.writestr("archive/data/%d" % key, struct.pack("<%df" % len(vals), *vals))
+put("model", "tiny.pth", buf.getvalue())
 # The reference checkpoint, when the shared fixtures are beside the repository (not committed).
 t7 = os.path.join(here, "..", "..", "shared", "fixtures", "learning3d_exp_pnlk_best_model.t7")
 if os.path.exists(t7):

@@ -1,4 +1,4 @@
-//! Fuzzes the model-file readers (safetensors and the legacy PyTorch pickle).
+//! Fuzzes the model-file readers (safetensors, the PyTorch zip archive and the legacy pickle).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use pnlk::model::PointNetConfig;

@@ -149,7 +149,7 @@ fn malformed_model_files_fail_cleanly() {
         let m = err(&good[..cut]);
         assert!(!m.is_empty());
     }
-    assert!(err(b"PK\x03\x04zip").contains("safetensors"));
+    assert!(err(b"PK\x03\x04zip").contains("PyTorch zip checkpoint"));
     assert!(
         err(b"\x80\x02\x8a\x0a\x6c\xfc\x9c\x46\xf9\x20\x6a\xa8\x50\x19trailing").contains("pickle")
     );
@@ -175,4 +175,133 @@ fn malformed_model_files_fail_cleanly() {
     let mut nan = w.clone();
     nan.layers[1].weight[3] = f32::NAN;
     assert!(err(&model_bytes(&nan)).contains("NaN"));
+}
+
+/// A protocol-2 pickle of `{"epoch": 3, "model": OrderedDict(name → tensor)}` as `torch.save`
+/// writes it, each tensor `_rebuild_tensor_v2` of a float storage given by a persistent id
+/// `('storage', torch.FloatStorage, key, 'cpu', numel)`; the storages are keys `0`, `1`, ….
+fn torch_pickle(tensors: &BTreeMap<String, Tensor>) -> Vec<u8> {
+    fn text(p: &mut Vec<u8>, s: &str) {
+        p.push(b'X');
+        p.extend_from_slice(&(s.len() as u32).to_le_bytes());
+        p.extend_from_slice(s.as_bytes());
+    }
+    fn int(p: &mut Vec<u8>, v: usize) {
+        p.push(b'J');
+        p.extend_from_slice(&(v as i32).to_le_bytes());
+    }
+    fn ints(p: &mut Vec<u8>, v: &[usize]) {
+        p.push(b'(');
+        for &x in v {
+            int(p, x);
+        }
+        p.push(b't');
+    }
+    let mut p = b"\x80\x02}(".to_vec(); // PROTO 2, EMPTY_DICT, MARK
+    text(&mut p, "epoch");
+    int(&mut p, 3);
+    text(&mut p, "model");
+    p.extend_from_slice(b"ccollections\nOrderedDict\n)R("); // OrderedDict(), MARK
+    for (key, (name, t)) in tensors.iter().enumerate() {
+        text(&mut p, name);
+        p.extend_from_slice(b"ctorch._utils\n_rebuild_tensor_v2\n(("); // GLOBAL, MARK, MARK
+        text(&mut p, "storage");
+        p.extend_from_slice(b"ctorch\nFloatStorage\n");
+        text(&mut p, &key.to_string());
+        text(&mut p, "cpu");
+        int(&mut p, t.data.len());
+        p.extend_from_slice(b"tQ"); // TUPLE, BINPERSID
+        int(&mut p, 0);
+        ints(&mut p, &t.shape);
+        let mut stride = vec![1usize; t.shape.len()];
+        for d in (0..t.shape.len().saturating_sub(1)).rev() {
+            stride[d] = stride[d + 1] * t.shape[d + 1];
+        }
+        ints(&mut p, &stride);
+        p.extend_from_slice(b"\x89ccollections\nOrderedDict\n)RtR"); // False, hooks, TUPLE, REDUCE
+    }
+    p.extend_from_slice(b"uu."); // SETITEMS (model), SETITEMS (root), STOP
+    p
+}
+
+/// The zip archive of `torch.save` (PyTorch ≥ 1.6): `archive/data.pkl`, `archive/byteorder`,
+/// `archive/data/<key>` per storage, all stored uncompressed.
+fn torch_zip(tensors: &BTreeMap<String, Tensor>) -> Vec<u8> {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let stored = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored);
+    z.start_file("archive/data.pkl", stored).unwrap();
+    z.write_all(&torch_pickle(tensors)).unwrap();
+    z.start_file("archive/byteorder", stored).unwrap();
+    z.write_all(b"little").unwrap();
+    for (key, t) in tensors.values().enumerate() {
+        z.start_file(format!("archive/data/{key}"), stored).unwrap();
+        for v in &t.data {
+            z.write_all(&v.to_le_bytes()).unwrap();
+        }
+    }
+    z.start_file("archive/version", stored).unwrap();
+    z.write_all(b"3\n").unwrap();
+    z.finish().unwrap().into_inner()
+}
+
+#[test]
+fn a_zip_pytorch_checkpoint_is_read_without_executing_anything() {
+    let w = random(vec![3, 64, 128, 256]);
+    let t = renamed(
+        &w,
+        |i| format!("feature_model.conv{}", i + 1),
+        |i| format!("feature_model.bn{}", i + 1),
+    );
+    let bytes = torch_zip(&t);
+    let m = parse_model(&bytes, &PointNetConfig::default()).unwrap();
+    assert_eq!((m.container, m.layout), ("torch-zip", Layout::Learning3d));
+    assert_eq!(m.weights.layers, w.layers);
+    // From a file too.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("best_model.pth");
+    std::fs::write(&path, &bytes).unwrap();
+    assert_eq!(
+        load_model(&path, &PointNetConfig::default())
+            .unwrap()
+            .weights
+            .layers,
+        w.layers
+    );
+    // Truncated, a missing storage, big-endian storages: clear errors, no panic.
+    for cut in [10, bytes.len() / 2, bytes.len() - 1] {
+        let e = parse_model(&bytes[..cut], &PointNetConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("zip"), "{e}");
+    }
+    let mut z = zip::ZipArchive::new(std::io::Cursor::new(torch_zip(&t))).unwrap();
+    let mut w2 = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for i in 0..z.len() {
+        let f = z.by_index_raw(i).unwrap();
+        if f.name().unwrap() != "archive/data/3" {
+            w2.raw_copy_file(f).unwrap();
+        }
+    }
+    let missing = w2.finish().unwrap().into_inner();
+    let e = parse_model(&missing, &PointNetConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("archive/data/3"), "{e}");
+    let big = {
+        let mut z = zip::ZipArchive::new(std::io::Cursor::new(bytes.clone())).unwrap();
+        let mut w2 = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let stored = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored);
+        for i in 0..z.len() {
+            let f = z.by_index_raw(i).unwrap();
+            if f.name().unwrap() == "archive/byteorder" {
+                drop(f);
+                w2.start_file("archive/byteorder", stored).unwrap();
+                std::io::Write::write_all(&mut w2, b"big").unwrap();
+            } else {
+                w2.raw_copy_file(f).unwrap();
+            }
+        }
+        w2.finish().unwrap().into_inner()
+    };
+    let e = parse_model(&big, &PointNetConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("byte order"), "{e}");
 }

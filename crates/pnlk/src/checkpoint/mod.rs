@@ -1,10 +1,11 @@
 //! Model files: pnlk's own format (safetensors weights with the config in the metadata, saved
 //! atomically) and imports of the reference checkpoints (learning3d, the original PointNetLK,
-//! PointNetLK Revisited), from safetensors or from the legacy PyTorch pickle itself.
+//! PointNetLK Revisited), from safetensors or from PyTorch checkpoints themselves (the zip
+//! archive of PyTorch ≥ 1.6 and the legacy file), read without executing anything.
 
 mod layout;
 pub mod safetensors;
-mod torch_legacy;
+mod torch;
 
 pub use layout::Layout;
 
@@ -101,12 +102,12 @@ pub struct LoadedModel {
     pub weights: PointNetWeights,
     /// The layout the tensors were in.
     pub layout: Layout,
-    /// `safetensors` or `torch-legacy`.
+    /// `safetensors`, `torch-zip` or `torch-legacy`.
     pub container: &'static str,
 }
 
-/// Reads a model: pnlk's own file, or a reference checkpoint (safetensors or the legacy
-/// PyTorch pickle, read without executing anything). `base` supplies what reference files do
+/// Reads a model: pnlk's own file, or a reference checkpoint (safetensors, or a PyTorch
+/// checkpoint, zip or legacy, read without executing anything). `base` supplies what reference files do
 /// not store (pooling, BN epsilon).
 pub fn load_model(path: &Path, base: &PointNetConfig) -> Result<LoadedModel, CheckpointError> {
     let bytes = std::fs::read(path).map_err(|e| pnlk_io::Error::Io {
@@ -124,12 +125,10 @@ pub fn parse_model(bytes: &[u8], base: &PointNetConfig) -> Result<LoadedModel, C
     let (tensors, meta, container) = if safetensors::is_safetensors(bytes) {
         let (t, m) = safetensors::read(bytes)?;
         (t, m, "safetensors")
-    } else if torch_legacy::is_legacy(bytes) {
-        (torch_legacy::read(bytes)?, BTreeMap::new(), "torch-legacy")
-    } else if bytes.starts_with(b"PK") {
-        return Err(CheckpointError::Format(
-            "a zip-based PyTorch (≥ 1.6) checkpoint: convert it to safetensors first (safetensors.torch.save_file)".into(),
-        ));
+    } else if torch::is_legacy(bytes) {
+        (torch::read(bytes)?, BTreeMap::new(), "torch-legacy")
+    } else if torch::is_zip(bytes) {
+        (torch::read_zip(bytes)?, BTreeMap::new(), "torch-zip")
     } else {
         return Err(CheckpointError::Format(
             "not a model file (expected safetensors or a PyTorch checkpoint)".into(),

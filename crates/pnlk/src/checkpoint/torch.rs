@@ -1,7 +1,11 @@
-//! The legacy (pre-1.6) PyTorch checkpoint: a sequence of pickles (magic number, protocol
-//! version, system info, the object, the storage keys) followed by the raw storages.
+//! PyTorch checkpoints, in both of `torch.save`'s containers:
+//! - the zip archive (PyTorch ≥ 1.6, most `.pth` files today): `<name>/data.pkl` (the object)
+//!   and one raw little-endian entry `<name>/data/<key>` per storage, stored uncompressed;
+//! - the legacy file (before 1.6): a sequence of pickles (magic number, protocol version,
+//!   system info, the object, the storage keys) followed by the raw storages.
 //!
-//! Read with a small pickle interpreter that only builds data: it knows the handful of globals a
+//! The zip container is read with the `zip` crate (stored entries only, as `torch.save` writes
+//! them); the pickles with a small interpreter that only builds data: it knows the handful of globals a
 //! state dict uses (`collections.OrderedDict`, `torch._utils._rebuild_tensor_v2`,
 //! `torch._utils._rebuild_parameter`, `torch.*Storage`) and never executes anything. The storage
 //! location tag (`cuda:0`) is ignored.
@@ -398,16 +402,91 @@ fn elem_size(storage_type: &str) -> Option<(usize, &'static str)> {
     })
 }
 
+/// Whether bytes start like a zip archive (what `torch.save` writes since PyTorch 1.6).
+pub fn is_zip(bytes: &[u8]) -> bool {
+    bytes.starts_with(b"PK\x03\x04")
+}
+
+fn zip_err(m: impl std::fmt::Display) -> CheckpointError {
+    CheckpointError::Format(format!("PyTorch zip checkpoint: {m}"))
+}
+
+/// Reads the tensors of a zip-based PyTorch state dict (or of the state dict inside a
+/// checkpoint dict such as `{"model": ..., "epoch": ...}`).
+pub fn read_zip(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
+    use std::io::Read;
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).map_err(zip_err)?;
+    let pickle_name = archive
+        .file_names()
+        .filter_map(Result::ok)
+        .find(|n| n == "data.pkl" || n.ends_with("/data.pkl"))
+        .map(|n| n.into_owned())
+        .ok_or_else(|| zip_err("no data.pkl entry (not a torch.save archive)"))?;
+    let prefix = &pickle_name[..pickle_name.len() - "data.pkl".len()];
+    let mut entry = |name: &str, limit: u64| -> Result<Vec<u8>, CheckpointError> {
+        let f = archive
+            .by_name(name)
+            .map_err(|e| zip_err(format!("{name}: {e}")))?;
+        if f.size() > limit {
+            return Err(zip_err(format!("{name}: {} bytes, more than the {limit} expected", f.size())));
+        }
+        let mut out = Vec::with_capacity(f.size() as usize);
+        f.take(limit).read_to_end(&mut out).map_err(|e| zip_err(format!("{name}: {e}")))?;
+        Ok(out)
+    };
+    if let Ok(order) = entry(&format!("{prefix}byteorder"), 16) {
+        if order.trim_ascii() != b"little" {
+            return Err(zip_err(format!(
+                "storages in {:?} byte order (only little-endian is read)",
+                String::from_utf8_lossy(&order)
+            )));
+        }
+    }
+    let pickle = entry(&pickle_name, bytes.len() as u64)?;
+    let mut vm = Vm::new(&pickle);
+    let root = vm.run()?;
+    let mut storages = HashMap::new();
+    for (key, ty) in vm.storage_types() {
+        let (size, dtype) =
+            elem_size(&ty).ok_or_else(|| zip_err(format!("storage {key}: unsupported type {ty}")))?;
+        let raw = entry(&format!("{prefix}data/{key}"), bytes.len() as u64)?;
+        if raw.len() % size != 0 {
+            return Err(zip_err(format!("storage {key}: {} bytes is not a whole number of {ty} elements", raw.len())));
+        }
+        let t = Tensor::from_le_bytes(dtype, vec![raw.len() / size], &raw)
+            .map_err(|m| zip_err(format!("storage {key}: {m}")))?;
+        storages.insert(key, t.data);
+    }
+    state_dict(&vm, root, &storages)
+}
+
+impl<'a> Vm<'a> {
+    fn new(b: &'a [u8]) -> Self {
+        Vm {
+            b,
+            pos: 0,
+            heap: Vec::new(),
+            stack: Vec::new(),
+            memo: HashMap::new(),
+        }
+    }
+
+    /// The storages the object graph refers to: key → element type.
+    fn storage_types(&self) -> BTreeMap<String, String> {
+        self.heap
+            .iter()
+            .filter_map(|o| match o {
+                Obj::Storage(k, t) => Some((k.clone(), t.clone())),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
 /// Reads the tensors of a legacy PyTorch state dict (or of the first state dict inside a
 /// checkpoint dict such as `{"model": ..., "epoch": ...}`).
 pub fn read(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
-    let mut vm = Vm {
-        b: bytes,
-        pos: 0,
-        heap: Vec::new(),
-        stack: Vec::new(),
-        memo: HashMap::new(),
-    };
+    let mut vm = Vm::new(bytes);
     let magic = vm.run()?;
     if vm.int(magic) != Some(-1) {
         return Err(err(0, "not a PyTorch file (bad magic number)"));
@@ -427,15 +506,7 @@ pub fn read(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
             .collect(),
         _ => return Err(err(keys_at, "expected the list of storage keys")),
     };
-    // The storage types, from the object graph.
-    let types: HashMap<String, String> = vm
-        .heap
-        .iter()
-        .filter_map(|o| match o {
-            Obj::Storage(k, t) => Some((k.clone(), t.clone())),
-            _ => None,
-        })
-        .collect();
+    let types = vm.storage_types();
     let mut storages: HashMap<String, Vec<f32>> = HashMap::new();
     for k in &keys {
         let at = vm.pos;
@@ -453,6 +524,16 @@ pub fn read(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
         let t = Tensor::from_le_bytes(dtype, vec![count as usize], raw).map_err(|m| err(at, m))?;
         storages.insert(k.clone(), t.data);
     }
+    state_dict(&vm, root, &storages)
+}
+
+/// The tensors of the state dict in the object `root`: the dict (root, or one level down)
+/// with the most tensor values, each gathered from its storage by offset, size and stride.
+fn state_dict(
+    vm: &Vm,
+    root: usize,
+    storages: &HashMap<String, Vec<f32>>,
+) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
     // Find the state dict: the dict (root, or one level down) with the most tensor values.
     let tensor_dict = |d: usize| -> usize {
         match &vm.heap[d] {
