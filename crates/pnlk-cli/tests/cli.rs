@@ -215,7 +215,15 @@ fn help_explains_every_command_and_flag() {
 #[test]
 fn demo_prints_a_row_per_angle() {
     let run = |extra: &[&str]| {
-        let mut args = vec!["demo", "--trials", "1", "--points", "200", "--data", "/nonexistent"];
+        let mut args = vec![
+            "demo",
+            "--trials",
+            "1",
+            "--points",
+            "200",
+            "--data",
+            "/nonexistent",
+        ];
         args.extend_from_slice(extra);
         let out = ok(&args);
         let rows: Vec<String> = out

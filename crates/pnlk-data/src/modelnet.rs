@@ -165,7 +165,10 @@ impl ModelNetSet {
             )));
         }
         Ok(Self {
-            shapes: files.into_iter().map(|(p, l)| (Shape::File(p), l)).collect(),
+            shapes: files
+                .into_iter()
+                .map(|(p, l)| (Shape::File(p), l))
+                .collect(),
             hdf5: false,
             classes: categories.iter().map(|c| c.to_string()).collect(),
             points,
@@ -247,10 +250,7 @@ fn read_hdf5_release(
         let label = dataset("label")?;
         let labels: Vec<i64> = label.read::<i64>().map_err(|e| bad(e.to_string()))?;
         if labels.len() as u64 != count {
-            return Err(bad(format!(
-                "{} labels for {count} shapes",
-                labels.len()
-            )));
+            return Err(bad(format!("{} labels for {count} shapes", labels.len())));
         }
         let values: Vec<f32> = data.read::<f32>().map_err(|e| bad(e.to_string()))?;
         let per = points as usize * 3;

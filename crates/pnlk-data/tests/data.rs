@@ -96,10 +96,7 @@ fn modelnet_tree_is_read_in_place() {
     )
     .unwrap();
     assert_eq!(train.len(), 3);
-    assert_eq!(
-        train.labels(),
-        vec![0, 0, 2]
-    );
+    assert_eq!(train.labels(), vec![0, 0, 2]);
     for i in 0..3 {
         let s = train.get(i).unwrap();
         assert_eq!(s.cloud.len(), 64, "resampled with repeats from 40 vertices");
@@ -251,7 +248,11 @@ fn box_cloud(n: usize, size: [f32; 3], seed: u64) -> Vec<[f32; 3]> {
 fn modelnet_hdf5_release_is_read_with_the_same_category_halves() {
     let dir = tempfile::tempdir().unwrap();
     // shape_names.txt: label 0 airplane (half 1), 1 bathtub (half 1), 2 toilet (half 2).
-    std::fs::write(dir.path().join("shape_names.txt"), "airplane\nbathtub\ntoilet\n").unwrap();
+    std::fs::write(
+        dir.path().join("shape_names.txt"),
+        "airplane\nbathtub\ntoilet\n",
+    )
+    .unwrap();
     let clouds = [
         box_cloud(64, [2.0, 1.0, 1.0], 1),
         box_cloud(64, [1.0, 3.0, 1.0], 2),
@@ -262,8 +263,8 @@ fn modelnet_hdf5_release_is_read_with_the_same_category_halves() {
     write_h5(dir.path(), "test", &clouds[..2], &[1, 2]);
     let before = walk(dir.path());
 
-    let train = ModelNetSet::open(dir.path(), Split::Train, &HALF1, 0, PointSource::Surface, 1)
-        .unwrap();
+    let train =
+        ModelNetSet::open(dir.path(), Split::Train, &HALF1, 0, PointSource::Surface, 1).unwrap();
     assert!(train.is_hdf5());
     // The airplanes (release label 0) first, in file order, then the bathtub; no toilet.
     assert_eq!(train.labels(), vec![0, 0, 1]);
@@ -280,13 +281,13 @@ fn modelnet_hdf5_release_is_read_with_the_same_category_halves() {
     };
     assert_eq!((longest(0), longest(1), longest(2)), (1, 0, 2));
 
-    let unseen = ModelNetSet::open(dir.path(), Split::Test, &HALF2, 32, PointSource::Surface, 1)
-        .unwrap();
+    let unseen =
+        ModelNetSet::open(dir.path(), Split::Test, &HALF2, 32, PointSource::Surface, 1).unwrap();
     assert_eq!(unseen.len(), 1);
     let s = unseen.get(0).unwrap();
     assert_eq!((s.class.as_str(), s.cloud.len()), ("toilet", 32));
-    let all = ModelNetSet::open(dir.path(), Split::Flat, &HALF1, 0, PointSource::Surface, 1)
-        .unwrap();
+    let all =
+        ModelNetSet::open(dir.path(), Split::Flat, &HALF1, 0, PointSource::Surface, 1).unwrap();
     assert_eq!(all.len(), 4);
     assert_eq!(walk(dir.path()), before, "read in place, nothing written");
 
@@ -295,7 +296,10 @@ fn modelnet_hdf5_release_is_read_with_the_same_category_halves() {
     let e = ModelNetSet::open(dir.path(), Split::Test, &HALF2, 0, PointSource::Surface, 1)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("label 7") && e.contains("ply_data_test0.h5"), "{e}");
+    assert!(
+        e.contains("label 7") && e.contains("ply_data_test0.h5"),
+        "{e}"
+    );
     let mut b = hdf5_pure::FileBuilder::new();
     b.create_dataset("points").with_f32_data(&[0.0; 3]);
     b.write(dir.path().join("ply_data_test0.h5")).unwrap();

@@ -35,12 +35,12 @@ pub struct DemoConfig {
 }
 
 impl Default for DemoConfig {
-    /// The quick demo: 0°, 30°, 60° and 90°, one pair per shape (about a minute on two cores
+    /// The quick demo: 0°, 30°, 60° and 90°, two pairs per shape (about a minute on two cores
     /// with the shared data).
     fn default() -> Self {
         Self {
             angles: vec![0.0, 30.0, 60.0, 90.0],
-            trials: 1,
+            trials: 2,
             points: 2048,
             seed: 1,
             lk_iterations: 10,

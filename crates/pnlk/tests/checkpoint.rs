@@ -229,8 +229,8 @@ fn torch_pickle(tensors: &BTreeMap<String, Tensor>) -> Vec<u8> {
 fn torch_zip(tensors: &BTreeMap<String, Tensor>) -> Vec<u8> {
     use std::io::Write;
     let mut z = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    let stored = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Stored);
+    let stored =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     z.start_file("archive/data.pkl", stored).unwrap();
     z.write_all(&torch_pickle(tensors)).unwrap();
     z.start_file("archive/byteorder", stored).unwrap();

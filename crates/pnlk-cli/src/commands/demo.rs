@@ -14,14 +14,14 @@ source resampled independently from the same surface, rotated by the initial ang
 translated by up to 0.3 per axis. Methods: point-to-point ICP from the centroid alignment, PointNetLK with the model \
 (the built-in one unless --model), PointNetLK followed by ICP, and the learning3d checkpoint when \
 ../shared/fixtures has it. Success: rotation error < 5° and translation error < 0.01 (the paper's thresholds).\n\n\
-By default a quick run (0°, 30°, 60°, 90°; one pair per shape; about a minute on two cores); --full gives \
+By default a quick run (0°, 30°, 60°, 90°; two pairs per shape; about a minute on two cores); --full gives \
 the README's large table (0°–90° in steps of 10°, --trials 5 --shapes 4; about 15 minutes)."
 )]
 pub struct Args {
     /// The large table: every 10° from 0° to 90°, 5 pairs per shape, 4 shapes per family.
     #[arg(long)]
     full: bool,
-    /// Pairs per shape and angle [default: 1, or 5 with --full].
+    /// Pairs per shape and angle [default: 2, or 5 with --full].
     #[arg(long)]
     trials: Option<usize>,
     /// Shapes per unseen procedural family [default: 1, or 4 with --full].

@@ -428,10 +428,15 @@ pub fn read_zip(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointErro
             .by_name(name)
             .map_err(|e| zip_err(format!("{name}: {e}")))?;
         if f.size() > limit {
-            return Err(zip_err(format!("{name}: {} bytes, more than the {limit} expected", f.size())));
+            return Err(zip_err(format!(
+                "{name}: {} bytes, more than the {limit} expected",
+                f.size()
+            )));
         }
         let mut out = Vec::with_capacity(f.size() as usize);
-        f.take(limit).read_to_end(&mut out).map_err(|e| zip_err(format!("{name}: {e}")))?;
+        f.take(limit)
+            .read_to_end(&mut out)
+            .map_err(|e| zip_err(format!("{name}: {e}")))?;
         Ok(out)
     };
     if let Ok(order) = entry(&format!("{prefix}byteorder"), 16) {
@@ -447,11 +452,14 @@ pub fn read_zip(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointErro
     let root = vm.run()?;
     let mut storages = HashMap::new();
     for (key, ty) in vm.storage_types() {
-        let (size, dtype) =
-            elem_size(&ty).ok_or_else(|| zip_err(format!("storage {key}: unsupported type {ty}")))?;
+        let (size, dtype) = elem_size(&ty)
+            .ok_or_else(|| zip_err(format!("storage {key}: unsupported type {ty}")))?;
         let raw = entry(&format!("{prefix}data/{key}"), bytes.len() as u64)?;
         if raw.len() % size != 0 {
-            return Err(zip_err(format!("storage {key}: {} bytes is not a whole number of {ty} elements", raw.len())));
+            return Err(zip_err(format!(
+                "storage {key}: {} bytes is not a whole number of {ty} elements",
+                raw.len()
+            )));
         }
         let t = Tensor::from_le_bytes(dtype, vec![raw.len() / size], &raw)
             .map_err(|m| zip_err(format!("storage {key}: {m}")))?;
