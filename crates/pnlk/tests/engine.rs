@@ -55,6 +55,12 @@ fn naive(w: &PointNetWeights, pts: &[[f32; 3]]) -> Vec<f64> {
     pooled
 }
 
+/// `‖a − b‖` and `‖b‖` (Euclidean, over all entries).
+fn difference_and_norm(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let d = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>();
+    (d.sqrt(), b.iter().map(|y| y * y).sum::<f64>().sqrt())
+}
+
 fn weights(pooling: Pooling, seed: u64) -> PointNetWeights {
     let mut w = PointNetWeights::random(
         PointNetConfig {
@@ -152,14 +158,7 @@ fn analytic_jacobian_agrees_with_finite_differences() {
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
     assert!(f_err < 1e-4, "f0 differs by {f_err}");
-    let num: f64 = fd
-        .jacobian
-        .iter()
-        .zip(&an.jacobian)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    let den: f64 = fd.jacobian.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let (num, den) = difference_and_norm(&an.jacobian, &fd.jacobian);
     let mut per: Vec<f64> = (0..300)
         .map(|c| {
             let a = &fd.jacobian[c * 6..c * 6 + 6];
@@ -354,14 +353,7 @@ fn a_one_layer_model_has_an_analytic_jacobian_that_agrees_with_finite_difference
         prepared(JacobianKind::FiniteDifference),
         prepared(JacobianKind::Analytic),
     );
-    let num: f64 = fd
-        .jacobian
-        .iter()
-        .zip(&an.jacobian)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    let den: f64 = fd.jacobian.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let (num, den) = difference_and_norm(&an.jacobian, &fd.jacobian);
     assert!(den > 0.0, "a zero Jacobian");
     assert!(num / den < 0.05, "relative difference {}", num / den);
 }

@@ -439,13 +439,13 @@ pub fn read_zip(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointErro
             .map_err(|e| zip_err(format!("{name}: {e}")))?;
         Ok(out)
     };
-    if let Ok(order) = entry(&format!("{prefix}byteorder"), 16) {
-        if order.trim_ascii() != b"little" {
-            return Err(zip_err(format!(
-                "storages in {:?} byte order (only little-endian is read)",
-                String::from_utf8_lossy(&order)
-            )));
-        }
+    if let Ok(order) = entry(&format!("{prefix}byteorder"), 16)
+        && order.trim_ascii() != b"little"
+    {
+        return Err(zip_err(format!(
+            "storages in {:?} byte order (only little-endian is read)",
+            String::from_utf8_lossy(&order)
+        )));
     }
     let pickle = entry(&pickle_name, bytes.len() as u64)?;
     let mut vm = Vm::new(&pickle);
