@@ -6,7 +6,7 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct Args {
     /// The checkpoint to import (pnlk, learning3d, original PointNetLK or Revisited; safetensors
-    /// or legacy PyTorch).
+    /// or a PyTorch checkpoint, zip (≥ 1.6) or legacy).
     input: PathBuf,
     /// Where to write the pnlk model (safetensors with the config in its metadata).
     output: PathBuf,

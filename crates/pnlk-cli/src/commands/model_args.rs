@@ -9,7 +9,8 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {
     /// The model: a pnlk model file, or a PointNetLK checkpoint (learning3d / original /
-    /// Revisited; safetensors or a legacy PyTorch .t7/.pth, read without executing anything).
+    /// Revisited; safetensors, or a PyTorch .pth/.t7, zip or legacy, read without executing
+    /// anything).
     /// Default: the built-in model, trained by `pnlk train lk` on pnlk's procedural shapes.
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
