@@ -134,14 +134,14 @@ fn eval_cost_finds_its_minimum_near_the_truth() {
 
 #[test]
 fn eval_scans_on_the_bunny() {
-    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
-        .map(|d| d.join(".."))
-    else {
+    let Some(conf) = pnlk_io::shared_for_test(
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+        "data/stanford_bunny/data/bun.conf",
+    ) else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("scans");
-    let conf = shared.join("data/stanford_bunny/data/bun.conf");
     ok(&[
         "eval",
         "scans",

@@ -9,7 +9,7 @@ use pnlk_geom::metrics::PoseError;
 use std::path::{Path, PathBuf};
 
 fn shared() -> Option<PathBuf> {
-    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data").map(|p| p.join(".."))
+    pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "")
 }
 
 fn transform(json: &str) -> Se3 {

@@ -168,12 +168,11 @@ fn walk(p: &Path) -> Vec<(std::path::PathBuf, u64)> {
 
 #[test]
 fn shared_modelnet_meshes_load_as_a_flat_tree() {
-    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data")
-        .map(|d| d.join(".."))
+    let Some(root) =
+        pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "data/modelnet")
     else {
         return;
     };
-    let root = shared.join("data/modelnet");
     let seen =
         ModelNetSet::open(&root, Split::Flat, &HALF1, 1024, PointSource::Surface, 1).unwrap();
     let unseen =

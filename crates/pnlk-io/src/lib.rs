@@ -339,8 +339,9 @@ pub fn find_shared(start: &Path) -> Option<std::path::PathBuf> {
     }
 }
 
-/// For tests that need `../shared/<sub>` (found as [`find_shared`] does): the folder, or
-/// `None` after printing why the test is skipped. Under `CI=true` an absent folder fails the
+/// For tests that need `../shared/<sub>` (found as [`find_shared`] does; `sub` a file, a
+/// folder, or `""` for the folder itself): its path, or `None` after printing why the test is
+/// skipped. Under `CI=true` an absent folder fails the
 /// test instead, so that CI never passes without checking.
 ///
 /// # Panics

@@ -142,14 +142,15 @@ pub struct Skipped {
 pub fn shared_sets(data: &Path) -> (Vec<DemoSet>, Vec<Skipped>) {
     let mut skipped = Vec::new();
     let mut load = |p: &Path| -> Option<PointCloud> {
-        let cloud = pnlk_io::load_mesh(p)
-            .map_err(|e| e.to_string())
-            .and_then(|mesh| dense(&mesh, 7).map_err(|e| e.to_string()));
+        let cloud = match pnlk_io::load_mesh(p) {
+            Ok(mesh) => dense(&mesh, 7).map_err(|e| e.to_string()),
+            Err(e) => Err(e.to_string()),
+        };
         cloud
-            .map_err(|reason| {
+            .inspect_err(|reason| {
                 skipped.push(Skipped {
                     path: p.to_path_buf(),
-                    reason,
+                    reason: reason.clone(),
                 })
             })
             .ok()

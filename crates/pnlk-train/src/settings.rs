@@ -6,50 +6,40 @@ use crate::run::TrainError;
 use burn::prelude::*;
 use std::path::Path;
 
-/// Defines a settings enum spelt in lower case in files and on the command line.
-macro_rules! setting_enum {
-    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $variant:ident => $text:literal),+ $(,)? }) => {
-        $(#[$m])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
-        #[serde(rename_all = "lowercase")]
-        pub enum $name { $($(#[$vm])* #[value(name = $text)] $variant),+ }
-        impl $name {
-            /// Its name in files and on the command line.
-            pub fn name(self) -> &'static str {
-                match self { $(Self::$variant => $text),+ }
-            }
-        }
-    };
+/// The training engine.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum EngineKind {
+    /// pnlk's CPU kernels with a hand-written reverse pass (BatchNorm folded).
+    Fused,
+    /// burn's autodiff, BatchNorm as the reference handles it (CPU or GPU).
+    Burn,
 }
 
-setting_enum! {
-    /// The training engine.
-    EngineKind {
-        /// pnlk's CPU kernels with a hand-written reverse pass (BatchNorm folded).
-        Fused => "fused",
-        /// burn's autodiff, BatchNorm as the reference handles it (CPU or GPU).
-        Burn => "burn",
-    }
+/// What happens to the PointNet during LK training.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum PointNetMode {
+    /// Trained through the LK loop.
+    Tune,
+    /// Kept as it is (epochs only validate and save).
+    Fixed,
 }
 
-setting_enum! {
-    /// What happens to the PointNet during LK training.
-    PointNetMode {
-        /// Trained through the LK loop.
-        Tune => "tune",
-        /// Kept as it is (epochs only validate and save).
-        Fixed => "fixed",
-    }
-}
-
-setting_enum! {
-    /// The loop validation runs.
-    ValLoop {
-        /// pnlk's, as `pnlk register` runs it.
-        Default => "default",
-        /// The references' (plain steps, every channel alike).
-        Reference => "reference",
-    }
+/// The loop validation runs.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum ValLoop {
+    /// pnlk's, as `pnlk register` runs it.
+    Default,
+    /// The references' (plain steps, every channel alike).
+    Reference,
 }
 
 impl ValLoop {

@@ -79,12 +79,12 @@ fn burn_and_fused_agree_on_random_weights() {
 
 #[test]
 fn burn_and_fused_agree_on_the_learning3d_checkpoint() {
-    let Some(shared) = pnlk_io::shared_for_test(Path::new(env!("CARGO_MANIFEST_DIR")), "fixtures")
-        .map(|d| d.join(".."))
-    else {
+    let Some(path) = pnlk_io::shared_for_test(
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+        "fixtures/learning3d_exp_pnlk_best_model.t7",
+    ) else {
         return;
     };
-    let path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
     for pooling in [Pooling::Max, Pooling::Avg] {
         let base = PointNetConfig {
             pooling,
