@@ -15,6 +15,7 @@ mod pcd;
 mod ply;
 pub mod poses;
 mod stl;
+mod table;
 mod text;
 pub mod transform;
 mod write;
@@ -22,6 +23,7 @@ mod xyz;
 
 pub use atomic::{write_atomic, write_atomic_with};
 pub use error::{Error, Location, ReadError};
+pub use table::csv_bytes;
 pub use write::{PlyEncoding, save, write_ply, write_xyz};
 
 use pnlk_geom::{PointCloud, TriangleMesh};

@@ -6,7 +6,10 @@
 
 pub mod bench;
 pub mod demo;
+mod error;
 pub mod eval;
 pub mod plot;
 pub mod render;
 pub mod report;
+
+pub use error::LabError;

@@ -376,7 +376,7 @@ pub fn train_classifier(
             })?;
         }
         log.push(e);
-        let csv = crate::run::csv_bytes(&log).map_err(TrainError::io(&files.log_csv()))?;
+        let csv = pnlk_io::csv_bytes(&log).map_err(TrainError::io(&files.log_csv()))?;
         atomic(&files.log_csv(), |p| {
             std::fs::write(p, &csv).map_err(|e| e.to_string())
         })?;

@@ -86,12 +86,3 @@ pub(crate) fn atomic(
 ) -> Result<(), TrainError> {
     pnlk_io::write_atomic_with(path, write).map_err(TrainError::io(path))
 }
-
-/// Rows as CSV (a header from the field names), for the per-epoch logs.
-pub(crate) fn csv_bytes<T: serde::Serialize>(rows: &[T]) -> Result<Vec<u8>, csv::Error> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)?;
-    }
-    w.into_inner().map_err(|e| e.into_error().into())
-}

@@ -303,7 +303,7 @@ pub fn train_lk(
         }
         state.log.push(entry);
         state.epochs_done = epoch + 1;
-        let csv = crate::run::csv_bytes(&state.log).map_err(TrainError::io(&files.log_csv()))?;
+        let csv = pnlk_io::csv_bytes(&state.log).map_err(TrainError::io(&files.log_csv()))?;
         atomic(&files.log_csv(), |p| {
             std::fs::write(p, &csv).map_err(|e| e.to_string())
         })?;

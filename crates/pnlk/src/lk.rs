@@ -31,58 +31,42 @@ use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
 use pnlk_geom::{GeomError, Se3, Twist};
 
-/// `name()` (how the command line spells a setting) and `FromStr` for a settings enum.
-macro_rules! spelled {
-    ($ty:ident, $what:literal, { $($variant:ident => $name:literal),+ $(,)? }) => {
-        impl $ty {
-            /// How the command line spells it.
-            pub fn name(self) -> &'static str {
-                match self {
-                    $($ty::$variant => $name),+
-                }
-            }
-        }
-
-        impl std::str::FromStr for $ty {
-            type Err = String;
-            fn from_str(s: &str) -> Result<Self, String> {
-                match s {
-                    $($name => Ok($ty::$variant),)+
-                    _ => Err(format!(
-                        "unknown {} {s:?} (expected {})",
-                        $what,
-                        [$($name),+].join(" or ")
-                    )),
-                }
-            }
-        }
-    };
-}
-
 /// How the Jacobian of φ is obtained.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "lowercase")]
 pub enum JacobianKind {
     /// Backward finite differences on the template, six extra forwards (the original).
     #[default]
+    #[strum(to_string = "fd", serialize = "finite-difference")]
     FiniteDifference,
     /// PointNetLK Revisited's analytic Jacobian: each max-pooled channel differentiated at its
     /// arg-max point.
     Analytic,
 }
 
-impl std::str::FromStr for JacobianKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "fd" | "finite-difference" => Ok(JacobianKind::FiniteDifference),
-            "analytic" => Ok(JacobianKind::Analytic),
-            _ => Err(format!("unknown Jacobian {s:?} (expected fd or analytic)")),
-        }
-    }
-}
-
 /// How far each update goes along the Gauss–Newton step `Δξ`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "lowercase")]
 pub enum StepRule {
     /// Try `Δξ`, `2·Δξ` and `4·Δξ` (one batched forward) and keep the one with the smallest
     /// feature residual; three forwards per update instead of one. Once an update is smaller
@@ -97,8 +81,6 @@ pub enum StepRule {
 /// The lengths [`StepRule::Search`] tries.
 const SEARCH_LENGTHS: [f64; 3] = [1.0, 2.0, 4.0];
 
-spelled!(StepRule, "step rule", { Search => "search", Plain => "plain" });
-
 impl StepRule {
     fn lengths(self) -> &'static [f64] {
         match self {
@@ -109,22 +91,43 @@ impl StepRule {
 }
 
 /// How the feature channels are weighted in the solve.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "lowercase")]
 pub enum FeatureWeights {
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
     /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over
     /// [`NOISE_SUBSETS`] random halves of the template: 8 extra forwards' worth of points, once
     /// per template.
     #[default]
+    #[strum(serialize = "noise")]
     SamplingNoise,
     /// Every channel alike (the references).
     Equal,
 }
 
-spelled!(FeatureWeights, "feature weights", { SamplingNoise => "noise", Equal => "equal" });
-
 /// Which ways [`crate::register::register`] solves a pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "lowercase")]
 pub enum Directions {
     /// Source onto template, and template onto source (its template prepared on the source):
     /// where the two estimates agree within [`AGREE_DEG`] their midpoint, otherwise the one
@@ -140,8 +143,6 @@ pub enum Directions {
 /// The rotation between the two ways' estimates below which [`Directions::Both`] takes their
 /// midpoint, degrees.
 pub const AGREE_DEG: f64 = 5.0;
-
-spelled!(Directions, "directions", { Both => "both", One => "one" });
 
 /// `|Δξ|` below which [`FeatureWeights::SamplingNoise`] switches to the weighted solve and
 /// [`StepRule::Search`] to descent only (about 1° of rotation or 0.02 of translation in the
@@ -205,6 +206,15 @@ impl LkConfig {
             directions: Directions::One,
             ..Self::default()
         }
+    }
+
+    /// `steps: search, channel weights: noise, directions: both`: the departures from the
+    /// references, for reports.
+    pub fn describe(&self) -> String {
+        format!(
+            "steps: {}, channel weights: {}, directions: {}",
+            self.steps, self.weights, self.directions
+        )
     }
 }
 

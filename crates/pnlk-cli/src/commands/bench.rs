@@ -137,10 +137,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                         if !a.json {
                             println!(
                                 "icp {search:>11} {:>14} {iters:>2} it N={n:>7}: {ms:9.2} ms",
-                                method.name()
+                                method
                             );
                         }
-                        let key = format!("{search}/{}/{iters}", method.name());
+                        let key = format!("{search}/{}/{iters}", method);
                         let entry = icp_ms.entry(key).or_insert_with(|| json!({}));
                         entry[n.to_string()] = json!(ms);
                     }

@@ -94,7 +94,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         angles.join(", "),
         cfg.points,
         cfg.lk_iterations,
-        a.lk.describe(),
+        a.lk.lk().describe(),
         cfg.icp_iterations
     );
     println!("PointNetLK model: {}.", a.model.name());

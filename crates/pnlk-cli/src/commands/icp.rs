@@ -13,11 +13,7 @@ use std::time::Instant;
 pub struct IcpArgs {
     /// The error minimised: point-to-point (Besl–McKay) or point-to-plane (template normals;
     /// estimated by PCA over 20 neighbours when the file has none).
-    #[arg(
-        long,
-        default_value = "point-to-point",
-        value_name = "point-to-point|point-to-plane"
-    )]
+    #[arg(long, default_value = "point-to-point", value_parser = super::spelled::<IcpMethod>())]
     pub method: IcpMethod,
     /// Ignore pairs farther apart than D (the clouds' units); default: use every pair.
     #[arg(long, value_name = "D")]
@@ -107,7 +103,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "elapsed_ms": elapsed_ms,
             "rmse": r.rmse,
             "fitness": r.fitness,
-            "method": a.icp.method.name(),
+            "method": a.icp.method.to_string(),
         }));
     } else {
         println!("transform (source → template):");

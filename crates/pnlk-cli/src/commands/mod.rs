@@ -46,18 +46,18 @@ pub struct LoopArgs {
     /// keeps the smallest feature residual (three forwards per update), and once the updates
     /// are small takes a step only if it lowers the residual (the loop stops, `settled`, when
     /// none does); `plain` takes it as it is (the references).
-    #[arg(long, default_value = "search", value_name = "search|plain")]
+    #[arg(long, default_value = "search", value_parser = spelled::<StepRule>())]
     pub lk_steps: StepRule,
     /// PointNetLK's channel weights: `noise` weighs each feature channel, once the updates are
     /// small, by the inverse of its variance over random halves of the template; `equal` weighs
     /// all alike (the references).
-    #[arg(long, default_value = "noise", value_name = "noise|equal")]
+    #[arg(long, default_value = "noise", value_parser = spelled::<FeatureWeights>())]
     pub lk_weights: FeatureWeights,
     /// PointNetLK's directions: `both` also registers the template onto the source and takes
     /// the midpoint of the two estimates where they agree within 5°, otherwise the one with
     /// the smaller feature residual (twice the cost); `one` registers the source onto the
     /// template only (the references).
-    #[arg(long, default_value = "both", value_name = "both|one")]
+    #[arg(long, default_value = "both", value_parser = spelled::<Directions>())]
     pub lk_directions: Directions,
 }
 
@@ -71,16 +71,17 @@ impl LoopArgs {
             ..LkConfig::default()
         }
     }
+}
 
-    /// `steps: …, channel weights: …, directions: …`, for reports.
-    pub fn describe(&self) -> String {
-        format!(
-            "steps: {}, channel weights: {}, directions: {}",
-            self.lk_steps.name(),
-            self.lk_weights.name(),
-            self.lk_directions.name()
-        )
-    }
+/// The parser of a core setting's spellings (strum's): they are listed in `--help`, and a
+/// wrong value's error names them.
+pub fn spelled<T>() -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + strum::VariantNames + Clone + Send + Sync + 'static,
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(T::VARIANTS).try_map(|s| s.parse::<T>())
 }
 
 /// Prints a JSON value on one line.

@@ -15,7 +15,7 @@ pub struct ModelArgs {
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
     /// Pooling of a reference checkpoint, which does not record it (pnlk models carry theirs).
-    #[arg(long, default_value = "max", value_name = "max|avg")]
+    #[arg(long, default_value = "max", value_parser = super::spelled::<Pooling>())]
     pub pooling: Pooling,
 }
 

@@ -35,7 +35,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.01)]
     delta: f64,
     /// The Jacobian: finite differences (the original) or analytic (Revisited; max pooling).
-    #[arg(long, default_value = "fd", value_name = "fd|analytic")]
+    #[arg(long, default_value = "fd", value_parser = super::spelled::<JacobianKind>())]
     jacobian: JacobianKind,
     #[command(flatten)]
     lk: LoopArgs,
@@ -66,11 +66,7 @@ pub struct Args {
     #[arg(long, value_name = "icp")]
     refine: Option<Refine>,
     /// The refinement's ICP error.
-    #[arg(
-        long,
-        default_value = "point-to-plane",
-        value_name = "point-to-point|point-to-plane"
-    )]
+    #[arg(long, default_value = "point-to-plane", value_parser = super::spelled::<IcpMethod>())]
     refine_method: IcpMethod,
     /// The refinement's most ICP iterations.
     #[arg(long, default_value_t = 50)]
@@ -187,7 +183,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "converged": i.converged,
                     "rmse": i.rmse,
                     "fitness": i.fitness,
-                    "method": a.refine_method.name(),
+                    "method": a.refine_method.to_string(),
                     "elapsed_ms": icp_ms,
                 },
             });

@@ -2,15 +2,21 @@
 //! for each data group, angle, noise level, protocol and trial, a template and a source with a
 //! known transform, registered by every method.
 
-use super::methods::{Budget, Method};
-use super::{Protocol, Trial};
+use super::methods::{Budget, Kind, Method};
+use super::output::{
+    EvalReport, distinct, grid_report, markdown_table, success_cell, success_charts,
+};
+use super::{CellSummary, Protocol, RunInfo, Trial, summarise};
+use crate::LabError;
+use pnlk::icp::IcpMethod;
+use pnlk::model::FeatureExtractor;
 use pnlk_data::Dataset;
 use pnlk_data::modelnet::{HALF1, HALF2, ModelNetSet, PointSource, Split};
 use pnlk_data::pairs::{PairSpec, make_pair};
 use pnlk_data::procedural::ProceduralSet;
 use pnlk_geom::{GeomError, PointCloud, rng};
 use rand::Rng;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Dense clouds (in the unit box) that templates and sources are drawn from.
 #[derive(Debug, Clone)]
@@ -19,6 +25,63 @@ pub struct Group {
     pub name: String,
     /// The shapes, dense (10 000 points), in the unit box.
     pub clouds: Vec<PointCloud>,
+}
+
+/// Where an experiment's shapes come from, as `--data` spells it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DataSpec {
+    /// `procedural`: pnlk's shapes, the families seen and unseen in training.
+    Procedural,
+    /// `modelnet40=DIR`: the paper's two halves of the categories.
+    ModelNet40(PathBuf),
+    /// Any other value: a mesh or cloud file, a group of its own.
+    File(PathBuf),
+}
+
+impl std::str::FromStr for DataSpec {
+    type Err = std::convert::Infallible;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "procedural" => DataSpec::Procedural,
+            _ => match s.strip_prefix("modelnet40=") {
+                Some(dir) => DataSpec::ModelNet40(dir.into()),
+                None => DataSpec::File(s.into()),
+            },
+        })
+    }
+}
+
+/// The groups `specs` name: `shapes` per procedural family or ModelNet category, a file's
+/// surface densely sampled (10 000 points); all in the unit box.
+pub fn groups(specs: &[DataSpec], shapes: usize, seed: u64) -> Result<Vec<Group>, LabError> {
+    let mut out = Vec::new();
+    for spec in specs {
+        match spec {
+            DataSpec::Procedural => out.extend(procedural_groups(shapes, seed)?),
+            DataSpec::ModelNet40(dir) => out.extend(modelnet_groups(dir, shapes, seed)?),
+            DataSpec::File(p) => {
+                let loaded = pnlk_io::load(p)?;
+                let mut dense = match loaded.mesh() {
+                    Some(m) => m.sample_surface(10_000, &mut rng(seed))?.without_normals(),
+                    None => loaded.cloud.without_normals(),
+                };
+                dense.normalize_unit_box()?;
+                out.push(Group {
+                    name: p.file_name().map_or_else(
+                        || p.display().to_string(),
+                        |f| f.to_string_lossy().into_owned(),
+                    ),
+                    clouds: vec![dense],
+                });
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(LabError::Settings(
+            "no data: pass --data procedural, modelnet40=DIR or files".into(),
+        ));
+    }
+    Ok(out)
 }
 
 /// Settings of the angle (and noise) experiment.
@@ -126,13 +189,23 @@ pub fn modelnet_groups(
     Ok(out)
 }
 
-/// Runs every trial; `tick` is called after each pair (all methods).
+impl AngleConfig {
+    /// The pairs [`run`] registers over `groups`.
+    pub fn pair_count(&self, groups: &[Group]) -> usize {
+        let shaped = groups.iter().filter(|g| !g.clouds.is_empty()).count();
+        shaped * self.angles.len() * self.noise.len() * self.trials * self.protocols.len()
+    }
+}
+
+/// Runs every trial; `tick(done, total)` is called after each pair (all methods).
 pub fn run(
     groups: &[Group],
     methods: &[Method],
     cfg: &AngleConfig,
-    mut tick: impl FnMut(),
+    mut tick: impl FnMut(usize, usize),
 ) -> Result<Vec<Trial>, GeomError> {
+    let total = cfg.pair_count(groups);
+    let mut done = 0;
     let mut trials = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
         if g.clouds.is_empty() {
@@ -183,11 +256,130 @@ pub fn run(
                                 seconds: estimate.seconds,
                             });
                         }
-                        tick();
+                        done += 1;
+                        tick(done, total);
                     }
                 }
             }
         }
     }
     Ok(trials)
+}
+
+/// The angle experiment's report: success and median error per group, protocol, angle and
+/// method. `tick(done, total)` after each pair.
+pub fn angle_report(
+    groups: &[Group],
+    methods: &[Method],
+    cfg: &AngleConfig,
+    info: &RunInfo,
+    tick: impl FnMut(usize, usize),
+) -> Result<EvalReport, LabError> {
+    let trials = run(groups, methods, cfg, tick)?;
+    let cells = summarise(&trials, info.thresholds);
+    let charts = success_charts(
+        &cells,
+        info.thresholds,
+        "initial rotation angle (degrees)",
+        |c| c.angle_deg,
+    );
+    let mut tables = String::new();
+    for (g, pr) in distinct(cells.iter().map(|x| (x.group.clone(), x.protocol))) {
+        let sub: Vec<CellSummary> = cells
+            .iter()
+            .filter(|x| x.group == g && x.protocol == pr)
+            .cloned()
+            .collect();
+        tables.push_str(&format!(
+            "## {g}, {pr} protocol: success rate (median rotation error)\n\n{}\n",
+            markdown_table(
+                &sub,
+                "angle",
+                |x| format!("{:.0}°", x.angle_deg),
+                success_cell
+            )
+        ));
+    }
+    let text = format!(
+        "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
+uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
+the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
+updates ({}), ICP at most {} iterations from the centroid alignment. Model: {}.",
+        cfg.points,
+        cfg.trials,
+        cfg.budget.lk_iterations,
+        info.lk.describe(),
+        cfg.budget.icp_iterations,
+        info.model
+    );
+    grid_report(
+        "angle",
+        &text,
+        (&trials, &cells),
+        tables,
+        charts,
+        info.thresholds,
+        cfg.seed,
+    )
+}
+
+/// The noise experiment's methods: PointNetLK with each named model, then point-to-point ICP.
+pub fn noise_methods<'a>(
+    nets: &'a [(String, pnlk::model::FusedPointNet)],
+    lk: pnlk::lk::LkConfig,
+) -> Vec<Method<'a>> {
+    let mut methods: Vec<Method> = nets
+        .iter()
+        .map(|(name, net)| Method {
+            name: format!("PointNetLK {name}"),
+            kind: Kind::Lk(net as &dyn FeatureExtractor, lk),
+        })
+        .collect();
+    methods.push(Method {
+        name: "ICP point-to-point".into(),
+        kind: Kind::Icp(IcpMethod::PointToPoint),
+    });
+    methods
+}
+
+/// The noise experiment's report: success and median error per group, noise level and
+/// method, the angles uniform up to `cfg.angles[0]`.
+pub fn noise_report(
+    groups: &[Group],
+    methods: &[Method],
+    cfg: &AngleConfig,
+    info: &RunInfo,
+    tick: impl FnMut(usize, usize),
+) -> Result<EvalReport, LabError> {
+    let trials = run(groups, methods, cfg, tick)?;
+    let cells = summarise(&trials, info.thresholds);
+    let charts = success_charts(
+        &cells,
+        info.thresholds,
+        "noise standard deviation (unit box)",
+        |c| c.noise,
+    );
+    let mut tables = String::new();
+    for g in distinct(cells.iter().map(|x| x.group.clone())) {
+        let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
+        tables.push_str(&format!(
+            "## {g}: success rate (median rotation error)\n\n{}\n",
+            markdown_table(&sub, "noise", |x| format!("{}", x.noise), success_cell)
+        ));
+    }
+    let text = format!(
+        "Each trial: a template of {} points, a source resampled independently, rotated by an angle uniform in [0°, {}°] \
+about a random axis, translated by U[0, 0.3]³, with Gaussian noise of the given standard deviation on every source point.",
+        cfg.points,
+        cfg.angles.first().copied().unwrap_or(0.0)
+    );
+    grid_report(
+        "noise",
+        &text,
+        (&trials, &cells),
+        tables,
+        charts,
+        info.thresholds,
+        cfg.seed,
+    )
 }

@@ -2,6 +2,9 @@
 //! z through 360°; PointNetLK's feature residual ‖φ(R·A) − φ(B)‖ and ICP's cost (the mean
 //! squared nearest-neighbour distance) against the angle. The ground-truth orientation is 0°.
 
+use crate::LabError;
+use crate::eval::output::{EvalReport, csv, json};
+use crate::plot::{Chart, Series};
 use nalgebra::Vector3;
 use pnlk::model::FeatureExtractor;
 use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
@@ -56,4 +59,99 @@ pub fn run(
             })
         })
         .collect()
+}
+
+/// A shape for the cost curve in the unit box: `points` sampled from a file's surface (or
+/// resampled from its cloud), or, without a file, procedural chair number `instance`.
+pub fn shape(
+    file: Option<&std::path::Path>,
+    points: usize,
+    seed: u64,
+    instance: u64,
+) -> Result<PointCloud, LabError> {
+    let mut cloud = match file {
+        Some(p) => {
+            let l = pnlk_io::load(p)?;
+            match l.mesh() {
+                Some(m) => m
+                    .sample_surface(points, &mut pnlk_geom::rng(seed))?
+                    .without_normals(),
+                None => l.cloud.resample(points, &mut pnlk_geom::rng(seed))?,
+            }
+        }
+        None => pnlk_data::procedural::Family::Chair
+            .make(&mut pnlk_geom::rng(seed.wrapping_add(instance)))
+            .sample_surface(
+                points,
+                &mut pnlk_geom::rng(seed.wrapping_add(10 + instance)),
+            )?
+            .without_normals(),
+    };
+    cloud.normalize_unit_box()?;
+    Ok(cloud)
+}
+
+/// The cost experiment's report: `rotated` turned about z against `fixed` (`names` say what
+/// each is), both costs normalised to their maximum on one chart, and where each is least.
+pub fn report(
+    net: &dyn FeatureExtractor,
+    (rotated, fixed): (&PointCloud, &PointCloud),
+    names: (&str, &str),
+    steps: usize,
+    (model, seed): (&str, u64),
+) -> Result<EvalReport, LabError> {
+    let pts = run(net, rotated, fixed, steps)?;
+    let normalised = |v: Vec<f64>| -> Vec<f64> {
+        let m = v.iter().cloned().fold(f64::MIN, f64::max).max(1e-300);
+        v.into_iter().map(|x| x / m).collect()
+    };
+    let fr = normalised(pts.iter().map(|p| p.feature_residual).collect());
+    let ic = normalised(pts.iter().map(|p| p.icp_cost).collect());
+    let series = |name: &str, v: &[f64], dashed| Series {
+        name: name.into(),
+        points: pts.iter().zip(v).map(|(p, v)| (p.angle_deg, *v)).collect(),
+        dashed,
+    };
+    let chart = Chart {
+        title: "Cost against a rotation about z (different shapes, same family)".into(),
+        x_label: "rotation about z (degrees)".into(),
+        y_label: "cost / its maximum".into(),
+        series: vec![
+            series("PointNetLK feature residual", &fr, false),
+            series("ICP cost (mean squared NN distance)", &ic, true),
+        ],
+        v_line: Some((0.0, "ground truth 0°".into())),
+        y_range: Some((0.0, 1.05)),
+        ..Default::default()
+    };
+    let argmin = |v: &[f64]| {
+        let i = v
+            .iter()
+            .enumerate()
+            .fold(0, |b, (i, x)| if *x < v[b] { i } else { b });
+        pts.get(i).map_or(0.0, |p| p.angle_deg)
+    };
+    let results = format!(
+        "minimum of the feature residual at {:.0}°, of the ICP cost at {:.0}° (ground truth 0°)",
+        argmin(&fr),
+        argmin(&ic)
+    );
+    let description = format!(
+        "Shapes: {} rotated about z through 360° in {steps} steps against {}, both centred, {} points each. \
+Model: {model}. Seed {seed}. pnlk {}.",
+        names.0,
+        names.1,
+        rotated.len(),
+        env!("CARGO_PKG_VERSION")
+    );
+    Ok(EvalReport {
+        name: "cost".into(),
+        description,
+        results,
+        files: vec![
+            ("cost.csv".into(), csv("cost.csv", &pts)?),
+            ("cost.json".into(), json("cost.json", &pts)?),
+        ],
+        charts: vec![("cost".into(), chart)],
+    })
 }

@@ -148,44 +148,60 @@ impl Method<'_> {
     }
 }
 
-/// Parses a comma-separated method list (`lk`, `icp`, `icp-pl`, `lk+icp`, `lk+icp-pl`) for a
-/// model named `model_name`, whose PointNetLK runs the loop `lk` (its `max_iterations`
-/// comes from the [`Budget`]).
-pub fn parse_methods<'a>(
-    list: &str,
+/// A method as the command line names it.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, strum::Display, strum::EnumString, strum::VariantNames,
+)]
+pub enum MethodSpec {
+    /// PointNetLK with the model.
+    #[strum(serialize = "lk")]
+    Lk,
+    /// Point-to-point ICP.
+    #[strum(serialize = "icp")]
+    Icp,
+    /// Point-to-plane ICP.
+    #[strum(serialize = "icp-pl")]
+    IcpPl,
+    /// PointNetLK, then point-to-point ICP.
+    #[strum(serialize = "lk+icp")]
+    LkIcp,
+    /// PointNetLK, then point-to-plane ICP.
+    #[strum(serialize = "lk+icp-pl")]
+    LkIcpPl,
+}
+
+/// The methods `specs` name, for a model named `model_name` whose PointNetLK runs the loop
+/// `lk` (its `max_iterations` comes from the [`Budget`]).
+pub fn methods<'a>(
+    specs: &[MethodSpec],
     net: &'a dyn FeatureExtractor,
     model_name: &str,
     lk: LkConfig,
-) -> Result<Vec<Method<'a>>, String> {
-    list.split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
+) -> Vec<Method<'a>> {
+    let lk_name = format!("PointNetLK ({model_name})");
+    specs
+        .iter()
         .map(|m| {
             let (name, kind) = match m {
-                "lk" => (format!("PointNetLK ({model_name})"), Kind::Lk(net, lk)),
-                "icp" => (
+                MethodSpec::Lk => (lk_name.clone(), Kind::Lk(net, lk)),
+                MethodSpec::Icp => (
                     "ICP point-to-point".to_string(),
                     Kind::Icp(IcpMethod::PointToPoint),
                 ),
-                "icp-pl" => (
+                MethodSpec::IcpPl => (
                     "ICP point-to-plane".to_string(),
                     Kind::Icp(IcpMethod::PointToPlane),
                 ),
-                "lk+icp" => (
-                    format!("PointNetLK ({model_name}) + ICP"),
+                MethodSpec::LkIcp => (
+                    format!("{lk_name} + ICP"),
                     Kind::LkIcp(net, lk, IcpMethod::PointToPoint),
                 ),
-                "lk+icp-pl" => (
-                    format!("PointNetLK ({model_name}) + ICP point-to-plane"),
+                MethodSpec::LkIcpPl => (
+                    format!("{lk_name} + ICP point-to-plane"),
                     Kind::LkIcp(net, lk, IcpMethod::PointToPlane),
                 ),
-                other => {
-                    return Err(format!(
-                        "unknown method {other:?} (expected lk, icp, icp-pl, lk+icp, lk+icp-pl)"
-                    ));
-                }
             };
-            Ok(Method { name, kind })
+            Method { name, kind }
         })
         .collect()
 }

@@ -19,8 +19,19 @@ use pnlk_geom::metrics::{PoseError, Summary};
 use serde::Serialize;
 
 /// How a source is made from a template.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
 #[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
 pub enum Protocol {
     /// The references' protocol: the source is the template's own points, moved.
     Exact,
@@ -28,14 +39,15 @@ pub enum Protocol {
     Resample,
 }
 
-impl Protocol {
-    /// Its name in files and tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            Protocol::Exact => "exact",
-            Protocol::Resample => "resample",
-        }
-    }
+/// What a report states about a run beside its results.
+#[derive(Debug, Clone)]
+pub struct RunInfo {
+    /// Success: rotation error below `.0` degrees and translation error below `.1`.
+    pub thresholds: (f64, f64),
+    /// The model's name: "built-in" or its file.
+    pub model: String,
+    /// PointNetLK's loop (its departures from the references are reported).
+    pub lk: pnlk::lk::LkConfig,
 }
 
 /// One registration with its ground truth.

@@ -1,45 +1,186 @@
-//! What an experiment leaves in its folder: per-trial CSV (also in the reference's 12-column
-//! twist form), summaries as CSV and JSON, plots as PNG and SVG, and a Markdown report.
-//! Every file is written atomically.
+//! What an experiment leaves in its folder, built as an [`EvalReport`] before anything is
+//! written: per-trial CSV (also in the reference's 12-column twist form), summaries as CSV and
+//! JSON, plots as PNG and SVG, and a Markdown report. [`EvalReport::write`] writes every file
+//! atomically.
 
-use super::{CellSummary, Trial};
+use super::{CellSummary, Protocol, Trial};
+use crate::LabError;
 use crate::plot::{Chart, Series};
+use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// A failure to write an output.
-pub type Result<T> = std::result::Result<T, pnlk_io::Error>;
+/// Everything an experiment leaves in its folder.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    /// The experiment: `angle`, `noise`, `time`, `cost`, `scans`.
+    pub name: String,
+    /// What was run, as Markdown prose.
+    pub description: String,
+    /// The results: Markdown tables or a sentence (what the command line prints).
+    pub results: String,
+    /// Data files: (file name, content).
+    pub files: Vec<(String, Vec<u8>)>,
+    /// Charts: (file stem, chart), each written as PNG and SVG.
+    pub charts: Vec<(String, Chart)>,
+}
+
+impl EvalReport {
+    /// `report.md`: a title, the description, the results and the charts' PNGs.
+    pub fn markdown(&self) -> String {
+        let mut md = format!(
+            "# pnlk eval {}\n\n{}\n\n{}\n",
+            self.name, self.description, self.results
+        );
+        for (stem, _) in &self.charts {
+            let _ = writeln!(md, "![{stem}.png]({stem}.png)\n");
+        }
+        md
+    }
+
+    /// Writes every file, the charts and `report.md` into `dir` (created if absent); returns
+    /// the paths written.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, LabError> {
+        std::fs::create_dir_all(dir).map_err(|source| pnlk_io::Error::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let mut paths = Vec::new();
+        for (name, bytes) in &self.files {
+            paths.push(write(dir, name, bytes)?);
+        }
+        for (stem, chart) in &self.charts {
+            paths.push(write(dir, &format!("{stem}.png"), &chart.to_png())?);
+            paths.push(write(
+                dir,
+                &format!("{stem}.svg"),
+                chart.to_svg().as_bytes(),
+            )?);
+        }
+        paths.push(write(dir, "report.md", self.markdown().as_bytes())?);
+        Ok(paths)
+    }
+}
 
 /// Writes `bytes` to `dir/name` atomically; returns the path.
-pub fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf> {
+pub fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, pnlk_io::Error> {
     let p = dir.join(name);
     pnlk_io::write_atomic(&p, bytes)?;
     Ok(p)
 }
 
+/// `rows` as CSV with a header, for the file `name`.
+pub fn csv<T: Serialize>(
+    name: &str,
+    rows: impl IntoIterator<Item = T>,
+) -> Result<Vec<u8>, LabError> {
+    pnlk_io::csv_bytes(rows).map_err(LabError::format(name))
+}
+
+/// `value` as pretty JSON, for the file `name`.
+pub fn json<T: Serialize + ?Sized>(name: &str, value: &T) -> Result<Vec<u8>, LabError> {
+    serde_json::to_vec_pretty(value).map_err(LabError::format(name))
+}
+
+/// One row of `trials.csv`.
+#[derive(Serialize)]
+struct TrialRow<'a> {
+    group: &'a str,
+    method: &'a str,
+    protocol: Protocol,
+    angle_deg: f64,
+    noise: f64,
+    trial: usize,
+    rotation_error_deg: f64,
+    translation_error: f64,
+    success: u8,
+    seconds: f64,
+}
+
 /// The per-trial CSV.
-pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> String {
-    let mut s = String::from(
-        "group,method,protocol,angle_deg,noise,trial,rotation_error_deg,translation_error,success,seconds\n",
+pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> Result<Vec<u8>, LabError> {
+    csv(
+        "trials.csv",
+        trials.iter().map(|t| {
+            let e = t.error();
+            TrialRow {
+                group: &t.group,
+                method: &t.method,
+                protocol: t.protocol,
+                angle_deg: t.angle_deg,
+                noise: t.noise,
+                trial: t.index,
+                rotation_error_deg: e.rotation_deg,
+                translation_error: e.translation,
+                success: u8::from(e.within(thresholds.0, thresholds.1)),
+                seconds: t.seconds,
+            }
+        }),
+    )
+}
+
+/// A grid experiment's report (angle, noise, scans): `trials.csv`, `trials_twist.csv`,
+/// `summary.csv` and `summary.json` beside the charts, and a description that ends with the
+/// success thresholds, the seed and what each file holds.
+pub fn grid_report(
+    name: &str,
+    protocol_text: &str,
+    (trials, cells): (&[Trial], &[CellSummary]),
+    results: String,
+    charts: Vec<(String, Chart)>,
+    thresholds: (f64, f64),
+    seed: u64,
+) -> Result<EvalReport, LabError> {
+    let description = format!(
+        "{protocol_text}\n\nSuccess: rotation error < {}° and translation error < {} (unit box). \
+Seed {seed}. pnlk {}.\n\nFiles: `trials.csv` (one row per registration), `trials_twist.csv` (the reference test's 12 \
+columns: log of the estimate, then log of igt), `summary.csv` / `summary.json` (per cell: success, mean and median \
+errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).",
+        thresholds.0,
+        thresholds.1,
+        env!("CARGO_PKG_VERSION")
     );
-    for t in trials {
-        let e = t.error();
-        let _ = writeln!(
-            s,
-            "\"{}\",\"{}\",{},{},{},{},{:.6},{:.6},{},{:.6}",
-            t.group.replace('"', "'"),
-            t.method.replace('"', "'"),
-            t.protocol.name(),
-            t.angle_deg,
-            t.noise,
-            t.index,
-            e.rotation_deg,
-            e.translation,
-            u8::from(e.within(thresholds.0, thresholds.1)),
-            t.seconds
-        );
-    }
-    s
+    Ok(EvalReport {
+        name: name.into(),
+        description,
+        results,
+        files: vec![
+            ("trials.csv".into(), trials_csv(trials, thresholds)?),
+            ("trials_twist.csv".into(), twist_csv(trials).into_bytes()),
+            ("summary.csv".into(), csv("summary.csv", cells)?),
+            ("summary.json".into(), json("summary.json", cells)?),
+        ],
+        charts,
+    })
+}
+
+/// Success-rate charts, one per group and protocol; the title states the thresholds.
+pub fn success_charts(
+    cells: &[CellSummary],
+    (max_rotation_deg, max_translation): (f64, f64),
+    x_label: &str,
+    x: impl Fn(&CellSummary) -> f64 + Copy,
+) -> Vec<(String, Chart)> {
+    let title =
+        format!("Success (rotation < {max_rotation_deg}°, translation < {max_translation})");
+    charts_by_group(cells, &title, x_label, "success rate (%)", x, |c| {
+        100.0 * c.success_rate
+    })
+    .into_iter()
+    .map(|(s, mut ch)| {
+        ch.y_range = Some((0.0, 100.0));
+        (format!("success-{s}"), ch)
+    })
+    .collect()
+}
+
+/// A table cell: the success rate and the median rotation error.
+pub fn success_cell(x: &CellSummary) -> String {
+    format!(
+        "{:.0}% ({:.2}°)",
+        100.0 * x.success_rate,
+        x.median_rotation_deg
+    )
 }
 
 /// The reference test's result rows: `log(G_est)` then `log(igt)` (12 twists, rotation
@@ -58,43 +199,6 @@ pub fn twist_csv(trials: &[Trial]) -> String {
         s.push('\n');
     }
     s
-}
-
-/// The summaries as CSV.
-pub fn summary_csv(cells: &[CellSummary]) -> String {
-    let mut s = String::from(
-        "group,method,protocol,angle_deg,noise,count,success_rate,mean_rotation_deg,median_rotation_deg,mean_translation,median_translation,euler_rmse_deg,euler_mae_deg,translation_rmse,translation_mae,mean_seconds\n",
-    );
-    for c in cells {
-        let _ = writeln!(
-            s,
-            "\"{}\",\"{}\",{},{},{},{},{:.4},{:.4},{:.4},{:.6},{:.6},{:.4},{:.4},{:.6},{:.6},{:.6}",
-            c.group.replace('"', "'"),
-            c.method.replace('"', "'"),
-            c.protocol.name(),
-            c.angle_deg,
-            c.noise,
-            c.count,
-            c.success_rate,
-            c.mean_rotation_deg,
-            c.median_rotation_deg,
-            c.mean_translation,
-            c.median_translation,
-            c.euler_rmse_deg,
-            c.euler_mae_deg,
-            c.translation_rmse,
-            c.translation_mae,
-            c.mean_seconds
-        );
-    }
-    s
-}
-
-/// Writes a chart as `stem.png` and `stem.svg`; returns the PNG's file name.
-pub fn write_chart(dir: &Path, stem: &str, chart: &Chart) -> Result<String> {
-    write(dir, &format!("{stem}.png"), &chart.to_png())?;
-    write(dir, &format!("{stem}.svg"), chart.to_svg().as_bytes())?;
-    Ok(format!("{stem}.png"))
 }
 
 /// Distinct values in first-seen order.
@@ -157,9 +261,9 @@ pub fn charts_by_group(
                 })
                 .collect();
             (
-                format!("{}-{}", slug(&g), p.name()),
+                format!("{}-{}", slug(&g), p),
                 Chart {
-                    title: format!("{title}: {g}, {} protocol", p.name()),
+                    title: format!("{title}: {g}, {} protocol", p),
                     x_label: x_label.into(),
                     y_label: y_label.into(),
                     series,

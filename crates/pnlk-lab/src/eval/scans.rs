@@ -3,7 +3,9 @@
 //! plus an initial rotation error, by every method.
 
 use super::methods::{Budget, Method};
-use super::{Protocol, Trial};
+use super::output::{EvalReport, grid_report, markdown_table, success_cell, success_charts};
+use super::{Protocol, RunInfo, Trial, summarise};
+use crate::LabError;
 use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
 use pnlk_geom::perturb::TestPerturbation;
@@ -112,17 +114,19 @@ fn scaled(g: &Se3, s: f64) -> Se3 {
     Se3::new(g.rotation, g.translation / s)
 }
 
-/// Registers every overlapping pair: the source is scan `j` brought into scan `i`'s frame by
+/// Registers every overlapping pair (`tick(done, total)` after each trial): the source is scan `j` brought into scan `i`'s frame by
 /// the ground truth, then turned by the initial error about its centroid. Translations in the
 /// trials are divided by the template's largest extent, so errors read in unit-box units.
 pub fn run(
     scans: &[Scan],
     methods: &[Method],
     cfg: &ScansConfig,
-    mut tick: impl FnMut(),
+    mut tick: impl FnMut(usize, usize),
 ) -> Result<Vec<Trial>, pnlk_geom::GeomError> {
+    let pairs = overlapping_pairs(scans, cfg);
+    let (total, mut done) = (pairs.len() * cfg.errors_deg.len() * cfg.trials, 0);
     let mut trials = Vec::new();
-    for (pi, &(i, j, _)) in overlapping_pairs(scans, cfg).iter().enumerate() {
+    for (pi, &(i, j, _)) in pairs.iter().enumerate() {
         let (a, b) = (&scans[i], &scans[j]);
         let b_to_a = a.pose.inverse().compose(&b.pose);
         let scale = a
@@ -159,9 +163,75 @@ pub fn run(
                         seconds: estimate.seconds,
                     });
                 }
-                tick();
+                done += 1;
+                tick(done, total);
             }
         }
     }
     Ok(trials)
+}
+
+/// The scans experiment's report on the scans a `.conf` file lists: success and median error
+/// over all overlapping pairs and per pair, against the initial error.
+pub fn report(
+    conf: &Path,
+    methods: &[Method],
+    cfg: &ScansConfig,
+    info: &RunInfo,
+    tick: impl FnMut(usize, usize),
+) -> Result<EvalReport, LabError> {
+    let scans = read_conf_scans(conf)?;
+    let trials = run(&scans, methods, cfg, tick)?;
+    let pairs = overlapping_pairs(&scans, cfg).len();
+    let mut all = trials.clone();
+    for t in &mut all {
+        t.group = "all pairs".into();
+    }
+    let per_pair = summarise(&trials, info.thresholds);
+    let mut cells = summarise(&all, info.thresholds);
+    let charts = success_charts(
+        &cells,
+        info.thresholds,
+        "initial rotation error (degrees)",
+        |c| c.angle_deg,
+    );
+    let tables = format!(
+        "## All {pairs} overlapping pairs: success rate (median rotation error)\n\n{}\n\
+## Per pair: success rate (median rotation error)\n\n{}\n",
+        markdown_table(
+            &cells,
+            "initial error",
+            |x| format!("{:.0}°", x.angle_deg),
+            success_cell
+        ),
+        markdown_table(
+            &per_pair,
+            "pair, initial error",
+            |x| format!("{}, {:.0}°", x.group, x.angle_deg),
+            success_cell
+        )
+    );
+    let text = format!(
+        "Scans: {} ({} scans, {pairs} overlapping ordered pairs: ≥ {:.0}% of the source within {:.1}% of the template's size once aligned). \
+Each trial resamples both scans to {} points, brings the source into the template's frame by the ground truth, and turns it by the \
+initial error about its centroid (a random axis). Translation errors are in units of the template's largest extent. ICP starts from there (not from the centroids) and \
+trims the worst {:.0}% of its correspondences each step. Model: {}.",
+        conf.display(),
+        scans.len(),
+        100.0 * cfg.min_overlap,
+        100.0 * cfg.overlap_distance,
+        cfg.points,
+        100.0 * cfg.budget.icp_trim,
+        info.model
+    );
+    cells.extend(per_pair);
+    grid_report(
+        "scans",
+        &text,
+        (&trials, &cells),
+        tables,
+        charts,
+        info.thresholds,
+        cfg.seed,
+    )
 }

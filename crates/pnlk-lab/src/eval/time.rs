@@ -2,8 +2,11 @@
 //! brute-force ICP (10 iterations each, early stops off), with the fitted log-log slope of
 //! each (the paper's O(n) against ICP's O(n²) correspondence search).
 
+use crate::LabError;
 use crate::bench::{bench_icp, bench_pair, icp_once, median_ms, register_once};
 use crate::eval::log_log_slope;
+use crate::eval::output::{EvalReport, csv, json};
+use crate::plot::{Chart, Series};
 use pnlk::icp::IcpMethod;
 use pnlk::model::FusedPointNet;
 use pnlk_geom::GeomError;
@@ -102,4 +105,93 @@ pub fn run(
         c.slope = log_log_slope(&upper).map(|s| s.0);
     }
     Ok(curves)
+}
+
+/// One row of `times.csv`.
+#[derive(Serialize)]
+struct TimeRow<'a> {
+    method: &'a str,
+    points: usize,
+    milliseconds: f64,
+}
+
+/// The time experiment's report: the curves as CSV and JSON, a log-log chart and a table of
+/// slopes. `tick(method, n, ms)` after each measurement.
+pub fn report(
+    net: &FusedPointNet,
+    cfg: &TimeConfig,
+    tick: impl FnMut(&str, usize, f64),
+) -> Result<EvalReport, LabError> {
+    let curves = run(net, cfg, tick)?;
+    let slope = |c: &TimeCurve| c.slope.map_or("–".into(), |s| format!("{s:.2}"));
+    let rows = curves.iter().flat_map(|c| {
+        c.points.iter().map(|&(points, milliseconds)| TimeRow {
+            method: &c.method,
+            points,
+            milliseconds,
+        })
+    });
+    let chart = Chart {
+        title: "Registration time (10 iterations)".into(),
+        x_label: "points per cloud".into(),
+        y_label: "time (ms)".into(),
+        series: curves
+            .iter()
+            .map(|c| Series {
+                name: format!("{} (slope {})", c.method, slope(c)),
+                points: c.points.iter().map(|&(n, ms)| (n as f64, ms)).collect(),
+                dashed: c.method.contains("ICP"),
+            })
+            .collect(),
+        log_x: true,
+        log_y: true,
+        ..Default::default()
+    };
+    let mut table = String::from(
+        "| method | slope (log-log, upper half of sizes) | time at each size (ms) |\n|---|---|---|\n",
+    );
+    for c in &curves {
+        let times: Vec<String> = c
+            .points
+            .iter()
+            .map(|(n, ms)| format!("{n}: {ms:.1}"))
+            .collect();
+        table.push_str(&format!(
+            "| {} | {} | {} |\n",
+            c.method,
+            slope(c),
+            times.join(", ")
+        ));
+    }
+    let description = format!(
+        "One pair per size (an asymmetric shape and a copy moved by 30°); PointNetLK: the Jacobian plus 10 plain updates \
+(the reference's loop), no early stop; ICP point-to-point: 10 iterations, no early stop, kd-tree or brute-force correspondences. Medians of {} runs \
+(one above 200 000 points), {} threads. pnlk {}.",
+        cfg.repeats,
+        rayon::current_num_threads(),
+        env!("CARGO_PKG_VERSION")
+    );
+    Ok(EvalReport {
+        name: "time".into(),
+        description,
+        results: table,
+        files: vec![
+            ("times.csv".into(), csv("times.csv", rows)?),
+            ("times.json".into(), json("times.json", &curves)?),
+        ],
+        charts: vec![("time".into(), chart)],
+    })
+}
+
+impl TimeConfig {
+    /// The measurements [`run`] makes (each size: PointNetLK, kd-tree ICP, and brute-force
+    /// ICP up to its limit).
+    pub fn measurement_count(&self) -> usize {
+        2 * self.sizes.len()
+            + self
+                .sizes
+                .iter()
+                .filter(|&&n| n <= self.max_brute_force)
+                .count()
+    }
 }

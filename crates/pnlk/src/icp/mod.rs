@@ -18,36 +18,26 @@ use rayon::prelude::*;
 pub use step::best_fit;
 
 /// The error ICP minimises.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "kebab-case")]
 pub enum IcpMethod {
     /// Σ |R·p + t − q|² (Besl–McKay).
     #[default]
+    #[strum(to_string = "point-to-point", serialize = "p2p")]
     PointToPoint,
     /// Σ ((R·p + t − q)·n_q)² (Chen–Medioni), normals of the template.
+    #[strum(to_string = "point-to-plane", serialize = "p2l")]
     PointToPlane,
-}
-
-impl std::str::FromStr for IcpMethod {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "point-to-point" | "p2p" => Ok(IcpMethod::PointToPoint),
-            "point-to-plane" | "p2l" => Ok(IcpMethod::PointToPlane),
-            _ => Err(format!(
-                "unknown ICP method {s:?} (expected point-to-point or point-to-plane)"
-            )),
-        }
-    }
-}
-
-impl IcpMethod {
-    /// The name used on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            IcpMethod::PointToPoint => "point-to-point",
-            IcpMethod::PointToPlane => "point-to-plane",
-        }
-    }
 }
 
 /// ICP settings.

@@ -3,25 +3,28 @@
 use serde::{Deserialize, Serialize};
 
 /// How per-point features become one global feature vector.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    Deserialize,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
 #[serde(rename_all = "lowercase")]
+#[strum(serialize_all = "lowercase")]
 pub enum Pooling {
     /// The maximum over points (the paper's default).
     #[default]
     Max,
     /// The mean over points (more robust to noise, per the paper).
+    #[strum(to_string = "avg", serialize = "mean", serialize = "average")]
     Avg,
-}
-
-impl std::str::FromStr for Pooling {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "max" => Ok(Pooling::Max),
-            "avg" | "mean" | "average" => Ok(Pooling::Avg),
-            _ => Err(format!("unknown pooling {s:?} (expected max or avg)")),
-        }
-    }
 }
 
 /// A PointNet without T-net: shared per-point layers `widths[0] → widths[1] → …`, each
