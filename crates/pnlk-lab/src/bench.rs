@@ -1,6 +1,8 @@
 //! The workloads of `pnlk bench` and the criterion benches: registration at several sizes,
-//! batch throughput and the φ forward, timed as medians over repeats.
+//! batch throughput, the φ forward and ICP, timed as medians over repeats into one
+//! [`BenchResult`], printed as text or JSON.
 
+use pnlk::icp::IcpMethod;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
@@ -100,4 +102,257 @@ pub fn forward_once(net: &FusedPointNet, cloud: &PointCloud) {
 /// FLOPs of one forward of φ on `n` points (2 per multiply-add).
 pub fn forward_flops(net: &FusedPointNet, n: usize) -> f64 {
     2.0 * net.config().macs_per_point() as f64 * n as f64
+}
+
+/// What `pnlk bench` times.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// Repeats per measurement (fewer for the largest clouds).
+    pub repeats: usize,
+    /// Points per cloud of the registration and ICP rows.
+    pub sizes: Vec<usize>,
+    /// Time ICP too.
+    pub icp: bool,
+}
+
+impl Default for BenchConfig {
+    fn default() -> Self {
+        Self {
+            repeats: 7,
+            sizes: vec![1000, 10_000, 100_000],
+            icp: true,
+        }
+    }
+}
+
+impl BenchConfig {
+    /// The rows [`run`] measures (its `tick`s).
+    pub fn row_count(&self) -> usize {
+        let brute = self.sizes.iter().filter(|&&n| n <= MAX_BRUTE_FORCE).count();
+        let icp = if self.icp {
+            4 * (self.sizes.len() + brute)
+        } else {
+            0
+        };
+        self.sizes.len() + 1 + icp
+    }
+}
+
+/// One ICP timing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IcpTime {
+    /// Brute-force correspondences instead of a kd-tree.
+    pub brute_force: bool,
+    /// The error model.
+    pub method: IcpMethod,
+    /// Iterations, early stop off.
+    pub iterations: usize,
+    /// Points per cloud.
+    pub points: usize,
+    /// Median milliseconds.
+    pub ms: f64,
+}
+
+/// One training step's timing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainStepTime {
+    /// The engine: `fused` or `burn`.
+    pub engine: String,
+    /// Median milliseconds.
+    pub ms: f64,
+    /// The process's peak resident memory after it, MB.
+    pub peak_rss_mb: Option<f64>,
+}
+
+/// Everything `pnlk bench` measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchResult {
+    /// (points, median ms) of one registration: the 6-forward Jacobian plus 10 updates.
+    pub register_ms: Vec<(usize, f64)>,
+    /// The effective GFLOP/s of each registration row (17 forwards).
+    pub register_gflops: Vec<f64>,
+    /// One forward of 1000 points, ms, and its GFLOP/s.
+    pub forward_ms: f64,
+    pub forward_gflops: f64,
+    /// 32 pairs of 1000 points registered as one batch, ms.
+    pub batch32_ms: f64,
+    /// ICP rows (empty when ICP was not timed).
+    pub icp: Vec<IcpTime>,
+    /// Training steps (empty unless asked for; the caller times them).
+    pub train: Vec<TrainStepTime>,
+    /// rayon's threads.
+    pub threads: usize,
+    /// Whether the model was loaded (otherwise random weights of the default size).
+    pub loaded_model: bool,
+}
+
+/// The largest cloud brute-force ICP is timed on: it is O(N²) per iteration.
+pub const MAX_BRUTE_FORCE: usize = 10_000;
+
+/// Times registration, the forward, a batch and (with `cfg.icp`) ICP; `tick` after each row.
+pub fn run(
+    net: &FusedPointNet,
+    cfg: &BenchConfig,
+    loaded_model: bool,
+    mut tick: impl FnMut(),
+) -> BenchResult {
+    let mut register_ms = Vec::new();
+    let mut register_gflops = Vec::new();
+    for &n in &cfg.sizes {
+        let (s, t) = bench_pair(n, 1);
+        let reps = if n >= 100_000 {
+            cfg.repeats.min(3)
+        } else {
+            cfg.repeats
+        };
+        let ms = median_ms(reps, || register_once(net, &s, &t));
+        register_ms.push((n, ms));
+        register_gflops.push(17.0 * forward_flops(net, n) / ms / 1e6);
+        tick();
+    }
+    let cloud = bench_cloud(1000, 2);
+    let forward_ms = median_ms(cfg.repeats * 3, || forward_once(net, &cloud));
+    let pairs: Vec<_> = (0..32).map(|i| bench_pair(1000, 10 + i)).collect();
+    let batch32_ms = median_ms(cfg.repeats.min(5), || register_batch_once(net, &pairs));
+    tick();
+    let mut icp = Vec::new();
+    if cfg.icp {
+        for brute_force in [false, true] {
+            for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
+                for iterations in [10usize, 50] {
+                    for &n in &cfg.sizes {
+                        if brute_force && n > MAX_BRUTE_FORCE {
+                            continue;
+                        }
+                        let (s, t) = bench_pair(n, 5);
+                        let icp_cfg = bench_icp(method, brute_force, iterations);
+                        let reps = if n >= 100_000 || (brute_force && n >= MAX_BRUTE_FORCE) {
+                            1
+                        } else {
+                            cfg.repeats.min(5)
+                        };
+                        let ms = median_ms(reps, || icp_once(&s, &t, &icp_cfg));
+                        icp.push(IcpTime {
+                            brute_force,
+                            method,
+                            iterations,
+                            points: n,
+                            ms,
+                        });
+                        tick();
+                    }
+                }
+            }
+        }
+    }
+    BenchResult {
+        register_ms,
+        register_gflops,
+        forward_ms,
+        forward_gflops: forward_flops(net, 1000) / forward_ms / 1e6,
+        batch32_ms,
+        icp,
+        train: Vec::new(),
+        threads: rayon::current_num_threads(),
+        loaded_model,
+    }
+}
+
+impl IcpTime {
+    fn search(&self) -> &'static str {
+        if self.brute_force {
+            "brute_force"
+        } else {
+            "kdtree"
+        }
+    }
+}
+
+impl BenchResult {
+    /// Pairs per second of the batch row.
+    pub fn batch32_pairs_per_s(&self) -> f64 {
+        32.0 / (self.batch32_ms / 1e3)
+    }
+
+    /// One line per measurement.
+    pub fn text(&self) -> String {
+        let mut s = String::new();
+        for (&(n, ms), g) in self.register_ms.iter().zip(&self.register_gflops) {
+            s += &format!("register N={n:>7}: {ms:9.2} ms  ({g:.1} GFLOP/s effective)\n");
+        }
+        for r in &self.icp {
+            s += &format!(
+                "icp {:>11} {:>14} {:>2} it N={:>7}: {:9.2} ms\n",
+                r.search(),
+                r.method.to_string(),
+                r.iterations,
+                r.points,
+                r.ms
+            );
+        }
+        for t in &self.train {
+            s += &format!(
+                "train step ({}; B=32, N=1024, 10 it): {:.0} ms, peak RSS {}\n",
+                t.engine,
+                t.ms,
+                t.peak_rss_mb
+                    .map_or("unknown".into(), |m| format!("{m:.0} MB"))
+            );
+        }
+        s += &format!(
+            "forward  N=   1000: {:9.3} ms  ({:.1} GFLOP/s)\n",
+            self.forward_ms, self.forward_gflops
+        );
+        s += &format!(
+            "batch of 32 pairs of 1000: {:.1} ms ({:.1} pairs/s)\n",
+            self.batch32_ms,
+            self.batch32_pairs_per_s()
+        );
+        s += &format!("threads: {}\n", self.threads);
+        if !self.icp.is_empty() {
+            s += &format!(
+                "(ICP brute force is skipped above N = {MAX_BRUTE_FORCE}: O(N²) per iteration.)\n"
+            );
+        }
+        s
+    }
+
+    /// The JSON object of `pnlk bench --json`.
+    pub fn json(&self) -> serde_json::Value {
+        use serde_json::{Map, Value, json};
+        let by_size = |rows: &mut dyn Iterator<Item = (usize, f64)>| -> Value {
+            Value::Object(rows.map(|(n, ms)| (n.to_string(), json!(ms))).collect())
+        };
+        let mut icp = Map::new();
+        for r in &self.icp {
+            let key = format!("{}/{}/{}", r.search(), r.method, r.iterations);
+            let entry = icp.entry(key).or_insert_with(|| json!({}));
+            entry[r.points.to_string()] = json!(r.ms);
+        }
+        let mut train = Map::new();
+        for t in &self.train {
+            train.insert(format!("{}_ms", t.engine), json!(t.ms));
+            train.insert(format!("{}_peak_rss_mb", t.engine), json!(t.peak_rss_mb));
+        }
+        json!({
+            "train_step": train,
+            "icp_ms": icp,
+            "register_ms": by_size(&mut self.register_ms.iter().copied()),
+            "forward_ms": { "1000": self.forward_ms },
+            "forward_gflops": { "1000": self.forward_gflops },
+            "batch32_ms": self.batch32_ms,
+            "batch32_pairs_per_s": self.batch32_pairs_per_s(),
+            "threads": self.threads,
+            "iterations": 10,
+            "model": if self.loaded_model { "loaded" } else { "random" },
+        })
+    }
+}
+
+/// The process's peak resident memory so far, in MB (Linux; `None` elsewhere).
+pub fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }

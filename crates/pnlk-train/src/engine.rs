@@ -262,3 +262,27 @@ pub fn bench_batch(b: usize, n: usize, seed: u64) -> Result<Vec<Pair>, TrainErro
         })
         .collect()
 }
+
+/// The engine and batch that `pnlk bench --train` times: B = 32 pairs of N = 1024 points, 10
+/// unrolled iterations, J not detached, from a random PointNet of the default size.
+pub fn bench_engine(
+    kind: crate::settings::EngineKind,
+) -> Result<(Box<dyn Engine>, Vec<Pair>), TrainError> {
+    use crate::settings::EngineKind;
+    use pnlk::model::PointNetConfig;
+    let s = TrainLkSettings::new()
+        .with_batch_size(32)
+        .with_points(1024)
+        .with_iterations(10);
+    let batch = bench_batch(32, 1024, 3)?;
+    let init = PointNetWeights::random(PointNetConfig::default(), 1);
+    let engine: Box<dyn Engine> = match kind {
+        EngineKind::Burn => Box::new(BurnEngine::new(&init, &s, &Device::flex().autodiff())?),
+        EngineKind::Fused => {
+            let mut f = FusedEngine::new(&init, &s)?;
+            f.normalise(&batch[0].0);
+            Box::new(f)
+        }
+    };
+    Ok((engine, batch))
+}
