@@ -16,6 +16,17 @@ pub fn bar(total: usize, what: &str) -> ProgressBar {
     bar
 }
 
+/// A bar labelled `what` and the callback that moves it, `(done, total)`, for library work
+/// that knows its total only once it starts.
+pub fn counter(what: &str) -> (ProgressBar, impl Fn(usize, usize) + use<>) {
+    let shown = bar(0, what);
+    let moved = shown.clone();
+    (shown, move |done, total| {
+        moved.set_length(total as u64);
+        moved.set_position(done as u64);
+    })
+}
+
 fn target() -> ProgressDrawTarget {
     if std::io::stderr().is_terminal() {
         ProgressDrawTarget::stderr()

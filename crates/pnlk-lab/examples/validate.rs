@@ -4,7 +4,7 @@
 //! 10 updates, success at 5° / 0.01) from 0° to 90°, per model.
 //!
 //! ```sh
-//! cargo run --release -p pnlk --example validate -- [--seed N] MODEL...
+//! cargo run --release -p pnlk-lab --example validate -- [--seed N] MODEL...
 //! ```
 //!
 //! `--seed` draws the shapes (default 78; training draws its shapes with seed 1).
@@ -17,7 +17,8 @@ use pnlk::lk::LkConfig;
 use pnlk::model::{FeatureExtractor, FusedPointNet};
 use pnlk_data::Dataset;
 use pnlk_data::procedural::{Family, ProceduralSet};
-use pnlk_lab::demo::{DemoConfig, DemoSet, run_set};
+use pnlk_lab::demo::{DemoConfig, run};
+use pnlk_lab::eval::angle::Group;
 use pnlk_lab::eval::methods::{Kind, Method};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -36,7 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         points: 10_000,
         seed,
     };
-    let set = DemoSet {
+    let set = Group {
         name: "seen families without a symmetry axis".into(),
         clouds: (0..shapes.len())
             .map(|i| shapes.get(i).map(|s| s.cloud))
@@ -64,12 +65,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             name: "LK".into(),
             kind: Kind::Lk(&net as &dyn FeatureExtractor, LkConfig::default()),
         }];
-        let rows = run_set(&set, &cfg, &methods, || {})?;
-        let rates: Vec<String> = rows
+        let cells = run(std::slice::from_ref(&set), &cfg, &methods, |_, _| {})?;
+        let rates: Vec<String> = cells
             .iter()
-            .map(|r| format!("{:.0}", 100.0 * r.results[0].success_rate))
+            .map(|c| format!("{:.0}", 100.0 * c.success_rate))
             .collect();
-        let mean = rows.iter().map(|r| r.results[0].success_rate).sum::<f64>() / rows.len() as f64;
+        let mean = cells.iter().map(|c| c.success_rate).sum::<f64>() / cells.len().max(1) as f64;
         println!(
             "{name}: {} % (mean {:.1}%)",
             rates.join(" / "),

@@ -1,16 +1,18 @@
 //! The demo: registration pairs from built-in shapes (and the shared real data when present),
-//! registered from known initial angles, summarised per angle.
+//! registered from known initial angles, summarised per angle. It is the angle experiment
+//! ([`crate::eval::angle`]) on the demo's data and methods, the resample protocol only.
 //!
 //! Each pair is registered by every [`Method`] asked for (point-to-point ICP, PointNetLK with
 //! a model, PointNetLK refined by ICP).
 
+use crate::eval::angle::{AngleConfig, Group};
 use crate::eval::methods::{Budget, Kind, Method};
-use crate::report::{PAPER_THRESHOLDS, Summary};
+use crate::eval::output::distinct;
+use crate::eval::{CellSummary, Protocol, summarise};
+use crate::report::PAPER_THRESHOLDS;
 use pnlk::icp::IcpMethod;
 use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
-use pnlk_data::pairs::{PairSpec, make_pair};
-use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{PointCloud, TriangleMesh, rng, shapes};
 use std::path::{Path, PathBuf};
 
@@ -63,25 +65,6 @@ impl DemoConfig {
     }
 }
 
-/// One dataset of the demo: named template clouds, dense and normalised to the unit box.
-pub struct DemoSet {
-    /// Its name in the table.
-    pub name: String,
-    /// The dense template clouds.
-    pub clouds: Vec<PointCloud>,
-}
-
-/// One row of the demo table.
-#[derive(Debug, Clone)]
-pub struct DemoRow {
-    /// The dataset.
-    pub set: String,
-    /// The initial angle, degrees.
-    pub angle_deg: f64,
-    /// Each method's errors (in the order asked for), summarised at the paper's thresholds.
-    pub results: Vec<Summary>,
-}
-
 fn dense(mesh: &TriangleMesh, seed: u64) -> Result<PointCloud, pnlk_geom::GeomError> {
     let mut c = mesh
         .sample_surface(10_000, &mut rng(seed))?
@@ -91,7 +74,7 @@ fn dense(mesh: &TriangleMesh, seed: u64) -> Result<PointCloud, pnlk_geom::GeomEr
 }
 
 /// The built-in asymmetric shapes.
-pub fn builtin_set() -> Result<DemoSet, pnlk_geom::GeomError> {
+pub fn builtin_set() -> Result<Group, pnlk_geom::GeomError> {
     let lamp = shapes::cylinder(0.3, 0.06, 24)
         .merge(&shapes::cylinder(0.03, 0.7, 12).translated([0.1, 0.0, 0.35]))
         .merge(&shapes::cone(0.18, 0.25, 16).translated([0.25, 0.1, 0.72]));
@@ -105,7 +88,7 @@ pub fn builtin_set() -> Result<DemoSet, pnlk_geom::GeomError> {
         .enumerate()
         .map(|(i, m)| dense(m, 100 + i as u64))
         .collect::<Result<_, _>>()?;
-    Ok(DemoSet {
+    Ok(Group {
         name: "built-in shapes".into(),
         clouds,
     })
@@ -115,13 +98,13 @@ pub fn builtin_set() -> Result<DemoSet, pnlk_geom::GeomError> {
 /// of each, dense and in the unit box.
 ///
 /// [`Family::UNSEEN`]: pnlk_data::procedural::Family::UNSEEN
-pub fn unseen_set(per_family: usize, seed: u64) -> Result<DemoSet, pnlk_data::DataError> {
+pub fn unseen_set(per_family: usize, seed: u64) -> Result<Group, pnlk_data::DataError> {
     use pnlk_data::Dataset;
     let set = pnlk_data::procedural::ProceduralSet::unseen(per_family, 10_000, seed);
     let clouds = (0..set.len())
         .map(|i| set.get(i).map(|s| s.cloud))
         .collect::<Result<_, _>>()?;
-    Ok(DemoSet {
+    Ok(Group {
         name: "unseen procedural families".into(),
         clouds,
     })
@@ -139,7 +122,7 @@ pub struct Skipped {
 /// Real shapes from a `shared/data` folder, where present: the ModelNet40 meshes under
 /// `modelnet/` (sorted), and the Stanford bunny and dragon reconstructions; one set each.
 /// Files that do not load are returned beside them, with the reason.
-pub fn shared_sets(data: &Path) -> (Vec<DemoSet>, Vec<Skipped>) {
+pub fn shared_sets(data: &Path) -> (Vec<Group>, Vec<Skipped>) {
     let mut skipped = Vec::new();
     let mut load = |p: &Path| -> Option<PointCloud> {
         let cloud = match pnlk_io::load_mesh(p) {
@@ -180,7 +163,7 @@ pub fn shared_sets(data: &Path) -> (Vec<DemoSet>, Vec<Skipped>) {
         .into_iter()
         .filter_map(|(name, files)| {
             let clouds: Vec<PointCloud> = files.iter().filter_map(|f| load(f)).collect();
-            (!clouds.is_empty()).then(|| DemoSet {
+            (!clouds.is_empty()).then(|| Group {
                 name: name.into(),
                 clouds,
             })
@@ -189,50 +172,26 @@ pub fn shared_sets(data: &Path) -> (Vec<DemoSet>, Vec<Skipped>) {
     (sets, skipped)
 }
 
-/// Registers every pair of a set at every angle by every method and summarises per angle.
-pub fn run_set(
-    set: &DemoSet,
-    cfg: &DemoConfig,
-    methods: &[Method],
-    mut tick: impl FnMut(),
-) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
-    let mut rows = Vec::new();
-    let budget = Budget {
-        lk_iterations: cfg.lk_iterations,
-        icp_iterations: cfg.icp_iterations,
-        icp_from_centroids: true,
-        icp_trim: 0.0,
-    };
-    for (ai, &angle) in cfg.angles.iter().enumerate() {
-        let mut errors = vec![Vec::new(); methods.len()];
-        for (ci, cloud) in set.clouds.iter().enumerate() {
-            for t in 0..cfg.trials {
-                let seed = cfg.seed ^ ((ai as u64) << 40 | (ci as u64) << 20 | t as u64);
-                let template = cloud.resample(cfg.points, &mut rng(seed.wrapping_add(17)))?;
-                let spec = PairSpec {
-                    angle_deg: angle,
-                    resample: Some(cfg.points),
-                    seed,
-                    ..PairSpec::default()
-                };
-                let pair = make_pair(cloud, &spec)?;
-                let estimates = Method::run_all(methods, &pair.source, &template, &budget)?;
-                for (estimate, e) in estimates.iter().zip(errors.iter_mut()) {
-                    e.push(PoseError::between(&estimate.transform, &pair.truth));
-                }
-                tick();
-            }
+impl DemoConfig {
+    /// The angle experiment's settings for the demo: `trials` pairs per shape and angle,
+    /// independently resampled sources.
+    pub fn angle_config(&self) -> AngleConfig {
+        AngleConfig {
+            angles: self.angles.clone(),
+            protocols: vec![Protocol::Resample],
+            trials: self.trials,
+            trials_per_shape: true,
+            points: self.points,
+            budget: Budget {
+                lk_iterations: self.lk_iterations,
+                icp_iterations: self.icp_iterations,
+                icp_from_centroids: true,
+                icp_trim: 0.0,
+            },
+            seed: self.seed,
+            ..AngleConfig::default()
         }
-        rows.push(DemoRow {
-            set: set.name.clone(),
-            angle_deg: angle,
-            results: errors
-                .iter()
-                .map(|e| Summary::of(e, PAPER_THRESHOLDS))
-                .collect(),
-        });
     }
-    Ok(rows)
 }
 
 /// The methods of the demo: point-to-point ICP, PointNetLK with `net` and the loop `lk`,
@@ -265,7 +224,7 @@ pub fn methods<'a>(
 pub fn sets(
     cfg: &DemoConfig,
     data: Option<&Path>,
-) -> Result<(Vec<DemoSet>, Vec<Skipped>), pnlk_data::DataError> {
+) -> Result<(Vec<Group>, Vec<Skipped>), pnlk_data::DataError> {
     let mut sets = vec![unseen_set(cfg.shapes_per_family, cfg.seed)?, builtin_set()?];
     let mut skipped = Vec::new();
     if let Some(dir) = data {
@@ -276,46 +235,52 @@ pub fn sets(
     Ok((sets, skipped))
 }
 
-/// The number of pairs [`run`] registers.
-pub fn pair_count(sets: &[DemoSet], cfg: &DemoConfig) -> usize {
-    sets.iter().map(|s| s.clouds.len()).sum::<usize>() * cfg.angles.len() * cfg.trials
-}
-
-/// Registers every set (see [`run_set`]); `tick` is called after each pair.
+/// Registers every set's pairs at every angle by every method and summarises them per set,
+/// angle and method at the paper's thresholds; `tick(done, total)` after each pair.
 pub fn run(
-    sets: &[DemoSet],
+    sets: &[Group],
     cfg: &DemoConfig,
     methods: &[Method],
-    mut tick: impl FnMut(),
-) -> Result<Vec<DemoRow>, pnlk_geom::GeomError> {
-    let mut rows = Vec::new();
-    for set in sets {
-        rows.extend(run_set(set, cfg, methods, &mut tick)?);
-    }
-    Ok(rows)
+    tick: impl FnMut(usize, usize),
+) -> Result<Vec<CellSummary>, pnlk_geom::GeomError> {
+    let trials = crate::eval::angle::run(sets, methods, &cfg.angle_config(), tick)?;
+    Ok(summarise(&trials, PAPER_THRESHOLDS))
 }
 
 /// The demo table: per set and angle, each method's success rate and median rotation error.
-pub fn table(methods: &[Method], rows: &[DemoRow]) -> String {
+pub fn table(methods: &[Method], cells: &[CellSummary]) -> String {
     let mut header = vec!["data", "angle", "pairs"];
     header.extend(methods.iter().map(|m| m.name.as_str()));
-    let cells: Vec<Vec<String>> = rows
-        .iter()
-        .map(|r| {
-            let mut row = vec![
-                r.set.clone(),
-                format!("{:.0}°", r.angle_deg),
-                r.results.first().map_or(0, |s| s.count).to_string(),
-            ];
-            row.extend(r.results.iter().map(|s| {
-                format!(
-                    "{:>4.0}% {:>6.2}°",
-                    100.0 * s.success_rate,
-                    s.median_rotation_deg
-                )
-            }));
-            row
-        })
-        .collect();
-    crate::report::table(&header, &cells)
+    let rows: Vec<Vec<String>> = distinct(
+        cells
+            .iter()
+            .map(|c| (c.group.clone(), c.angle_deg.to_bits())),
+    )
+    .into_iter()
+    .map(|(set, angle)| {
+        let of_row: Vec<&CellSummary> = cells
+            .iter()
+            .filter(|c| c.group == set && c.angle_deg.to_bits() == angle)
+            .collect();
+        let mut row = vec![
+            set.clone(),
+            format!("{:.0}°", f64::from_bits(angle)),
+            of_row.first().map_or(0, |c| c.count).to_string(),
+        ];
+        row.extend(methods.iter().map(|m| {
+            of_row
+                .iter()
+                .find(|c| c.method == m.name)
+                .map_or("–".into(), |c| {
+                    format!(
+                        "{:>4.0}% {:>6.2}°",
+                        100.0 * c.success_rate,
+                        c.median_rotation_deg
+                    )
+                })
+        }));
+        row
+    })
+    .collect();
+    crate::report::table(&header, &rows)
 }

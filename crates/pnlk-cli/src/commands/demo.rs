@@ -115,10 +115,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         eprintln!("note: skipped {}: {}", s.path.display(), s.reason);
     }
     println!();
-    let bar = progress::bar(demo::pair_count(&sets, &cfg), "pairs");
-    let rows = demo::run(&sets, &cfg, &methods, || bar.inc(1))?;
+    let (bar, tick) = progress::counter("pairs");
+    let cells = demo::run(&sets, &cfg, &methods, tick)?;
     bar.finish_and_clear();
-    print!("{}", demo::table(&methods, &rows));
+    print!("{}", demo::table(&methods, &cells));
     println!(
         "\nEach method: success rate (rotation error < 5° and translation error < 0.01 in the unit box) and the median rotation error.{}",
         if a.full {

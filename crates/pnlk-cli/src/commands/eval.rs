@@ -215,16 +215,6 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A progress bar over an experiment's pairs, labelled `what`, moved by `(done, total)`.
-fn pair_bar(what: &str) -> (indicatif::ProgressBar, impl Fn(usize, usize)) {
-    let bar = progress::bar(0, what);
-    let b = bar.clone();
-    (bar, move |done, total| {
-        b.set_length(total as u64);
-        b.set_position(done as u64);
-    })
-}
-
 fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
     let c = &a.common;
     if a.step.is_nan() || a.step <= 0.0 || !(0.0..=180.0).contains(&a.max_angle) || a.trials == 0 {
@@ -246,7 +236,7 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
         seed: c.seed,
         ..AngleConfig::default()
     };
-    let (bar, tick) = pair_bar("angle");
+    let (bar, tick) = progress::counter("angle");
     let report = angle::angle_report(&groups, &methods, &cfg, &c.info(a.model.name()), tick)?;
     bar.finish_and_clear();
     Ok(report)
@@ -284,7 +274,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
     };
     let names: Vec<&str> = nets.iter().map(|n| n.0.as_str()).collect();
     let info = c.info(names.join(", "));
-    let (bar, tick) = pair_bar("noise");
+    let (bar, tick) = progress::counter("noise");
     let report = angle::noise_report(&groups, &methods, &cfg, &info, tick)?;
     bar.finish_and_clear();
     Ok(report)
@@ -360,7 +350,7 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
         seed: c.seed,
         ..Default::default()
     };
-    let (bar, tick) = pair_bar("pairs");
+    let (bar, tick) = progress::counter("pairs");
     let report = scans::report(&conf, &methods, &cfg, &c.info(a.model.name()), tick)?;
     bar.finish_and_clear();
     Ok(report)

@@ -98,6 +98,8 @@ pub struct AngleConfig {
     pub protocols: Vec<Protocol>,
     /// Trials per group, angle, noise level and protocol (cycling through the group's shapes).
     pub trials: usize,
+    /// `trials` counts per shape of each group instead (the demo's).
+    pub trials_per_shape: bool,
     /// Points per cloud.
     pub points: usize,
     /// Each translation component is uniform in `[0, this]`.
@@ -116,6 +118,7 @@ impl Default for AngleConfig {
             noise: vec![0.0],
             protocols: vec![Protocol::Resample, Protocol::Exact],
             trials: 20,
+            trials_per_shape: false,
             points: 1000,
             max_translation: 0.3,
             budget: Budget::default(),
@@ -192,8 +195,17 @@ pub fn modelnet_groups(
 impl AngleConfig {
     /// The pairs [`run`] registers over `groups`.
     pub fn pair_count(&self, groups: &[Group]) -> usize {
-        let shaped = groups.iter().filter(|g| !g.clouds.is_empty()).count();
-        shaped * self.angles.len() * self.noise.len() * self.trials * self.protocols.len()
+        let trials: usize = groups.iter().map(|g| self.trials_of(g)).sum();
+        trials * self.angles.len() * self.noise.len() * self.protocols.len()
+    }
+
+    /// The trials per angle, noise level and protocol of group `g`.
+    fn trials_of(&self, g: &Group) -> usize {
+        match (g.clouds.len(), self.trials_per_shape) {
+            (0, _) => 0,
+            (n, true) => n * self.trials,
+            (_, false) => self.trials,
+        }
     }
 }
 
@@ -213,7 +225,7 @@ pub fn run(
         }
         for (ai, &angle) in cfg.angles.iter().enumerate() {
             for (ni, &noise) in cfg.noise.iter().enumerate() {
-                for t in 0..cfg.trials {
+                for t in 0..cfg.trials_of(g) {
                     // The same pairs for both protocols, apart from how the source is made.
                     let seed = cfg.seed
                         ^ ((gi as u64) << 48)
