@@ -363,31 +363,17 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
             )
         })?,
         JacobianKind::FiniteDifference => {
-            let perturb = |i: usize, out: &mut Vec<[f32; 3]>| {
-                let mut e = Twist::zeros();
-                e[i] = -cfg.delta;
-                transformed(&q0, &Se3::exp(&e), out);
-            };
-            let f = if q0.len() <= BATCHED_JACOBIAN_POINTS {
-                let perturbed: Vec<Vec<[f32; 3]>> = (0..6)
-                    .map(|i| {
-                        let mut out = Vec::new();
-                        perturb(i, &mut out);
-                        out
-                    })
-                    .collect();
-                let mut clouds: Vec<&[[f32; 3]]> = vec![&q0];
-                clouds.extend(perturbed.iter().map(|c| c.as_slice()));
-                net.features(&clouds)
-            } else {
-                let mut f = net.features(&[&q0]);
-                let mut buf = Vec::with_capacity(q0.len());
-                for i in 0..6 {
-                    perturb(i, &mut buf);
-                    f.extend(net.features(&[&buf]));
+            // φ(q0), then φ(exp(−δ·e_i)·q0) for the six twist coordinates.
+            let f = features_of(net, q0.len(), 7, |i| {
+                if i == 0 {
+                    return q0.clone();
                 }
-                f
-            };
+                let mut e = Twist::zeros();
+                e[i - 1] = -cfg.delta;
+                let mut out = Vec::with_capacity(q0.len());
+                transformed(&q0, &Se3::exp(&e), &mut out);
+                out
+            });
             let f0 = f[..k].to_vec();
             let mut j = vec![0.0; k * 6];
             for i in 0..6 {
@@ -418,6 +404,28 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
     })
 }
 
+/// The features of the `count` clouds that `make(i)` builds from a template of `points`
+/// points: in one batched forward up to [`BATCHED_JACOBIAN_POINTS`] points, otherwise one
+/// cloud per forward (memory stays at one cloud).
+fn features_of<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    points: usize,
+    count: usize,
+    mut make: impl FnMut(usize) -> Vec<[f32; 3]>,
+) -> Vec<f32> {
+    if points <= BATCHED_JACOBIAN_POINTS {
+        let clouds: Vec<Vec<[f32; 3]>> = (0..count).map(&mut make).collect();
+        let refs: Vec<&[[f32; 3]]> = clouds.iter().map(|c| c.as_slice()).collect();
+        net.features(&refs)
+    } else {
+        let mut f = Vec::with_capacity(count * net.dim());
+        for i in 0..count {
+            f.extend(net.features(&[&make(i)]));
+        }
+        f
+    }
+}
+
 /// `1 / (σ²_c + NOISE_FLOOR·mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random
 /// halves of the (centred) template; `None` for a template too small to halve or with no variance.
 fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
@@ -436,18 +444,7 @@ fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
         order.shuffle(r);
         order[..half].iter().map(|&i| q0[i]).collect()
     };
-    let feats = if q0.len() <= BATCHED_JACOBIAN_POINTS {
-        let subsets: Vec<Vec<[f32; 3]>> = (0..NOISE_SUBSETS).map(|_| subset(&mut r)).collect();
-        let clouds: Vec<&[[f32; 3]]> = subsets.iter().map(|c| c.as_slice()).collect();
-        net.features(&clouds)
-    } else {
-        // One subset per forward, so memory stays at half a template.
-        let mut feats = Vec::with_capacity(NOISE_SUBSETS * k);
-        for _ in 0..NOISE_SUBSETS {
-            feats.extend(net.features(&[&subset(&mut r)]));
-        }
-        feats
-    };
+    let feats = features_of(net, q0.len(), NOISE_SUBSETS, |_| subset(&mut r));
     let n = NOISE_SUBSETS as f64;
     let var: Vec<f64> = (0..k)
         .map(|c| {

@@ -210,51 +210,59 @@ impl FusedPointNet {
         }
     }
 
-    /// Features of many clouds at once (all their tiles in parallel).
-    pub fn forward(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
-        let k = self.config.dim();
+    /// Runs `f(points, index of the first, scratch)` on every tile of every cloud, in
+    /// parallel; returns each tile's cloud and result, cloud by cloud, tile by tile.
+    fn map_tiles<T: Send>(
+        &self,
+        clouds: &[&[[f32; 3]]],
+        f: impl Fn(&[[f32; 3]], usize, &mut Scratch) -> T + Sync,
+    ) -> Vec<(usize, T)> {
         let items: Vec<(usize, usize)> = clouds
             .iter()
             .enumerate()
-            .flat_map(|(ci, c)| (0..c.len().div_ceil(TILE)).map(move |ti| (ci, ti)))
+            .flat_map(|(ci, c)| (0..c.len()).step_by(TILE).map(move |lo| (ci, lo)))
             .collect();
-        let partial: Vec<Vec<f32>> = items
+        items
             .par_iter()
-            .map(|&(ci, ti)| {
-                let pts = &clouds[ci][ti * TILE..((ti + 1) * TILE).min(clouds[ci].len())];
-                let mut acc = vec![0f32; k];
-                self.with_scratch(|s| self.tile(pts, s, &mut acc));
-                acc
+            .map(|&(ci, lo)| {
+                let pts = &clouds[ci][lo..(lo + TILE).min(clouds[ci].len())];
+                (ci, self.with_scratch(|s| f(pts, lo, s)))
             })
-            .collect();
+            .collect()
+    }
+
+    /// Features of many clouds at once (all their tiles in parallel).
+    pub fn forward(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
+        let k = self.config.dim();
+        let partial = self.map_tiles(clouds, |pts, _, s| {
+            let mut acc = vec![0f32; k];
+            self.tile(pts, s, &mut acc);
+            acc
+        });
         let mut out = vec![0f32; clouds.len() * k];
-        let mut sums = vec![0f64; k];
-        let mut at = 0;
-        for (ci, c) in clouds.iter().enumerate() {
-            let n_tiles = c.len().div_ceil(TILE);
-            let f = &mut out[ci * k..(ci + 1) * k];
-            match self.config.pooling {
-                Pooling::Max => {
-                    for p in &partial[at..at + n_tiles] {
-                        for (o, v) in f.iter_mut().zip(p) {
-                            *o = o.max(*v);
-                        }
+        match self.config.pooling {
+            Pooling::Max => {
+                for (ci, p) in &partial {
+                    for (o, v) in out[ci * k..(ci + 1) * k].iter_mut().zip(p) {
+                        *o = o.max(*v);
                     }
                 }
-                Pooling::Avg => {
-                    sums.iter_mut().for_each(|s| *s = 0.0);
-                    for p in &partial[at..at + n_tiles] {
-                        for (s, v) in sums.iter_mut().zip(p) {
-                            *s += *v as f64;
-                        }
+            }
+            Pooling::Avg => {
+                // Each tile holds its points' sum; the mean in f64 over the whole cloud.
+                let mut sums = vec![0f64; clouds.len() * k];
+                for (ci, p) in &partial {
+                    for (s, v) in sums[ci * k..(ci + 1) * k].iter_mut().zip(p) {
+                        *s += *v as f64;
                     }
+                }
+                for (ci, c) in clouds.iter().enumerate() {
                     let n = c.len().max(1) as f64;
-                    for (o, s) in f.iter_mut().zip(&sums) {
+                    for (o, s) in out[ci * k..(ci + 1) * k].iter_mut().zip(&sums[ci * k..]) {
                         *o = (s / n) as f32;
                     }
                 }
             }
-            at += n_tiles;
         }
         out
     }
@@ -305,25 +313,15 @@ impl FusedPointNet {
             "arg-max needs max pooling"
         );
         let k = self.config.dim();
-        let items: Vec<(usize, usize)> = clouds
-            .iter()
-            .enumerate()
-            .flat_map(|(ci, c)| (0..c.len().div_ceil(TILE)).map(move |ti| (ci, ti)))
-            .collect();
-        let partial: Vec<(Vec<f32>, Vec<u32>)> = items
-            .par_iter()
-            .map(|&(ci, ti)| {
-                let lo = ti * TILE;
-                let pts = &clouds[ci][lo..(lo + TILE).min(clouds[ci].len())];
-                let mut acc = vec![0f32; k];
-                let mut arg = vec![u32::MAX; k];
-                self.with_scratch(|s| self.tile_arg(pts, s, &mut acc, Some((&mut arg, lo as u32))));
-                (acc, arg)
-            })
-            .collect();
+        let partial = self.map_tiles(clouds, |pts, lo, s| {
+            let mut acc = vec![0f32; k];
+            let mut arg = vec![u32::MAX; k];
+            self.tile_arg(pts, s, &mut acc, Some((&mut arg, lo as u32)));
+            (acc, arg)
+        });
         let mut f = vec![0f32; clouds.len() * k];
         let mut a = vec![u32::MAX; clouds.len() * k];
-        for (&(ci, _), (pf, pa)) in items.iter().zip(&partial) {
+        for (ci, (pf, pa)) in &partial {
             let (fo, ao) = (&mut f[ci * k..(ci + 1) * k], &mut a[ci * k..(ci + 1) * k]);
             for c in 0..k {
                 if pf[c] > fo[c] {
