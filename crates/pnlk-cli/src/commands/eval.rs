@@ -237,7 +237,13 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
         ..AngleConfig::default()
     };
     let (bar, tick) = progress::counter("angle");
-    let report = angle::angle_report(&groups, &methods, &cfg, &c.info(a.model.name()), tick)?;
+    let report = angle::report(
+        &groups,
+        &methods,
+        (&cfg, angle::Axis::Angle),
+        &c.info(a.model.name()),
+        tick,
+    )?;
     bar.finish_and_clear();
     Ok(report)
 }
@@ -275,7 +281,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
     let names: Vec<&str> = nets.iter().map(|n| n.0.as_str()).collect();
     let info = c.info(names.join(", "));
     let (bar, tick) = progress::counter("noise");
-    let report = angle::noise_report(&groups, &methods, &cfg, &info, tick)?;
+    let report = angle::report(&groups, &methods, (&cfg, angle::Axis::Noise), &info, tick)?;
     bar.finish_and_clear();
     Ok(report)
 }

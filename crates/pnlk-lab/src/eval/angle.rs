@@ -3,10 +3,8 @@
 //! known transform, registered by every method.
 
 use super::methods::{Budget, Kind, Method};
-use super::output::{
-    EvalReport, distinct, grid_report, markdown_table, success_cell, success_charts,
-};
-use super::{CellSummary, Protocol, RunInfo, Trial, summarise};
+use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
+use super::{CellSummary, Protocol, RunInfo, Trial};
 use crate::LabError;
 use pnlk::icp::IcpMethod;
 use pnlk::model::FeatureExtractor;
@@ -278,23 +276,41 @@ pub fn run(
     Ok(trials)
 }
 
-/// The angle experiment's report: success and median error per group, protocol, angle and
-/// method. `tick(done, total)` after each pair.
-pub fn angle_report(
+/// What an angle-grid report is against: the initial angle (`eval angle`) or the source's
+/// noise (`eval noise`, the angles uniform up to `cfg.angles[0]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Axis {
+    /// Success against the initial angle, per group and protocol.
+    Angle,
+    /// Success against the noise, per group.
+    Noise,
+}
+
+impl Axis {
+    fn x(self, c: &CellSummary) -> f64 {
+        match self {
+            Axis::Angle => c.angle_deg,
+            Axis::Noise => c.noise,
+        }
+    }
+}
+
+/// The angle or noise experiment's report: success and median error per group (and
+/// protocol), value on the `axis` and method. `tick(done, total)` after each pair.
+pub fn report(
     groups: &[Group],
     methods: &[Method],
-    cfg: &AngleConfig,
+    (cfg, axis): (&AngleConfig, Axis),
     info: &RunInfo,
     tick: impl FnMut(usize, usize),
 ) -> Result<EvalReport, LabError> {
     let trials = run(groups, methods, cfg, tick)?;
-    let cells = summarise(&trials, info.thresholds);
-    let charts = success_charts(
-        &cells,
-        info.thresholds,
-        "initial rotation angle (degrees)",
-        |c| c.angle_deg,
-    );
+    let (name, x_label) = match axis {
+        Axis::Angle => ("angle", "initial rotation angle (degrees)"),
+        Axis::Noise => ("noise", "noise standard deviation (unit box)"),
+    };
+    let grid = Grid::new(trials, info, x_label, |c| axis.x(c));
+    let cells = &grid.cells;
     let mut tables = String::new();
     for (g, pr) in distinct(cells.iter().map(|x| (x.group.clone(), x.protocol))) {
         let sub: Vec<CellSummary> = cells
@@ -302,37 +318,38 @@ pub fn angle_report(
             .filter(|x| x.group == g && x.protocol == pr)
             .cloned()
             .collect();
+        let (title, row): (String, fn(&CellSummary) -> String) = match axis {
+            Axis::Angle => (format!("{g}, {pr} protocol"), |x| {
+                format!("{:.0}°", x.angle_deg)
+            }),
+            Axis::Noise => (g.clone(), |x| format!("{}", x.noise)),
+        };
         tables.push_str(&format!(
-            "## {g}, {pr} protocol: success rate (median rotation error)\n\n{}\n",
-            markdown_table(
-                &sub,
-                "angle",
-                |x| format!("{:.0}°", x.angle_deg),
-                success_cell
-            )
+            "## {title}: success rate (median rotation error)\n\n{}\n",
+            markdown_table(&sub, name, row, success_cell)
         ));
     }
-    let text = format!(
-        "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
+    let text = match axis {
+        Axis::Angle => format!(
+            "Each trial: a template of {} points drawn from a shape in the unit box and a source rotated by the angle about a \
 uniform random axis and translated by U[0, 0.3]³; protocols: `resample` (the source is an independent sample of \
 the surface) and `exact` (the source is the template's own points, as in the references). {} trials per cell; PointNetLK {} \
 updates ({}), ICP at most {} iterations from the centroid alignment. Model: {}.",
-        cfg.points,
-        cfg.trials,
-        cfg.budget.lk_iterations,
-        info.lk.describe(),
-        cfg.budget.icp_iterations,
-        info.model
-    );
-    grid_report(
-        "angle",
-        &text,
-        (&trials, &cells),
-        tables,
-        charts,
-        info.thresholds,
-        cfg.seed,
-    )
+            cfg.points,
+            cfg.trials,
+            cfg.budget.lk_iterations,
+            info.lk.describe(),
+            cfg.budget.icp_iterations,
+            info.model
+        ),
+        Axis::Noise => format!(
+            "Each trial: a template of {} points, a source resampled independently, rotated by an angle uniform in [0°, {}°] \
+about a random axis, translated by U[0, 0.3]³, with Gaussian noise of the given standard deviation on every source point.",
+            cfg.points,
+            cfg.angles.first().copied().unwrap_or(0.0)
+        ),
+    };
+    grid.report(name, &text, tables, (info.thresholds, cfg.seed))
 }
 
 /// The noise experiment's methods: PointNetLK with each named model, then point-to-point ICP.
@@ -352,46 +369,4 @@ pub fn noise_methods<'a>(
         kind: Kind::Icp(IcpMethod::PointToPoint),
     });
     methods
-}
-
-/// The noise experiment's report: success and median error per group, noise level and
-/// method, the angles uniform up to `cfg.angles[0]`.
-pub fn noise_report(
-    groups: &[Group],
-    methods: &[Method],
-    cfg: &AngleConfig,
-    info: &RunInfo,
-    tick: impl FnMut(usize, usize),
-) -> Result<EvalReport, LabError> {
-    let trials = run(groups, methods, cfg, tick)?;
-    let cells = summarise(&trials, info.thresholds);
-    let charts = success_charts(
-        &cells,
-        info.thresholds,
-        "noise standard deviation (unit box)",
-        |c| c.noise,
-    );
-    let mut tables = String::new();
-    for g in distinct(cells.iter().map(|x| x.group.clone())) {
-        let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
-        tables.push_str(&format!(
-            "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(&sub, "noise", |x| format!("{}", x.noise), success_cell)
-        ));
-    }
-    let text = format!(
-        "Each trial: a template of {} points, a source resampled independently, rotated by an angle uniform in [0°, {}°] \
-about a random axis, translated by U[0, 0.3]³, with Gaussian noise of the given standard deviation on every source point.",
-        cfg.points,
-        cfg.angles.first().copied().unwrap_or(0.0)
-    );
-    grid_report(
-        "noise",
-        &text,
-        (&trials, &cells),
-        tables,
-        charts,
-        info.thresholds,
-        cfg.seed,
-    )
 }

@@ -17,19 +17,10 @@ use nalgebra::Matrix3;
 use pnlk_geom::Se3;
 use pnlk_geom::metrics::{PoseError, Summary};
 use serde::Serialize;
+use strum::{Display, EnumString, VariantNames};
 
 /// How a source is made from a template.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Serialize,
-    strum::Display,
-    strum::EnumString,
-    strum::VariantNames,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Display, EnumString, VariantNames)]
 #[serde(rename_all = "lowercase")]
 #[strum(serialize_all = "lowercase")]
 pub enum Protocol {

@@ -3,7 +3,7 @@
 //! JSON, plots as PNG and SVG, and a Markdown report. [`EvalReport::write`] writes every file
 //! atomically.
 
-use super::{CellSummary, Protocol, Trial};
+use super::{CellSummary, Protocol, RunInfo, Trial, summarise};
 use crate::LabError;
 use crate::plot::{Chart, Series};
 use serde::Serialize;
@@ -119,39 +119,69 @@ pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> Result<Vec<u8>, L
     )
 }
 
-/// A grid experiment's report (angle, noise, scans): `trials.csv`, `trials_twist.csv`,
-/// `summary.csv` and `summary.json` beside the charts, and a description that ends with the
-/// success thresholds, the seed and what each file holds.
-pub fn grid_report(
-    name: &str,
-    protocol_text: &str,
-    (trials, cells): (&[Trial], &[CellSummary]),
-    results: String,
-    charts: Vec<(String, Chart)>,
-    thresholds: (f64, f64),
-    seed: u64,
-) -> Result<EvalReport, LabError> {
-    let description = format!(
-        "{protocol_text}\n\nSuccess: rotation error < {}° and translation error < {} (unit box). \
+/// A grid experiment's results (angle, noise, scans): its trials, their summaries per cell and
+/// the success charts.
+pub struct Grid {
+    /// Every registration.
+    pub trials: Vec<Trial>,
+    /// The summaries per (group, method, protocol, angle, noise).
+    pub cells: Vec<CellSummary>,
+    /// Success against `x`, one chart per group and protocol.
+    pub charts: Vec<(String, Chart)>,
+}
+
+impl Grid {
+    /// Summarises `trials` at `info`'s thresholds and charts success against `x` (`x_label`).
+    pub fn new(
+        trials: Vec<Trial>,
+        info: &RunInfo,
+        x_label: &str,
+        x: impl Fn(&CellSummary) -> f64 + Copy,
+    ) -> Self {
+        let cells = summarise(&trials, info.thresholds);
+        let charts = success_charts(&cells, info.thresholds, x_label, x);
+        Self {
+            trials,
+            cells,
+            charts,
+        }
+    }
+
+    /// The report: `trials.csv`, `trials_twist.csv`, `summary.csv` and `summary.json` beside
+    /// the charts, `tables` as the results, and a description that ends with the success
+    /// thresholds, the seed and what each file holds.
+    pub fn report(
+        self,
+        name: &str,
+        protocol_text: &str,
+        tables: String,
+        (thresholds, seed): ((f64, f64), u64),
+    ) -> Result<EvalReport, LabError> {
+        let description = format!(
+            "{protocol_text}\n\nSuccess: rotation error < {}° and translation error < {} (unit box). \
 Seed {seed}. pnlk {}.\n\nFiles: `trials.csv` (one row per registration), `trials_twist.csv` (the reference test's 12 \
 columns: log of the estimate, then log of igt), `summary.csv` / `summary.json` (per cell: success, mean and median \
 errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).",
-        thresholds.0,
-        thresholds.1,
-        env!("CARGO_PKG_VERSION")
-    );
-    Ok(EvalReport {
-        name: name.into(),
-        description,
-        results,
-        files: vec![
-            ("trials.csv".into(), trials_csv(trials, thresholds)?),
-            ("trials_twist.csv".into(), twist_csv(trials).into_bytes()),
-            ("summary.csv".into(), csv("summary.csv", cells)?),
-            ("summary.json".into(), json("summary.json", cells)?),
-        ],
-        charts,
-    })
+            thresholds.0,
+            thresholds.1,
+            env!("CARGO_PKG_VERSION")
+        );
+        Ok(EvalReport {
+            name: name.into(),
+            description,
+            results: tables,
+            files: vec![
+                ("trials.csv".into(), trials_csv(&self.trials, thresholds)?),
+                (
+                    "trials_twist.csv".into(),
+                    twist_csv(&self.trials).into_bytes(),
+                ),
+                ("summary.csv".into(), csv("summary.csv", &self.cells)?),
+                ("summary.json".into(), json("summary.json", &self.cells)?),
+            ],
+            charts: self.charts,
+        })
+    }
 }
 
 /// Success-rate charts, one per group and protocol; the title states the thresholds.

@@ -3,7 +3,7 @@
 //! plus an initial rotation error, by every method.
 
 use super::methods::{Budget, Method};
-use super::output::{EvalReport, grid_report, markdown_table, success_cell, success_charts};
+use super::output::{EvalReport, Grid, markdown_table, success_cell};
 use super::{Protocol, RunInfo, Trial, summarise};
 use crate::LabError;
 use nalgebra::Vector3;
@@ -188,13 +188,11 @@ pub fn report(
         t.group = "all pairs".into();
     }
     let per_pair = summarise(&trials, info.thresholds);
-    let mut cells = summarise(&all, info.thresholds);
-    let charts = success_charts(
-        &cells,
-        info.thresholds,
-        "initial rotation error (degrees)",
-        |c| c.angle_deg,
-    );
+    // Charts over all pairs; the files hold every trial and both summaries.
+    let mut grid = Grid::new(all, info, "initial rotation error (degrees)", |c| {
+        c.angle_deg
+    });
+    let cells = grid.cells.clone();
     let tables = format!(
         "## All {pairs} overlapping pairs: success rate (median rotation error)\n\n{}\n\
 ## Per pair: success rate (median rotation error)\n\n{}\n",
@@ -224,14 +222,7 @@ trims the worst {:.0}% of its correspondences each step. Model: {}.",
         100.0 * cfg.budget.icp_trim,
         info.model
     );
-    cells.extend(per_pair);
-    grid_report(
-        "scans",
-        &text,
-        (&trials, &cells),
-        tables,
-        charts,
-        info.thresholds,
-        cfg.seed,
-    )
+    grid.trials = trials;
+    grid.cells.extend(per_pair);
+    grid.report("scans", &text, tables, (info.thresholds, cfg.seed))
 }

@@ -14,21 +14,12 @@ use correspond::Matcher;
 use pnlk_geom::normals::estimate_normals_with;
 use pnlk_geom::{GeomError, NearestNeighbors, PointCloud, Se3};
 use rayon::prelude::*;
+use strum::{Display, EnumString, VariantNames};
 
 pub use step::best_fit;
 
 /// The error ICP minimises.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Default,
-    strum::Display,
-    strum::EnumString,
-    strum::VariantNames,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "kebab-case")]
 pub enum IcpMethod {
     /// Σ |R·p + t − q|² (Besl–McKay).

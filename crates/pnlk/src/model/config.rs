@@ -1,6 +1,7 @@
 //! What describes a PointNet: layer widths, pooling, BatchNorm epsilon.
 
 use serde::{Deserialize, Serialize};
+use strum::{Display, EnumString, VariantNames};
 
 /// How per-point features become one global feature vector.
 #[derive(
@@ -12,9 +13,9 @@ use serde::{Deserialize, Serialize};
     Serialize,
     Deserialize,
     Default,
-    strum::Display,
-    strum::EnumString,
-    strum::VariantNames,
+    Display,
+    EnumString,
+    VariantNames,
 )]
 #[serde(rename_all = "lowercase")]
 #[strum(serialize_all = "lowercase")]
