@@ -33,6 +33,39 @@ pub trait Dataset: Sync {
     fn classes(&self) -> Vec<String>;
 }
 
+impl<D: Dataset + ?Sized> Dataset for Box<D> {
+    fn len(&self) -> usize {
+        (**self).len()
+    }
+    fn get(&self, index: usize) -> Result<Sample, DataError> {
+        (**self).get(index)
+    }
+    fn classes(&self) -> Vec<String> {
+        (**self).classes()
+    }
+}
+
+/// `n` samples of a set spread evenly over it (every `len / n`-th): a validation subset
+/// that covers every category of a set ordered by category.
+pub struct Spread<D> {
+    /// The whole set.
+    pub set: D,
+    /// How many to take.
+    pub n: usize,
+}
+
+impl<D: Dataset> Dataset for Spread<D> {
+    fn len(&self) -> usize {
+        self.n.min(self.set.len())
+    }
+    fn get(&self, index: usize) -> Result<Sample, DataError> {
+        self.set.get(index * self.set.len() / self.len().max(1))
+    }
+    fn classes(&self) -> Vec<String> {
+        self.set.classes()
+    }
+}
+
 /// A sample that could not be made or read.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {

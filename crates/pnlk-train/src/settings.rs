@@ -147,6 +147,10 @@ pub struct TrainLkSettings {
     /// Start from this model (a classifier's or a PointNetLK checkpoint) instead of the
     /// seeded initialisation.
     pub init: Option<String>,
+    /// Train on ModelNet40 in this folder (the `.off` tree or the HDF5 release) instead of
+    /// the procedural shapes: the paper's first half of the categories, train split;
+    /// validation on `val_shapes_per_family × 8` shapes spread over their test split.
+    pub modelnet40: Option<String>,
     /// `tune`: train the PointNet through the LK loop; `fixed`: keep the initial PointNet as
     /// it is (the reference's option, to measure classifier features in the LK loop): epochs
     /// only validate and save.

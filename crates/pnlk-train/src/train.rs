@@ -1,5 +1,5 @@
-//! `pnlk train lk`: training the PointNetLK loop end to end on the procedural shapes (or
-//! ModelNet40), with validation, atomic best/last checkpoints every epoch, and resumption with
+//! `pnlk train lk`: training the PointNetLK loop end to end on the procedural shapes or
+//! ModelNet40, with validation, atomic best/last checkpoints every epoch, and resumption with
 //! the optimizer state.
 
 use crate::engine::{BurnEngine, Engine, FusedEngine, Pair, Step};
@@ -10,8 +10,9 @@ use burn::prelude::*;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FusedPointNet, PointNetWeights};
 use pnlk_data::loader::BatchLoader;
-use pnlk_data::procedural::ProceduralSet;
-use pnlk_data::{Dataset, Sample};
+use pnlk_data::modelnet::{HALF1, ModelNetSet, PointSource, Split};
+use pnlk_data::procedural::{Family, ProceduralSet};
+use pnlk_data::{Dataset, Sample, Spread};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::metrics::{PAPER_THRESHOLDS, Summary};
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
@@ -82,7 +83,7 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
 /// their number is returned beside the summary.
 fn validate(
     weights: &PointNetWeights,
-    val: &ProceduralSet,
+    val: &dyn Dataset,
     points: usize,
     max_angle: f64,
     lk: LkConfig,
@@ -119,6 +120,47 @@ fn validate(
         }
     }
     Ok((Summary::of(&errors, PAPER_THRESHOLDS), failed))
+}
+
+/// A set of shapes to train or validate on.
+type Shapes = Box<dyn Dataset + Send>;
+
+/// The training and validation shapes the settings name, each sample `2·points` points (two
+/// independent halves): the procedural seen families (validation on fresh instances), or
+/// ModelNet40's first half of the categories (validation on a spread of their test split).
+fn shapes(settings: &TrainLkSettings) -> Result<(Shapes, Shapes), TrainError> {
+    let (train_points, val_points) = (2 * settings.points, 2 * settings.val_points.max(8));
+    let val_count = settings.val_shapes_per_family;
+    Ok(match &settings.modelnet40 {
+        None => (
+            Box::new(ProceduralSet::seen(
+                settings.shapes_per_family,
+                train_points,
+                settings.seed,
+            )),
+            Box::new(ProceduralSet::seen(
+                val_count,
+                val_points,
+                settings.seed ^ 0x005E_ED0F_7A11,
+            )),
+        ),
+        Some(dir) => {
+            let open = |split, points| {
+                ModelNetSet::open(
+                    Path::new(dir),
+                    split,
+                    &HALF1,
+                    points,
+                    PointSource::Surface,
+                    settings.seed,
+                )
+            };
+            let train = open(Split::Train, train_points)?;
+            let val = open(Split::Test, val_points)?;
+            let n = val_count * Family::SEEN.len();
+            (Box::new(train), Box::new(Spread { set: val, n }))
+        }
+    })
 }
 
 /// The starting model: `settings.init` when given, else the seeded random initialisation.
@@ -164,16 +206,8 @@ pub fn train_lk(
     std::fs::create_dir_all(dir).map_err(TrainError::io(dir))?;
     let files = RunFiles::new(dir);
     let mut state = RunState::default();
-    let train_set = Arc::new(ProceduralSet::seen(
-        settings.shapes_per_family,
-        2 * settings.points,
-        settings.seed,
-    ));
-    let val_set = ProceduralSet::seen(
-        settings.val_shapes_per_family,
-        2 * settings.val_points.max(8),
-        settings.seed ^ 0x005E_ED0F_7A11,
-    );
+    let (train_set, val_set) = shapes(settings)?;
+    let train_set = Arc::new(train_set);
     let (init, random) = initial_weights(settings)?;
     let mut engine: Box<dyn Engine> = match settings.engine {
         EngineKind::Burn => Box::new(BurnEngine::new(&init, settings, device)?),
@@ -263,7 +297,7 @@ pub fn train_lk(
         let weights = engine.weights();
         let (v, val_failed) = validate(
             &weights,
-            &val_set,
+            val_set.as_ref(),
             settings.val_points.max(8),
             settings.val_max_angle_deg,
             val_loop,

@@ -222,3 +222,67 @@ fn settings_files_name_only_what_they_change() {
     let s = read_settings(&p).unwrap();
     assert_eq!(s.engine, EngineKind::Burn);
 }
+
+/// `mesh` as OFF text.
+fn off(mesh: &pnlk_geom::TriangleMesh) -> String {
+    let mut s = format!("OFF\n{} {} 0\n", mesh.vertices.len(), mesh.triangles.len());
+    for v in &mesh.vertices {
+        s += &format!("{} {} {}\n", v[0], v[1], v[2]);
+    }
+    for f in &mesh.triangles {
+        s += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
+    }
+    s
+}
+
+#[test]
+fn a_run_trains_on_a_modelnet_tree_and_names_one_it_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("modelnet");
+    let shapes = [
+        pnlk_geom::shapes::asymmetric_assembly(),
+        pnlk_geom::shapes::cuboid([1.0, 0.5, 0.3]),
+    ];
+    for (cat, shape) in ["airplane", "bathtub"].iter().zip(&shapes) {
+        for split in ["train", "test"] {
+            let d = root.join(cat).join(split);
+            std::fs::create_dir_all(&d).unwrap();
+            for i in 0..2 {
+                std::fs::write(d.join(format!("{cat}_{split}_{i}.off")), off(shape)).unwrap();
+            }
+        }
+    }
+    let s = tiny()
+        .with_epochs(1)
+        .with_val_points(48)
+        .with_modelnet40(Some(root.display().to_string()));
+    let out = dir.path().join("run");
+    let log = train_lk(&s, &out, false, &Default::default(), |_| {}).unwrap();
+    assert_eq!(log.len(), 1);
+    assert!(log[0].loss.is_finite() && log[0].loss > 0.0, "{:?}", log[0]);
+    assert!(out.join("best.safetensors").is_file());
+    // The settings record the data, so --resume trains on the same shapes.
+    let saved = read_settings(&out.join("config.json")).unwrap();
+    assert_eq!(
+        saved.modelnet40.as_deref(),
+        Some(root.display().to_string().as_str())
+    );
+
+    // A tree without the train split, and a folder that does not exist, are named.
+    let flat = dir.path().join("flat/airplane");
+    std::fs::create_dir_all(&flat).unwrap();
+    std::fs::write(flat.join("a.off"), off(&shapes[0])).unwrap();
+    for bad in [dir.path().join("flat"), dir.path().join("absent")] {
+        let s = tiny().with_modelnet40(Some(bad.display().to_string()));
+        let e = train_lk(
+            &s,
+            &dir.path().join("bad"),
+            false,
+            &Default::default(),
+            |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains(&bad.display().to_string()), "{e}");
+    }
+}

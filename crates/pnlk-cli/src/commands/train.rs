@@ -2,6 +2,7 @@
 
 use crate::progress;
 use indicatif::ProgressBar;
+use pnlk_lab::eval::angle::DataSpec;
 use pnlk_train::classifier::{TrainClassifierSettings, train_classifier};
 use pnlk_train::progress::Event;
 use pnlk_train::settings::{
@@ -12,7 +13,8 @@ use std::path::PathBuf;
 
 #[derive(clap::Subcommand)]
 pub enum What {
-    /// Train PointNetLK end to end (the unrolled LK loop) on the procedural shapes.
+    /// Train PointNetLK end to end (the unrolled LK loop) on the procedural shapes or
+    /// ModelNet40.
     Lk(LkArgs),
     /// Pretrain PointNet as a classifier of the procedural families (its PointNet then
     /// initialises `train lk --init DIR/pointnet.safetensors`).
@@ -120,6 +122,11 @@ pub struct LkArgs {
     /// Override: halve the learning rate every this many epochs (0: never).
     #[arg(long)]
     halve_every: Option<usize>,
+    /// Override: the shapes, `procedural` (pnlk's seen families) or `modelnet40=DIR`
+    /// (ModelNet40's first half of the categories, the `.off` tree or the HDF5 release; train
+    /// split, validation on their test split).
+    #[arg(long, value_name = "SPEC")]
+    data: Option<DataSpec>,
 }
 
 pub fn run(w: What) -> anyhow::Result<()> {
@@ -281,6 +288,15 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.halve_every {
         s.halve_every = v;
+    }
+    match a.data {
+        None => {}
+        Some(DataSpec::Procedural) => s.modelnet40 = None,
+        Some(DataSpec::ModelNet40(dir)) => s.modelnet40 = Some(dir.display().to_string()),
+        Some(DataSpec::File(f)) => anyhow::bail!(
+            "--data {}: training takes `procedural` or `modelnet40=DIR`, not a file",
+            f.display()
+        ),
     }
     let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
     if a.device != "cpu" && s.engine != EngineKind::Burn {
