@@ -2,17 +2,17 @@
 //! 1024-512-256-C with BatchNorm, ReLU and dropout), with rotation about z and jitter as
 //! augmentation. Its PointNet initialises `pnlk train lk` (`--init`), as in the paper.
 
-use crate::engine::tensor3;
+use crate::engine::{Step, tensor3};
+use crate::epoch::{Batching, pass};
 use crate::pointnet::{PointNet, PointNetModelConfig};
 use crate::progress::Event;
-use crate::run::{TrainError, atomic};
+use crate::run::{TrainError, atomic, write_log};
 use burn::module::Module;
 use burn::nn::{BatchNorm, BatchNormConfig, Dropout, DropoutConfig, Linear, LinearConfig};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::{log_softmax, relu};
-use pnlk_data::loader::BatchLoader;
 use pnlk_data::procedural::{Family, ProceduralSet};
 use pnlk_data::{Dataset, Sample};
 use pnlk_geom::rng;
@@ -233,7 +233,7 @@ pub fn train_classifier(
     let files = ClassifierFiles {
         dir: dir.to_path_buf(),
     };
-    atomic(&files.settings(), |p| s.save(p).map_err(|e| e.to_string()))?;
+    atomic(&files.settings(), |p| s.save(p))?;
     let families: Vec<Family> = if s.all_families {
         Family::ALL.to_vec()
     } else {
@@ -262,74 +262,61 @@ pub fn train_classifier(
     let mut best = -1.0;
     for epoch in 0..s.epochs {
         let start = Instant::now();
-        let loader = BatchLoader::new(
+        let batching = Batching {
+            size: s.batch_size,
+            seed: s.seed,
+            workers: s.workers,
+        };
+        let (mut right, mut seen) = (0usize, 0usize);
+        let trained = pass(
             train.clone(),
-            s.batch_size,
-            epoch as u64,
-            s.seed,
-            s.workers.max(1),
-            true,
-        );
-        let batches = loader.batches();
-        let (mut sum, mut steps, mut right, mut seen, mut skipped) =
-            (0.0, 0usize, 0usize, 0usize, 0usize);
-        for (bi, batch) in loader.enumerate() {
-            let batch = batch?;
-            if batch.len() < 2 {
-                continue; // BatchNorm needs two samples
-            }
-            let clouds: Vec<Vec<[f32; 3]>> = batch
-                .iter()
-                .enumerate()
-                .map(|(k, x)| {
-                    augment(
-                        x,
-                        s.points,
-                        s.jitter,
-                        s.seed ^ ((epoch as u64) << 32) ^ (bi * s.batch_size + k) as u64,
-                    )
-                })
-                .collect();
-            let labels: Vec<usize> = batch.iter().map(|x| class_of(&families, x.label)).collect();
-            let logits = model.forward(tensor3(&refs(&clouds), device));
-            let predicted = argmax_rows(logits.clone().detach());
-            right += predicted
-                .iter()
-                .zip(&labels)
-                .filter(|(a, b)| a == b)
-                .count();
-            seen += labels.len();
-            let loss = (log_softmax(logits, 1) * one_hot(&labels, classes, device))
-                .sum()
-                .neg()
-                .div_scalar(labels.len() as f64);
-            let v = loss
-                .clone()
-                .into_data()
-                .try_to_vec::<f32>()
-                .unwrap_or_default();
-            let Some(&lv) = v.first().filter(|x| x.is_finite()) else {
-                skipped += 1;
-                progress(Event::Skipped {
-                    epoch: epoch + 1,
-                    batch: bi + 1,
-                    reason: "a non-finite loss".into(),
-                });
-                continue;
-            };
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(s.learning_rate, model, grads);
-            sum += lv as f64;
-            steps += 1;
-            progress(Event::Step {
-                epoch: epoch + 1,
-                epochs: s.epochs,
-                batch: bi + 1,
-                batches,
-                loss: sum / steps as f64,
-            });
-        }
-        let step_seconds = start.elapsed().as_secs_f64() / steps.max(1) as f64;
+            &batching,
+            (epoch, s.epochs),
+            |bi, batch| {
+                if batch.len() < 2 {
+                    return Ok(Step::Skipped("fewer than 2 samples (BatchNorm)".into()));
+                }
+                let clouds: Vec<Vec<[f32; 3]>> = batch
+                    .iter()
+                    .enumerate()
+                    .map(|(k, x)| {
+                        augment(
+                            x,
+                            s.points,
+                            s.jitter,
+                            s.seed ^ ((epoch as u64) << 32) ^ (bi * s.batch_size + k) as u64,
+                        )
+                    })
+                    .collect();
+                let labels: Vec<usize> =
+                    batch.iter().map(|x| class_of(&families, x.label)).collect();
+                let logits = model.forward(tensor3(&refs(&clouds), device));
+                let predicted = argmax_rows(logits.clone().detach());
+                right += predicted
+                    .iter()
+                    .zip(&labels)
+                    .filter(|(a, b)| a == b)
+                    .count();
+                seen += labels.len();
+                let loss = (log_softmax(logits, 1) * one_hot(&labels, classes, device))
+                    .sum()
+                    .neg()
+                    .div_scalar(labels.len() as f64);
+                let v = loss
+                    .clone()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap_or_default();
+                let Some(&lv) = v.first().filter(|x| x.is_finite()) else {
+                    return Ok(Step::Skipped("a non-finite loss".into()));
+                };
+                let grads = GradientsParams::from_grads(loss.backward(), &model);
+                model = optim.step(s.learning_rate, model.clone(), grads);
+                Ok(Step::Done([lv as f64, 0.0, 0.0]))
+            },
+            &mut progress,
+        )?;
+        let step_seconds = start.elapsed().as_secs_f64() / trained.steps.max(1) as f64;
         // Validation in inference mode (running statistics, no dropout).
         let eval = model.valid();
         let (mut vr, mut vn) = (0usize, 0usize);
@@ -353,33 +340,22 @@ pub fn train_classifier(
         }
         let e = ClassifierEpoch {
             epoch: epoch + 1,
-            loss: sum / steps.max(1) as f64,
+            loss: trained.mean(0),
             train_accuracy: right as f64 / seen.max(1) as f64,
             val_accuracy: vr as f64 / vn.max(1) as f64,
             seconds: start.elapsed().as_secs_f64(),
             step_seconds,
-            skipped,
+            skipped: trained.skipped,
         };
         progress(Event::ClassifierEpoch(&e));
         if e.val_accuracy > best {
             best = e.val_accuracy;
             let w = model.pointnet.valid().to_weights(&s.model);
-            atomic(&files.pointnet(), |p| {
-                pnlk::checkpoint::save_model(p, &w).map_err(|e| e.to_string())
-            })?;
-            atomic(&files.classifier(), |p| {
-                model
-                    .clone()
-                    .into_record()
-                    .save(p)
-                    .map_err(|e| e.to_string())
-            })?;
+            atomic(&files.pointnet(), |p| pnlk::checkpoint::save_model(p, &w))?;
+            atomic(&files.classifier(), |p| model.clone().into_record().save(p))?;
         }
         log.push(e);
-        let csv = pnlk_io::csv_bytes(&log).map_err(TrainError::io(&files.log_csv()))?;
-        atomic(&files.log_csv(), |p| {
-            std::fs::write(p, &csv).map_err(|e| e.to_string())
-        })?;
+        write_log(&files.log_csv(), &log)?;
     }
     Ok(log)
 }

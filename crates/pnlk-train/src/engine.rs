@@ -130,15 +130,9 @@ impl Engine for BurnEngine {
 
     fn save(&self, files: &RunFiles) -> Result<(), TrainError> {
         atomic(&files.module(), |p| {
-            self.model
-                .clone()
-                .into_record()
-                .save(p)
-                .map_err(|e| e.to_string())
+            self.model.clone().into_record().save(p)
         })?;
-        atomic(&files.optimizer(), |p| {
-            self.optim.save(p).map_err(|e| e.to_string())
-        })
+        atomic(&files.optimizer(), |p| self.optim.save(p))
     }
 
     fn load(&mut self, files: &RunFiles) -> Result<(), TrainError> {
@@ -226,9 +220,7 @@ impl Engine for FusedEngine {
 
     fn save(&self, files: &RunFiles) -> Result<(), TrainError> {
         let bytes = self.adam.to_bytes();
-        atomic(&files.adam(), |p| {
-            std::fs::write(p, &bytes).map_err(|e| e.to_string())
-        })
+        atomic(&files.adam(), |p| std::fs::write(p, &bytes))
     }
 
     fn load(&mut self, files: &RunFiles) -> Result<(), TrainError> {

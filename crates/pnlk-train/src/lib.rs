@@ -4,6 +4,7 @@
 
 pub mod classifier;
 pub mod engine;
+mod epoch;
 pub mod fused;
 pub mod lk;
 pub mod pointnet;

@@ -80,9 +80,15 @@ impl RunFiles {
 
 /// Writes `path` atomically through `write`, which writes the file it is given (a temporary
 /// beside `path`, renamed over it once complete; see [`pnlk_io::write_atomic_with`]).
-pub(crate) fn atomic(
+pub(crate) fn atomic<E: std::fmt::Display>(
     path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), String>,
+    write: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), TrainError> {
     pnlk_io::write_atomic_with(path, write).map_err(TrainError::io(path))
+}
+
+/// Writes a run's per-epoch log to `path` as CSV, atomically.
+pub(crate) fn write_log<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<(), TrainError> {
+    let csv = pnlk_io::csv_bytes(rows).map_err(TrainError::io(path))?;
+    pnlk_io::write_atomic(path, &csv).map_err(TrainError::io(path))
 }

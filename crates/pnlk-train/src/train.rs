@@ -2,14 +2,14 @@
 //! ModelNet40, with validation, atomic best/last checkpoints every epoch, and resumption with
 //! the optimizer state.
 
-use crate::engine::{BurnEngine, Engine, FusedEngine, Pair, Step};
+use crate::engine::{BurnEngine, Engine, FusedEngine, Pair};
+use crate::epoch::{Batching, Pass, pass};
 use crate::progress::Event;
-use crate::run::{RunFiles, TrainError, atomic};
+use crate::run::{RunFiles, TrainError, atomic, write_log};
 use crate::settings::{EngineKind, PointNetMode, TrainLkSettings};
 use burn::prelude::*;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FusedPointNet, PointNetWeights};
-use pnlk_data::loader::BatchLoader;
 use pnlk_data::modelnet::{HALF1, ModelNetSet, PointSource, Split};
 use pnlk_data::procedural::{Family, ProceduralSet};
 use pnlk_data::{Dataset, Sample, Spread};
@@ -236,63 +236,39 @@ pub fn train_lk(
             epochs_done: state.epochs_done,
         });
     }
-    atomic(&files.settings(), |p| {
-        settings.save(p).map_err(|e| e.to_string())
-    })?;
+    atomic(&files.settings(), |p| settings.save(p))?;
     for epoch in state.epochs_done..settings.epochs {
         let start = Instant::now();
         let halvings = epoch.checked_div(settings.halve_every).unwrap_or(0);
         let lr = settings.learning_rate * 0.5f64.powi(halvings as i32);
-        let loader = BatchLoader::new(
-            train_set.clone(),
-            settings.batch_size,
-            epoch as u64,
-            settings.seed,
-            settings.workers.max(1),
-            true,
-        );
-        let batches = loader.batches();
-        let (mut sum, mut sum_f, mut sum_p, mut steps, mut skipped) =
-            (0.0, 0.0, 0.0, 0usize, 0usize);
-        for (bi, batch) in loader.enumerate() {
-            if fixed {
-                break;
-            }
-            let batch = batch?;
-            let pairs: Vec<Pair> = batch
-                .iter()
-                .enumerate()
-                .map(|(k, s)| {
-                    let seed = settings.seed.wrapping_mul(1_000_003)
-                        ^ ((epoch as u64) << 32)
-                        ^ (bi * settings.batch_size + k) as u64;
-                    pair(s, settings.points, settings.exact_copy, seed, settings)
-                })
-                .collect();
-            let values = match engine.step(&pairs, lr)? {
-                Step::Done(values) => values,
-                Step::Skipped(reason) => {
-                    skipped += 1;
-                    progress(Event::Skipped {
-                        epoch: epoch + 1,
-                        batch: bi + 1,
-                        reason,
-                    });
-                    continue;
-                }
-            };
-            sum += values[0];
-            sum_f += values[1];
-            sum_p += values[2];
-            steps += 1;
-            progress(Event::Step {
-                epoch: epoch + 1,
-                epochs: settings.epochs,
-                batch: bi + 1,
-                batches,
-                loss: sum / steps as f64,
-            });
-        }
+        let batching = Batching {
+            size: settings.batch_size,
+            seed: settings.seed,
+            workers: settings.workers,
+        };
+        let trained = if fixed {
+            Pass::default()
+        } else {
+            pass(
+                train_set.clone(),
+                &batching,
+                (epoch, settings.epochs),
+                |bi, batch| {
+                    let pairs: Vec<Pair> = batch
+                        .iter()
+                        .enumerate()
+                        .map(|(k, s)| {
+                            let seed = settings.seed.wrapping_mul(1_000_003)
+                                ^ ((epoch as u64) << 32)
+                                ^ (bi * settings.batch_size + k) as u64;
+                            pair(s, settings.points, settings.exact_copy, seed, settings)
+                        })
+                        .collect();
+                    engine.step(&pairs, lr)
+                },
+                &mut progress,
+            )?
+        };
         let train_seconds = start.elapsed().as_secs_f64();
         let weights = engine.weights();
         let (v, val_failed) = validate(
@@ -302,18 +278,17 @@ pub fn train_lk(
             settings.val_max_angle_deg,
             val_loop,
         )?;
-        let n = steps.max(1) as f64;
         let entry = EpochLog {
             epoch: epoch + 1,
-            loss: sum / n,
-            loss_features: sum_f / n,
-            loss_pose: sum_p / n,
-            skipped,
+            loss: trained.mean(0),
+            loss_features: trained.mean(1),
+            loss_pose: trained.mean(2),
+            skipped: trained.skipped,
             val_success: v.success_rate,
             val_rotation_deg: v.median_rotation_deg,
             val_translation: v.median_translation,
             seconds: start.elapsed().as_secs_f64(),
-            step_seconds: train_seconds / n,
+            step_seconds: train_seconds / trained.steps.max(1) as f64,
             val_failed,
         };
         progress(Event::LkEpoch(&entry));
@@ -324,27 +299,18 @@ pub fn train_lk(
             || (entry.val_success == state.best_val_success
                 && entry.val_rotation_deg < state.best_val_rotation_deg)
             || state.log.is_empty();
-        atomic(&files.last(), |p| {
-            pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())
-        })?;
+        atomic(&files.last(), |p| pnlk::checkpoint::save_model(p, &weights))?;
         engine.save(&files)?;
         if better {
-            atomic(&files.best(), |p| {
-                pnlk::checkpoint::save_model(p, &weights).map_err(|e| e.to_string())
-            })?;
+            atomic(&files.best(), |p| pnlk::checkpoint::save_model(p, &weights))?;
             state.best_val_success = entry.val_success;
             state.best_val_rotation_deg = entry.val_rotation_deg;
         }
         state.log.push(entry);
         state.epochs_done = epoch + 1;
-        let csv = pnlk_io::csv_bytes(&state.log).map_err(TrainError::io(&files.log_csv()))?;
-        atomic(&files.log_csv(), |p| {
-            std::fs::write(p, &csv).map_err(|e| e.to_string())
-        })?;
+        write_log(&files.log_csv(), &state.log)?;
         let json = serde_json::to_string_pretty(&state).unwrap_or_default();
-        atomic(&files.state(), |p| {
-            std::fs::write(p, &json).map_err(|e| e.to_string())
-        })?;
+        atomic(&files.state(), |p| std::fs::write(p, &json))?;
     }
     Ok(state.log)
 }
