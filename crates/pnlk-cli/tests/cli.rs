@@ -243,3 +243,176 @@ fn demo_prints_a_row_per_angle() {
     assert_eq!(rows.len(), 10, "{out}");
     assert!(rows[0].contains("0°") && rows[9].contains("90°"), "{out}");
 }
+
+/// The argument space a little: sizes 0 and 1, the largest seed, empty lists, negative and
+/// huge values. Every run ends without a panic, and a failure says why in one `error:` line
+/// (or clap's usage message).
+#[test]
+fn no_flag_value_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let (shape, _) = write_box(dir.path());
+    let shape = s(&shape).to_string();
+    let out = dir.path().join("out");
+    let out = s(&out).to_string();
+    let max = u64::MAX.to_string();
+    let runs: Vec<Vec<&str>> = vec![
+        vec![
+            "register",
+            &shape,
+            &shape,
+            "--points",
+            "0",
+            "--max-iter",
+            "1",
+        ],
+        vec![
+            "register",
+            &shape,
+            &shape,
+            "--points",
+            "1",
+            "--max-iter",
+            "1",
+        ],
+        vec!["register", &shape, &shape, "--points", "3", "--seed", &max],
+        vec![
+            "register",
+            &shape,
+            &shape,
+            "--max-iter",
+            "0",
+            "--xtol",
+            "-1",
+        ],
+        vec!["register", &shape, &shape, "--delta", "0"],
+        vec!["register", &shape, &shape, "--delta", "nan", "--json"],
+        vec![
+            "register",
+            &shape,
+            &shape,
+            "--refine",
+            "icp",
+            "--refine-max-iter",
+            "0",
+        ],
+        vec![
+            "register",
+            &shape,
+            &shape,
+            "--refine",
+            "icp",
+            "--refine-max-distance",
+            "-1",
+        ],
+        vec!["icp", &shape, &shape, "--max-iter", "0"],
+        vec!["icp", &shape, &shape, "--trim", "1"],
+        vec!["icp", &shape, &shape, "--trim", "-0.5"],
+        vec!["icp", &shape, &shape, "--max-distance", "0"],
+        vec!["sample", &shape, "--points", "0", "--out", &out],
+        vec![
+            "sample", &shape, "--points", "1", "--seed", &max, "--out", &out,
+        ],
+        vec![
+            "perturb", &shape, "--angle", "180", "--seed", &max, "--out", &out,
+        ],
+        vec!["perturb", &shape, "--angle", "nan", "--out", &out],
+        vec![
+            "perturb",
+            &shape,
+            "--angle",
+            "10",
+            "--resample",
+            "0",
+            "--out",
+            &out,
+        ],
+        vec![
+            "perturb", &shape, "--angle", "10", "--noise", "-1", "--out", &out,
+        ],
+        vec!["eval", "time", "--out", &out, "--sizes", "0"],
+        vec![
+            "eval",
+            "time",
+            "--out",
+            &out,
+            "--sizes",
+            "16",
+            "--repeats",
+            "0",
+        ],
+        vec!["eval", "angle", "--out", &out, "--trials", "0"],
+        vec!["eval", "angle", "--out", &out, "--step", "0"],
+        vec![
+            "eval",
+            "angle",
+            "--out",
+            &out,
+            "--trials",
+            "1",
+            "--max-angle",
+            "0",
+            "--points",
+            "1",
+            "--shapes",
+            "1",
+        ],
+        vec![
+            "eval",
+            "angle",
+            "--out",
+            &out,
+            "--trials",
+            "1",
+            "--max-angle",
+            "0",
+            "--shapes",
+            "0",
+        ],
+        vec!["eval", "angle", "--out", &out, "--methods", ""],
+        vec!["eval", "angle", "--out", &out, "--protocols", ""],
+        vec![
+            "eval", "noise", "--out", &out, "--trials", "1", "--noise", "", "--shapes", "1",
+        ],
+        vec![
+            "eval", "cost", "--out", &out, "--steps", "0", "--points", "1",
+        ],
+        vec![
+            "eval", "cost", "--out", &out, "--steps", "1", "--seed", &max,
+        ],
+        vec!["demo", "--points", "1"],
+        vec!["demo", "--trials", "0"],
+        vec!["bench", "--repeats", "0"],
+        vec!["train", "lk", "--out", &out, "--epochs", "0"],
+        vec!["train", "lk", "--out", &out, "--batch-size", "0"],
+        vec!["train", "lk", "--out", &out, "--points", "1"],
+        vec!["train", "lk", "--out", &out, "--data", "nowhere.off"],
+        vec!["train", "classifier", "--out", &out, "--batch-size", "1"],
+    ];
+    // Settings that leave nothing to run are errors, not empty reports.
+    for args in [
+        vec![
+            "eval", "angle", "--out", &out, "--trials", "1", "--shapes", "0",
+        ],
+        vec!["eval", "noise", "--out", &out, "--trials", "0"],
+        vec![
+            "eval", "angle", "--out", &out, "--trials", "1", "--points", "1",
+        ],
+    ] {
+        let e = fails(&args);
+        assert!(e.contains("shapes") || e.contains("trial"), "{e}");
+    }
+    for args in &runs {
+        let o = pnlk(args);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_ne!(o.status.code(), Some(101), "pnlk {args:?} panicked: {e}");
+        assert!(!e.contains("panicked"), "pnlk {args:?}: {e}");
+        if !o.status.success() {
+            assert!(e.starts_with("error: "), "pnlk {args:?}: {e}");
+            let usage = e.contains("Usage:") || e.contains("For more information");
+            assert!(
+                usage || e.trim_end().lines().count() == 1,
+                "pnlk {args:?}: {e}"
+            );
+        }
+    }
+}

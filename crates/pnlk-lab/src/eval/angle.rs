@@ -52,6 +52,9 @@ impl std::str::FromStr for DataSpec {
 /// The groups `specs` name: `shapes` per procedural family or ModelNet category, a file's
 /// surface densely sampled (10 000 points); all in the unit box.
 pub fn groups(specs: &[DataSpec], shapes: usize, seed: u64) -> Result<Vec<Group>, LabError> {
+    if shapes == 0 {
+        return Err(LabError::Settings("--shapes must be at least 1".into()));
+    }
     let mut out = Vec::new();
     for spec in specs {
         match spec {
@@ -207,6 +210,9 @@ impl AngleConfig {
     }
 }
 
+/// The fewest points per cloud [`run`] accepts.
+pub const MIN_POINTS: usize = 8;
+
 /// Runs every trial; `tick(done, total)` is called after each pair (all methods).
 pub fn run(
     groups: &[Group],
@@ -214,6 +220,12 @@ pub fn run(
     cfg: &AngleConfig,
     mut tick: impl FnMut(usize, usize),
 ) -> Result<Vec<Trial>, GeomError> {
+    if cfg.trials == 0 || cfg.points < MIN_POINTS {
+        return Err(GeomError::InvalidParameter(format!(
+            "an angle grid needs at least 1 trial and {MIN_POINTS} points per cloud (got {} and {})",
+            cfg.trials, cfg.points
+        )));
+    }
     let total = cfg.pair_count(groups);
     let mut done = 0;
     let mut trials = Vec::new();
