@@ -249,7 +249,7 @@ pub fn train_classifier(
     let val = mk(s.val_shapes_per_family.max(1), s.seed ^ 0x0C1A_55E5);
     let classes = families.len();
     let init = pnlk::model::PointNetWeights::random(s.model.to_pnlk(), s.seed);
-    let pointnet = PointNet::from_weights(&init, device).map_err(TrainError::Model)?;
+    let pointnet = PointNet::from_weights(&init, device)?;
     let mut model = Classifier::new(
         pointnet,
         s.model.to_pnlk().dim(),

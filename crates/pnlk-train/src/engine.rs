@@ -1,7 +1,7 @@
 //! The training engines behind `pnlk train lk`: one step on a batch, the weights, and the
 //! state kept for `--resume`. The epoch loop in [`crate::train`] is the same for both.
 
-use crate::fused::{Adam, Mlp, StepConfig, TrainPair, lk_step};
+use crate::fused::{Adam, Mlp, StepConfig, StepError, TrainPair, lk_step};
 use crate::lk::{TrainLkConfig, lk_forward, lk_loss};
 use crate::pointnet::{PointNet, PointNetModelConfig};
 use crate::run::{RunFiles, TrainError, atomic};
@@ -58,7 +58,7 @@ impl BurnEngine {
         device: &Device,
     ) -> Result<Self, TrainError> {
         if s.translation_weight != 1.0 || s.feature_weight != 1.0 || s.pose_norm {
-            return Err(TrainError::Model(
+            return Err(TrainError::Settings(
                 "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 and pose_norm false (the fused engine has them)".into(),
             ));
         }
@@ -66,7 +66,7 @@ impl BurnEngine {
             (s.clip_norm > 0.0).then_some(GradientClippingConfig::Norm(s.clip_norm as f32)),
         );
         Ok(Self {
-            model: PointNet::from_weights(init, device).map_err(TrainError::Model)?,
+            model: PointNet::from_weights(init, device)?,
             optim: adam.init(),
             cfg: TrainLkConfig {
                 iterations: s.iterations,
@@ -161,7 +161,7 @@ pub struct FusedEngine {
 impl FusedEngine {
     /// Starts from `init` (BatchNorm folded in).
     pub fn new(init: &PointNetWeights, s: &TrainLkSettings) -> Result<Self, TrainError> {
-        let mlp = Mlp::from_weights(init).map_err(TrainError::Model)?;
+        let mlp = Mlp::from_weights(init)?;
         Ok(Self {
             adam: Adam::new(&mlp),
             mlp,
@@ -198,7 +198,11 @@ impl Engine for FusedEngine {
         let mut out = match lk_step(&self.mlp, &pairs, &self.cfg) {
             Ok(o) => o,
             // A singular Jacobian in one pair: skip the batch like a non-finite loss.
-            Err(e) => return Ok(Step::Skipped(e.to_string())),
+            Err(e @ StepError::SingularJacobian(_)) => return Ok(Step::Skipped(e.to_string())),
+            Err(StepError::EmptyBatch) => {
+                return Err(TrainError::Settings("an empty training batch".into()));
+            }
+            Err(StepError::Model(e)) => return Err(e.into()),
         };
         if out.loss.iter().any(|v| !v.is_finite()) {
             return Ok(Step::Skipped(format!("a non-finite loss {:?}", out.loss)));
@@ -219,16 +223,19 @@ impl Engine for FusedEngine {
     }
 
     fn save(&self, files: &RunFiles) -> Result<(), TrainError> {
-        let bytes = self.adam.to_bytes();
+        let bytes = self
+            .adam
+            .to_bytes()
+            .map_err(TrainError::io(&files.adam()))?;
         atomic(&files.adam(), |p| std::fs::write(p, &bytes))
     }
 
     fn load(&mut self, files: &RunFiles) -> Result<(), TrainError> {
         let m = pnlk::checkpoint::load_model(&files.last(), &self.mlp.config)
             .map_err(TrainError::io(&files.last()))?;
-        self.mlp = Mlp::from_weights(&m.weights).map_err(TrainError::Model)?;
+        self.mlp = Mlp::from_weights(&m.weights)?;
         let bytes = std::fs::read(files.adam()).map_err(TrainError::io(&files.adam()))?;
-        self.adam = Adam::from_bytes(&self.mlp, &bytes).map_err(TrainError::Model)?;
+        self.adam = Adam::from_bytes(&self.mlp, &bytes).map_err(TrainError::io(&files.adam()))?;
         Ok(())
     }
 }

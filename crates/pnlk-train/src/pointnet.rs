@@ -8,8 +8,8 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::activation::relu;
 use pnlk::model::{
-    BatchNorm as BnWeights, FeatureExtractor, Layer, PointNetConfig, PointNetWeights, Pooling,
-    transpose,
+    BatchNorm as BnWeights, FeatureExtractor, InvalidModel, Layer, PointNetConfig, PointNetWeights,
+    Pooling, transpose,
 };
 
 /// Describes a burn PointNet.
@@ -169,8 +169,8 @@ impl PointNet {
     }
 
     /// A model holding `w` (BatchNorm statistics included) on `device`.
-    pub fn from_weights(w: &PointNetWeights, device: &Device) -> Result<Self, String> {
-        w.validate().map_err(|e| e.0)?;
+    pub fn from_weights(w: &PointNetWeights, device: &Device) -> Result<Self, InvalidModel> {
+        w.validate()?;
         let cfg = PointNetModelConfig::from_pnlk(&w.config);
         let mut model = cfg.init(device);
         for (i, l) in w.layers.iter().enumerate() {
@@ -188,10 +188,10 @@ impl PointNet {
                     bn.running_var = RunningState::new(tensor1(&b.var, device));
                 }
                 None => {
-                    return Err(format!(
+                    return Err(InvalidModel(format!(
                         "layer {}: the burn model needs BatchNorm parameters",
                         i + 1
-                    ));
+                    )));
                 }
             }
         }

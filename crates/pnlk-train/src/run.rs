@@ -16,9 +16,9 @@ pub enum TrainError {
     /// Settings that cannot be run.
     #[error("{0}")]
     Settings(String),
-    /// A model that cannot be used (wrong widths, NaN, a bad file).
-    #[error("{0}")]
-    Model(String),
+    /// A model that cannot be used (wrong widths, NaN, missing BatchNorm).
+    #[error(transparent)]
+    Model(#[from] pnlk::model::InvalidModel),
     /// A sample of the data set could not be made or read.
     #[error(transparent)]
     Data(#[from] pnlk_data::DataError),

@@ -184,13 +184,27 @@ pub fn read_json_or_toml<T: serde::Serialize + serde::de::DeserializeOwned>(
     };
     let mut base = serde_json::to_value(defaults).map_err(TrainError::io(path))?;
     merge(&mut base, value, "")
-        .map_err(|e| TrainError::Settings(format!("{}: {e}", path.display())))?;
+        .map_err(|unknown| TrainError::Settings(format!("{}: {unknown}", path.display())))?;
     serde_json::from_value(base).map_err(TrainError::io(path))
+}
+
+/// A settings file's key that the settings do not have.
+#[derive(Debug, thiserror::Error)]
+#[error("unknown setting {path:?} (known here: {known:?})")]
+struct UnknownSetting {
+    /// The key, with its tables (`model.pooling`).
+    path: String,
+    /// The keys of that table.
+    known: Vec<String>,
 }
 
 /// Merges `over` into `base`; a key that `base` does not have is an error (a misspelt or
 /// misplaced setting would otherwise be ignored without a word).
-fn merge(base: &mut serde_json::Value, over: serde_json::Value, at: &str) -> Result<(), String> {
+fn merge(
+    base: &mut serde_json::Value,
+    over: serde_json::Value,
+    at: &str,
+) -> Result<(), UnknownSetting> {
     match (base, over) {
         (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
             for (k, v) in o {
@@ -200,8 +214,10 @@ fn merge(base: &mut serde_json::Value, over: serde_json::Value, at: &str) -> Res
                     format!("{at}.{k}")
                 };
                 let Some(slot) = b.get_mut(&k) else {
-                    let known: Vec<&String> = b.keys().collect();
-                    return Err(format!("unknown setting {path:?} (known here: {known:?})"));
+                    return Err(UnknownSetting {
+                        path,
+                        known: b.keys().cloned().collect(),
+                    });
                 };
                 merge(slot, v, &path)?;
             }

@@ -88,7 +88,7 @@ fn validate(
     max_angle: f64,
     lk: LkConfig,
 ) -> Result<(Summary, usize), TrainError> {
-    let net = FusedPointNet::new(weights).map_err(|e| TrainError::Model(e.0))?;
+    let net = FusedPointNet::new(weights)?;
     let lk = LkConfig {
         max_iterations: 10,
         ..lk
@@ -171,7 +171,7 @@ fn initial_weights(settings: &TrainLkSettings) -> Result<(PointNetWeights, bool)
             let m = pnlk::checkpoint::load_model(path, &settings.model.to_pnlk())
                 .map_err(TrainError::io(path))?;
             if m.weights.config.widths != settings.model.widths {
-                return Err(TrainError::Model(format!(
+                return Err(TrainError::Settings(format!(
                     "{}: layer widths {:?}, the settings ask for {:?}",
                     path.display(),
                     m.weights.config.widths,

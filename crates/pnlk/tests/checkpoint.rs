@@ -79,7 +79,7 @@ fn every_reference_layout_is_recognised() {
         ),
     ];
     for (layout, t) in cases {
-        let m = parse_model(&safetensors::write(&t, &BTreeMap::new()), &base).unwrap();
+        let m = parse_model(&safetensors::write(&t, &BTreeMap::new()).unwrap(), &base).unwrap();
         assert_eq!(m.layout, layout);
         assert_eq!(m.weights.layers, w.layers, "{layout:?}");
         assert_eq!(
@@ -105,7 +105,7 @@ fn every_reference_layout_is_recognised() {
             format!("{b}.{}", j.parse::<usize>().unwrap() + 1)
         },
     );
-    let m = parse_model(&safetensors::write(&t, &BTreeMap::new()), &base).unwrap();
+    let m = parse_model(&safetensors::write(&t, &BTreeMap::new()).unwrap(), &base).unwrap();
     assert_eq!((m.layout, &m.weights.layers), (Layout::Ptlk, &w5.layers));
 }
 
@@ -139,7 +139,7 @@ fn own_format_saves_atomically_and_carries_its_config() {
 fn malformed_model_files_fail_cleanly() {
     let base = PointNetConfig::default();
     let w = random(vec![3, 8, 16]);
-    let good = model_bytes(&w);
+    let good = model_bytes(&w).unwrap();
     let err = |b: &[u8]| match parse_model(b, &base) {
         Err(CheckpointError::Format(m)) => m,
         Err(e) => e.to_string(),
@@ -159,7 +159,7 @@ fn malformed_model_files_fail_cleanly() {
         "encoder.weight".to_string(),
         Tensor::f32(vec![2, 2], vec![0.0; 4]),
     );
-    assert!(err(&safetensors::write(&t, &BTreeMap::new())).contains("no PointNet layers"));
+    assert!(err(&safetensors::write(&t, &BTreeMap::new()).unwrap()).contains("no PointNet layers"));
     // A layer whose input does not match the previous output.
     let mut t = renamed(
         &w,
@@ -170,11 +170,11 @@ fn malformed_model_files_fail_cleanly() {
         "feature_model.conv2.weight".into(),
         Tensor::f32(vec![16, 9, 1], vec![0.0; 144]),
     );
-    assert!(err(&safetensors::write(&t, &BTreeMap::new())).contains("inputs"));
+    assert!(err(&safetensors::write(&t, &BTreeMap::new()).unwrap()).contains("inputs"));
     // NaN weights.
     let mut nan = w.clone();
     nan.layers[1].weight[3] = f32::NAN;
-    assert!(err(&model_bytes(&nan)).contains("NaN"));
+    assert!(err(&model_bytes(&nan).unwrap()).contains("NaN"));
 }
 
 /// A protocol-2 pickle of `{"epoch": 3, "model": OrderedDict(name → tensor)}` as `torch.save`
@@ -304,4 +304,41 @@ fn a_zip_pytorch_checkpoint_is_read_without_executing_anything() {
     };
     let e = parse_model(&big, &PointNetConfig::default()).unwrap_err();
     assert!(e.to_string().contains("byte order"), "{e}");
+}
+
+#[test]
+fn every_dtype_decodes_to_its_f32_value() {
+    let dec = |dtype: &str, bytes: &[u8], n: usize| {
+        pnlk::checkpoint::Tensor::from_le_bytes(dtype, vec![n], bytes).map(|t| t.data)
+    };
+    // f16: 1, −2, the largest finite 65504, the smallest subnormal 2⁻²⁴.
+    let f16 = [0x00, 0x3C, 0x00, 0xC0, 0xFF, 0x7B, 0x01, 0x00];
+    assert_eq!(dec("F16", &f16, 4).unwrap(), vec![1.0, -2.0, 65504.0, 2f32.powi(-24)]);
+    // bf16: 1 and −0.5.
+    assert_eq!(dec("BF16", &[0x80, 0x3F, 0x00, 0xBF], 2).unwrap(), vec![1.0, -0.5]);
+    assert_eq!(dec("F64", &0.25f64.to_le_bytes(), 1).unwrap(), vec![0.25]);
+    assert_eq!(dec("I64", &(-7i64).to_le_bytes(), 1).unwrap(), vec![-7.0]);
+    assert_eq!(dec("I32", &3i32.to_le_bytes(), 1).unwrap(), vec![3.0]);
+    let e = dec("F32", &[0; 6], 2).unwrap_err().to_string();
+    assert!(e.contains("6 bytes") && e.contains("F32"), "{e}");
+    assert!(dec("U8", &[0], 1).unwrap_err().to_string().contains("U8"));
+    let huge = pnlk::checkpoint::Tensor::from_le_bytes("F32", vec![usize::MAX, 2], &[]);
+    assert!(huge.unwrap_err().to_string().contains("overflows"));
+}
+
+#[test]
+fn safetensors_files_round_trip_with_their_metadata_and_bad_ones_are_named() {
+    let mut t = BTreeMap::new();
+    t.insert("a".to_string(), Tensor::f32(vec![2, 2], vec![1.0, -2.0, 3.5, 0.0]));
+    t.insert("b".to_string(), Tensor::f32(vec![1], vec![7.0]));
+    let meta = BTreeMap::from([("k".to_string(), "v".to_string())]);
+    let bytes = safetensors::write(&t, &meta).unwrap();
+    assert!(safetensors::is_safetensors(&bytes));
+    let (back, back_meta) = safetensors::read(&bytes).unwrap();
+    assert_eq!((back, back_meta), (t, meta));
+    // Truncated data and a header that claims more than the file holds are errors.
+    for bad in [&bytes[..bytes.len() - 4], &bytes[..12]] {
+        let e = safetensors::read(bad).unwrap_err().to_string();
+        assert!(e.starts_with("safetensors: "), "{e}");
+    }
 }

@@ -75,7 +75,7 @@ fn legacy_pickle_and_safetensors_hold_the_same_weights() {
     assert_eq!(a.weights.config.widths, vec![3, 64, 64, 64, 128, 1024]);
     // Our own format round-trips, carrying the config.
     let ours = parse_model(
-        &model_bytes(&a.weights),
+        &model_bytes(&a.weights).unwrap(),
         &PointNetConfig {
             pooling: Pooling::Avg,
             ..base

@@ -219,7 +219,7 @@ fn classifier(a: ClassifierArgs) -> anyhow::Result<()> {
     if let Some(v) = a.seed {
         s.seed = v;
     }
-    let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
+    let device = pnlk_train::training_device(&a.device)?;
     let log = train_classifier(&s, &a.out, &device, reporter())?;
     if let Some(e) = log
         .iter()
@@ -298,7 +298,7 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
             f.display()
         ),
     }
-    let device = pnlk_train::training_device(&a.device).map_err(anyhow::Error::msg)?;
+    let device = pnlk_train::training_device(&a.device)?;
     if a.device != "cpu" && s.engine != EngineKind::Burn {
         anyhow::bail!(
             "--device {} needs --engine burn (the fused engine runs on the CPU)",

@@ -1,7 +1,7 @@
 //! Adam (Kingma & Ba) over the parameters of an [`Mlp`], with its state saved for `--resume`.
 
 use super::mlp::{Mlp, MlpGrads};
-use pnlk::checkpoint::Tensor;
+use pnlk::checkpoint::{CheckpointError, Tensor};
 use std::collections::BTreeMap;
 
 /// Adam's moments and step count.
@@ -52,7 +52,7 @@ impl Adam {
     }
 
     /// The state as safetensors bytes.
-    pub fn to_bytes(&self) -> Vec<u8> {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, CheckpointError> {
         let mut t = BTreeMap::new();
         for (name, g) in [("m", &self.m), ("v", &self.v)] {
             for (l, (w, b)) in g.w.iter().zip(&g.b).enumerate() {
@@ -71,23 +71,25 @@ impl Adam {
     }
 
     /// Reads a state written by [`Self::to_bytes`] for a model shaped like `mlp`.
-    pub fn from_bytes(mlp: &Mlp, bytes: &[u8]) -> Result<Self, String> {
-        let (tensors, metadata) =
-            pnlk::checkpoint::safetensors::read(bytes).map_err(|e| e.to_string())?;
+    pub fn from_bytes(mlp: &Mlp, bytes: &[u8]) -> Result<Self, CheckpointError> {
+        let bad = |m: String| CheckpointError::Format(m);
+        let (tensors, metadata) = pnlk::checkpoint::safetensors::read(bytes)?;
         let mut s = Self::new(mlp);
         s.t = metadata
             .get("adam.t")
             .and_then(|v| v.parse().ok())
-            .ok_or("the optimizer state has no step count")?;
+            .ok_or_else(|| bad("the optimizer state has no step count".into()))?;
         for (name, g) in [("m", &mut s.m), ("v", &mut s.v)] {
             for l in 0..g.w.len() {
                 for (suffix, dst) in [("w", &mut g.w[l]), ("b", &mut g.b[l])] {
                     let key = format!("{name}.{l}.{suffix}");
                     let src = tensors
                         .get(&key)
-                        .ok_or_else(|| format!("the optimizer state lacks {key}"))?;
+                        .ok_or_else(|| bad(format!("the optimizer state lacks {key}")))?;
                     if src.data.len() != dst.len() {
-                        return Err(format!("the optimizer state's {key} has the wrong size"));
+                        return Err(bad(format!(
+                            "the optimizer state's {key} has the wrong size"
+                        )));
                     }
                     dst.copy_from_slice(&src.data);
                 }

@@ -205,13 +205,27 @@ fn backprop(
     out
 }
 
+/// Why a training step could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    /// No pairs.
+    #[error("an empty batch")]
+    EmptyBatch,
+    /// The parameters do not make a usable PointNet.
+    #[error(transparent)]
+    Model(#[from] pnlk::model::InvalidModel),
+    /// `JᵀJ` of this pair is not positive definite.
+    #[error("pair {0}: the Jacobian is singular (JᵀJ is not positive definite)")]
+    SingularJacobian(usize),
+}
+
 /// The loss of a batch under the current parameters and its gradient.
-pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepOutput, String> {
+pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepOutput, StepError> {
     let b = pairs.len();
     if b == 0 {
-        return Err("an empty batch".into());
+        return Err(StepError::EmptyBatch);
     }
-    let net = FusedPointNet::new(&mlp.to_weights()).map_err(|e| e.0)?;
+    let net = FusedPointNet::new(&mlp.to_weights())?;
     let k = mlp.config.dim();
     let (q0, m0): (Vec<_>, Vec<_>) = pairs.iter().map(|p| centred(p.template)).unzip();
     let (q1, m1): (Vec<_>, Vec<_>) = pairs.iter().map(|p| centred(p.source)).unzip();
@@ -239,9 +253,11 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
             (f0.f[p * k + c] as f64 - f6.f[(i * b + p) * k + c] as f64) / cfg.delta
         });
         let a = j.transpose() * &j;
-        let ai = a.clone().cholesky().map(|c| c.inverse()).ok_or_else(|| {
-            format!("pair {p}: the Jacobian is singular (JᵀJ is not positive definite)")
-        })?;
+        let ai = a
+            .clone()
+            .cholesky()
+            .map(|c| c.inverse())
+            .ok_or(StepError::SingularJacobian(p))?;
         pinv.push(&ai * j.transpose());
         ainv.push(ai);
         jac.push(j);

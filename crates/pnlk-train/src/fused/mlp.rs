@@ -83,8 +83,8 @@ impl MlpGrads {
 
 impl Mlp {
     /// The BatchNorm-folded layers of a model.
-    pub fn from_weights(weights: &PointNetWeights) -> Result<Self, String> {
-        weights.validate().map_err(|e| e.0)?;
+    pub fn from_weights(weights: &PointNetWeights) -> Result<Self, pnlk::model::InvalidModel> {
+        weights.validate()?;
         let (w, b) = weights.folded().into_iter().unzip();
         Ok(Self {
             config: weights.config.clone(),

@@ -7,5 +7,5 @@ pub mod lk;
 pub mod mlp;
 
 pub use adam::Adam;
-pub use lk::{StepConfig, StepOutput, TrainPair, lk_step};
+pub use lk::{StepConfig, StepError, StepOutput, TrainPair, lk_step};
 pub use mlp::{Mlp, MlpGrads};

@@ -45,23 +45,29 @@ impl Tensor {
         Self { shape, data }
     }
 
-    /// Decodes little-endian data of a safetensors/PyTorch dtype.
-    pub fn from_le_bytes(dtype: &str, shape: Vec<usize>, bytes: &[u8]) -> Result<Self, String> {
+    /// Decodes little-endian data of a safetensors/PyTorch dtype (`F32`, `F64`, `F16`,
+    /// `BF16`, `I32`, `I64`).
+    pub fn from_le_bytes(
+        dtype: &str,
+        shape: Vec<usize>,
+        bytes: &[u8],
+    ) -> Result<Self, TensorError> {
         let count = shape
             .iter()
             .try_fold(1usize, |a, &d| a.checked_mul(d))
-            .ok_or("the shape overflows")?;
+            .ok_or(TensorError::ShapeOverflow)?;
         let size = match dtype {
             "F32" | "I32" => 4,
             "F64" | "I64" => 8,
             "F16" | "BF16" => 2,
-            other => return Err(format!("unsupported dtype {other}")),
+            other => return Err(TensorError::Dtype(other.to_string())),
         };
         if count.checked_mul(size) != Some(bytes.len()) {
-            return Err(format!(
-                "{} bytes for shape {shape:?} of {dtype}",
-                bytes.len()
-            ));
+            return Err(TensorError::Size {
+                bytes: bytes.len(),
+                shape,
+                dtype: dtype.to_string(),
+            });
         }
         let data = bytes
             .chunks_exact(size)
@@ -70,29 +76,33 @@ impl Tensor {
                 "I32" => i32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32,
                 "F64" => f64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as f32,
                 "I64" => i64::from_le_bytes(c.try_into().unwrap_or([0; 8])) as f32,
-                "BF16" => f32::from_bits((u16::from_le_bytes([c[0], c[1]]) as u32) << 16),
-                _ => half_to_f32(u16::from_le_bytes([c[0], c[1]])),
+                "BF16" => half::bf16::from_le_bytes([c[0], c[1]]).to_f32(),
+                _ => half::f16::from_le_bytes([c[0], c[1]]).to_f32(),
             })
             .collect();
         Ok(Self { shape, data })
     }
 }
 
-fn half_to_f32(h: u16) -> f32 {
-    let s = ((h >> 15) as u32) << 31;
-    let e = ((h >> 10) & 0x1f) as i32;
-    let m = (h & 0x3ff) as u32;
-    let bits = match (e, m) {
-        (0, 0) => s,
-        (0, _) => {
-            return f32::from_bits(s)
-                + (if s != 0 { -1.0 } else { 1.0 }) * m as f32 * 2f32.powi(-24);
-        }
-        (31, 0) => s | 0x7f80_0000,
-        (31, _) => s | 0x7fc0_0000,
-        _ => s | (((e - 15 + 127) as u32) << 23) | (m << 13),
-    };
-    f32::from_bits(bits)
+/// Tensor data that cannot be decoded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TensorError {
+    /// The element count does not fit in memory's address space.
+    #[error("the shape overflows")]
+    ShapeOverflow,
+    /// A dtype pnlk does not convert.
+    #[error("unsupported dtype {0}")]
+    Dtype(String),
+    /// The data's length does not match the shape.
+    #[error("{bytes} bytes for shape {shape:?} of {dtype}")]
+    Size {
+        /// The data's length.
+        bytes: usize,
+        /// The shape.
+        shape: Vec<usize>,
+        /// The dtype.
+        dtype: String,
+    },
 }
 
 /// A model read from a file, and what it was.
@@ -150,7 +160,7 @@ pub fn parse_model(bytes: &[u8], base: &PointNetConfig) -> Result<LoadedModel, C
 }
 
 /// The bytes of pnlk's own model file.
-pub fn model_bytes(w: &PointNetWeights) -> Vec<u8> {
+pub fn model_bytes(w: &PointNetWeights) -> Result<Vec<u8>, CheckpointError> {
     let mut meta = BTreeMap::new();
     meta.insert(FORMAT_KEY.to_string(), FORMAT.to_string());
     meta.insert(
@@ -163,5 +173,5 @@ pub fn model_bytes(w: &PointNetWeights) -> Vec<u8> {
 /// Saves a model in pnlk's format, atomically.
 pub fn save_model(path: &Path, w: &PointNetWeights) -> Result<(), CheckpointError> {
     w.validate().map_err(|e| CheckpointError::Format(e.0))?;
-    Ok(pnlk_io::write_atomic(path, &model_bytes(w))?)
+    Ok(pnlk_io::write_atomic(path, &model_bytes(w)?)?)
 }

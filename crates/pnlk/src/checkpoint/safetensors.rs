@@ -1,9 +1,11 @@
-//! A small, checked reader and writer of the safetensors format: an 8-byte little-endian header
-//! length, a JSON header (`name → {dtype, shape, data_offsets}`, optional `__metadata__`), then
-//! the raw little-endian data.
+//! The safetensors format through the `safetensors` crate (Hugging Face's, fuzzed upstream):
+//! an 8-byte little-endian header length, a JSON header (`name → {dtype, shape,
+//! data_offsets}`, optional `__metadata__`), then the raw little-endian data. Tensors are
+//! converted to `f32` on reading; pnlk writes `F32`.
 
 use super::{CheckpointError, Tensor};
-use std::collections::BTreeMap;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::{BTreeMap, HashMap};
 
 /// The tensors of a safetensors file, and its string metadata.
 pub type Contents = (BTreeMap<String, Tensor>, BTreeMap<String, String>);
@@ -16,93 +18,65 @@ pub fn is_safetensors(bytes: &[u8]) -> bool {
     }
 }
 
+/// The name [`Tensor::from_le_bytes`] knows a dtype by (`None`: not a number pnlk converts).
+fn dtype_name(d: Dtype) -> Option<&'static str> {
+    Some(match d {
+        Dtype::F32 => "F32",
+        Dtype::F64 => "F64",
+        Dtype::F16 => "F16",
+        Dtype::BF16 => "BF16",
+        Dtype::I32 => "I32",
+        Dtype::I64 => "I64",
+        _ => return None,
+    })
+}
+
 /// Parses a safetensors file.
 pub fn read(bytes: &[u8]) -> Result<Contents, CheckpointError> {
     let bad = |m: String| CheckpointError::Format(format!("safetensors: {m}"));
-    if bytes.len() < 8 {
-        return Err(bad(
-            "the file is shorter than its 8-byte header length".into()
-        ));
-    }
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap_or([0; 8]));
-    if n > (bytes.len() - 8) as u64 {
-        return Err(bad(format!(
-            "the header claims {n} bytes, the file has {}",
-            bytes.len() - 8
-        )));
-    }
-    let header = &bytes[8..8 + n as usize];
-    let data = &bytes[8 + n as usize..];
-    let v: serde_json::Value =
-        serde_json::from_slice(header).map_err(|e| bad(format!("invalid JSON header: {e}")))?;
-    let obj = v
-        .as_object()
-        .ok_or_else(|| bad("the header is not a JSON object".into()))?;
+    let file = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(e.to_string()))?;
+    let meta = header
+        .metadata()
+        .iter()
+        .flatten()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
     let mut tensors = BTreeMap::new();
-    let mut meta = BTreeMap::new();
-    for (name, t) in obj {
-        if name == "__metadata__" {
-            if let Some(m) = t.as_object() {
-                for (k, v) in m {
-                    meta.insert(k.clone(), v.as_str().unwrap_or_default().to_string());
-                }
-            }
-            continue;
-        }
-        let dtype = t["dtype"]
-            .as_str()
-            .ok_or_else(|| bad(format!("tensor {name:?} has no dtype")))?;
-        let shape: Vec<usize> = t["shape"]
-            .as_array()
-            .ok_or_else(|| bad(format!("tensor {name:?} has no shape")))?
-            .iter()
-            .map(|d| d.as_u64().map(|d| d as usize))
-            .collect::<Option<_>>()
-            .ok_or_else(|| bad(format!("tensor {name:?} has a bad shape")))?;
-        let off = t["data_offsets"].as_array().filter(|o| o.len() == 2);
-        let (a, b) = match off.map(|o| (o[0].as_u64(), o[1].as_u64())) {
-            Some((Some(a), Some(b))) if a <= b && b <= data.len() as u64 => {
-                (a as usize, b as usize)
-            }
-            _ => {
-                return Err(bad(format!(
-                    "tensor {name:?} has data offsets outside the file"
-                )));
-            }
-        };
-        let tensor = Tensor::from_le_bytes(dtype, shape, &data[a..b])
-            .map_err(|m| bad(format!("tensor {name:?}: {m}")))?;
-        tensors.insert(name.clone(), tensor);
+    for (name, view) in file.tensors() {
+        let dtype = dtype_name(view.dtype()).ok_or_else(|| {
+            bad(format!(
+                "tensor {name:?}: unsupported dtype {:?}",
+                view.dtype()
+            ))
+        })?;
+        let tensor = Tensor::from_le_bytes(dtype, view.shape().to_vec(), view.data())
+            .map_err(|e| bad(format!("tensor {name:?}: {e}")))?;
+        tensors.insert(name, tensor);
     }
     Ok((tensors, meta))
 }
 
 /// Serialises f32 tensors and metadata.
-pub fn write(tensors: &BTreeMap<String, Tensor>, meta: &BTreeMap<String, String>) -> Vec<u8> {
-    let mut header = serde_json::Map::new();
-    if !meta.is_empty() {
-        header.insert(
-            "__metadata__".into(),
-            serde_json::to_value(meta).unwrap_or_default(),
-        );
-    }
-    let mut data = Vec::new();
-    for (name, t) in tensors {
-        let start = data.len();
-        for v in &t.data {
-            data.extend_from_slice(&v.to_le_bytes());
-        }
-        header.insert(
-            name.clone(),
-            serde_json::json!({ "dtype": "F32", "shape": t.shape, "data_offsets": [start, data.len()] }),
-        );
-    }
-    let mut h = serde_json::to_vec(&header).unwrap_or_default();
-    while !h.len().is_multiple_of(8) {
-        h.push(b' ');
-    }
-    let mut out = (h.len() as u64).to_le_bytes().to_vec();
-    out.extend_from_slice(&h);
-    out.extend_from_slice(&data);
-    out
+pub fn write(
+    tensors: &BTreeMap<String, Tensor>,
+    meta: &BTreeMap<String, String>,
+) -> Result<Vec<u8>, CheckpointError> {
+    let bad =
+        |e: safetensors::SafeTensorError| CheckpointError::Format(format!("safetensors: {e}"));
+    let bytes: Vec<(&String, Vec<u8>)> = tensors
+        .iter()
+        .map(|(name, t)| (name, t.data.iter().flat_map(|v| v.to_le_bytes()).collect()))
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(name, data)| {
+            let t = &tensors[*name];
+            TensorView::new(Dtype::F32, t.shape.clone(), data).map(|v| (name.as_str(), v))
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(bad)?;
+    let info: Option<HashMap<String, String>> =
+        (!meta.is_empty()).then(|| meta.iter().map(|(k, v)| (k.clone(), v.clone())).collect());
+    safetensors::serialize(views, info).map_err(bad)
 }

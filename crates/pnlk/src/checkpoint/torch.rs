@@ -529,7 +529,8 @@ pub fn read(bytes: &[u8]) -> Result<BTreeMap<String, Tensor>, CheckpointError> {
             .and_then(|c| c.checked_mul(size))
             .ok_or_else(|| err(at, "storage size overflows"))?;
         let raw = vm.take(n)?;
-        let t = Tensor::from_le_bytes(dtype, vec![count as usize], raw).map_err(|m| err(at, m))?;
+        let t = Tensor::from_le_bytes(dtype, vec![count as usize], raw)
+            .map_err(|m| err(at, m.to_string()))?;
         storages.insert(k.clone(), t.data);
     }
     state_dict(&vm, root, &storages)

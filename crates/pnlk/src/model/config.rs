@@ -62,18 +62,18 @@ impl PointNetConfig {
     }
 
     /// Checks the widths.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), super::InvalidModel> {
         if self.widths.len() < 2 || self.widths[0] != 3 || self.widths.contains(&0) {
-            return Err(format!(
+            return Err(super::InvalidModel(format!(
                 "layer widths {:?} must start at 3 and have at least one layer",
                 self.widths
-            ));
+            )));
         }
         if !(self.bn_eps > 0.0 && self.bn_eps.is_finite()) {
-            return Err(format!(
+            return Err(super::InvalidModel(format!(
                 "BatchNorm epsilon {} must be positive",
                 self.bn_eps
-            ));
+            )));
         }
         Ok(())
     }

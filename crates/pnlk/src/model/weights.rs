@@ -38,14 +38,13 @@ pub struct PointNetWeights {
 impl PointNetWeights {
     /// Checks that every array has the size the config implies and every value is finite.
     pub fn validate(&self) -> Result<(), InvalidModel> {
-        self.check().map_err(InvalidModel)
-    }
-
-    fn check(&self) -> Result<(), String> {
         self.config.validate()?;
         let w = &self.config.widths;
         if self.layers.len() != w.len() - 1 {
-            return Err(format!("{} layers for widths {w:?}", self.layers.len()));
+            return Err(InvalidModel(format!(
+                "{} layers for widths {w:?}",
+                self.layers.len()
+            )));
         }
         for (i, l) in self.layers.iter().enumerate() {
             let (cin, cout) = (w[i], w[i + 1]);
@@ -53,10 +52,10 @@ impl PointNetWeights {
                 format!("layer {}: {what} has {n} values, expected {want}", i + 1)
             };
             if l.weight.len() != cin * cout {
-                return Err(bad("the weight", l.weight.len(), cin * cout));
+                return Err(InvalidModel(bad("the weight", l.weight.len(), cin * cout)));
             }
             if l.bias.len() != cout {
-                return Err(bad("the bias", l.bias.len(), cout));
+                return Err(InvalidModel(bad("the bias", l.bias.len(), cout)));
             }
             let mut all: Vec<&[f32]> = vec![&l.weight, &l.bias];
             if let Some(bn) = &l.bn {
@@ -67,16 +66,22 @@ impl PointNetWeights {
                     ("running var", &bn.var),
                 ] {
                     if v.len() != cout {
-                        return Err(bad(name, v.len(), cout));
+                        return Err(InvalidModel(bad(name, v.len(), cout)));
                     }
                     all.push(v);
                 }
                 if bn.var.iter().any(|&v| v < 0.0) {
-                    return Err(format!("layer {}: a negative running variance", i + 1));
+                    return Err(InvalidModel(format!(
+                        "layer {}: a negative running variance",
+                        i + 1
+                    )));
                 }
             }
             if all.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
-                return Err(format!("layer {}: a NaN or infinite parameter", i + 1));
+                return Err(InvalidModel(format!(
+                    "layer {}: a NaN or infinite parameter",
+                    i + 1
+                )));
             }
         }
         Ok(())
