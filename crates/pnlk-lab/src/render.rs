@@ -1,9 +1,11 @@
 //! Seeing a registration: the two clouds before and after, in two colours, from three
-//! viewpoints (a PNG drawn by pnlk's own rasteriser), and a self-contained HTML page with an
+//! viewpoints (a PNG drawn with plotters), and a self-contained HTML page with an
 //! interactive 3-D view (drag to rotate, wheel to zoom) that opens from disk with no network.
 
-use crate::plot::{Canvas, Rgb};
+use crate::plot::{Picture, Rgb};
 use nalgebra::{Matrix3, Rotation3, Vector3};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use pnlk_geom::{PointCloud, Se3, rng};
 
 /// The template's colour.
@@ -42,14 +44,14 @@ fn shade(c: Rgb, t: f64) -> Rgb {
 
 /// Draws `clouds` (points, colour) into a panel at `(ox, oy)` seen through `view`, scaled so
 /// that a sphere of `radius` about `centre` fits.
-fn panel(
-    canvas: &mut Canvas,
+fn panel<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
     origin: (usize, usize),
     clouds: &[(&[[f32; 3]], Rgb)],
     view: &Matrix3<f64>,
     centre: Vector3<f64>,
     radius: f64,
-) {
+) -> Result<(), String> {
     let mut pts: Vec<(f64, f64, f64, Rgb)> = Vec::new();
     for (c, col) in clouds {
         for p in c.iter() {
@@ -66,8 +68,25 @@ fn panel(
     );
     for (x, y, z, col) in pts {
         let t = ((z / radius) * 0.5 + 0.5).clamp(0.0, 1.0);
-        canvas.disc(cx + s * x, cy - s * y, 1.4, shade(col, t));
+        let [r, g, b] = shade(col, t);
+        let at = ((cx + s * x).round() as i32, (cy - s * y).round() as i32);
+        root.draw(&Circle::new(at, 1, RGBColor(r, g, b).filled()))
+            .map_err(|e| e.to_string())?;
     }
+    Ok(())
+}
+
+/// Text at `at` (pixels), 16 px, anchored by `h` and centred vertically.
+fn label<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    at: (i32, i32),
+    text: &str,
+    h: plotters::style::text_anchor::HPos,
+) -> Result<(), String> {
+    use plotters::style::text_anchor::{Pos, VPos};
+    let style = TextStyle::from(("sans-serif", 16).into_font()).pos(Pos::new(h, VPos::Center));
+    root.draw(&Text::new(text.to_string(), at, style))
+        .map_err(|e| e.to_string())
 }
 
 /// The PNG: two rows (before, after `transform` is applied to the source) of three views.
@@ -90,35 +109,29 @@ pub fn render_png(source: &PointCloud, template: &PointCloud, transform: &Se3) -
     };
     let width = 3 * PANEL + 150;
     let height = 2 * PANEL + 2 * LABEL + 30;
-    let mut c = Canvas::new(width, height, [255, 255, 255]);
-    for (row, (name, src)) in [("before", &s), ("after", &after)].iter().enumerate() {
-        let y0 = 30 + row * (PANEL + LABEL);
-        let (centre, radius) = frame(src);
-        c.text((10.0, (y0 + PANEL / 2) as f64), name, 2, 0, false);
-        for (col, (vname, view)) in views().iter().enumerate() {
-            let x0 = 100 + col * (PANEL + 10);
-            panel(
-                &mut c,
-                (x0, y0),
-                &[(&t, TEMPLATE), (src, SOURCE)],
-                view,
-                centre,
-                radius,
-            );
-            c.text(
-                ((x0 + PANEL / 2) as f64, (y0 + PANEL + 18) as f64),
-                vname,
-                2,
-                1,
-                false,
-            );
+    let mut picture = Picture::new((width as u32, height as u32));
+    picture.draw(|root| {
+        use plotters::style::text_anchor::HPos;
+        for (row, (name, src)) in [("before", &s), ("after", &after)].iter().enumerate() {
+            let y0 = 30 + row * (PANEL + LABEL);
+            let (centre, radius) = frame(src);
+            label(root, (10, (y0 + PANEL / 2) as i32), name, HPos::Left)?;
+            for (col, (vname, view)) in views().iter().enumerate() {
+                let x0 = 100 + col * (PANEL + 10);
+                let clouds = [(t.as_slice(), TEMPLATE), (src.as_slice(), SOURCE)];
+                panel(root, (x0, y0), &clouds, view, centre, radius)?;
+                let at = ((x0 + PANEL / 2) as i32, (y0 + PANEL + 14) as i32);
+                label(root, at, vname, HPos::Center)?;
+            }
         }
-    }
-    c.text((100.0, 20.0), "template", 2, 0, false);
-    c.disc(90.0, 14.0, 5.0, TEMPLATE);
-    c.text((260.0, 20.0), "source", 2, 0, false);
-    c.disc(250.0, 14.0, 5.0, SOURCE);
-    c.to_png()
+        for (x, name, [r, g, b]) in [(90, "template", TEMPLATE), (250, "source", SOURCE)] {
+            root.draw(&Circle::new((x, 14), 5, RGBColor(r, g, b).filled()))
+                .map_err(|e| e.to_string())?;
+            label(root, (x + 10, 14), name, HPos::Left)?;
+        }
+        Ok(())
+    });
+    picture.to_png()
 }
 
 fn json_points(p: &[[f32; 3]]) -> String {

@@ -313,9 +313,15 @@ fn every_dtype_decodes_to_its_f32_value() {
     };
     // f16: 1, −2, the largest finite 65504, the smallest subnormal 2⁻²⁴.
     let f16 = [0x00, 0x3C, 0x00, 0xC0, 0xFF, 0x7B, 0x01, 0x00];
-    assert_eq!(dec("F16", &f16, 4).unwrap(), vec![1.0, -2.0, 65504.0, 2f32.powi(-24)]);
+    assert_eq!(
+        dec("F16", &f16, 4).unwrap(),
+        vec![1.0, -2.0, 65504.0, 2f32.powi(-24)]
+    );
     // bf16: 1 and −0.5.
-    assert_eq!(dec("BF16", &[0x80, 0x3F, 0x00, 0xBF], 2).unwrap(), vec![1.0, -0.5]);
+    assert_eq!(
+        dec("BF16", &[0x80, 0x3F, 0x00, 0xBF], 2).unwrap(),
+        vec![1.0, -0.5]
+    );
     assert_eq!(dec("F64", &0.25f64.to_le_bytes(), 1).unwrap(), vec![0.25]);
     assert_eq!(dec("I64", &(-7i64).to_le_bytes(), 1).unwrap(), vec![-7.0]);
     assert_eq!(dec("I32", &3i32.to_le_bytes(), 1).unwrap(), vec![3.0]);
@@ -329,7 +335,10 @@ fn every_dtype_decodes_to_its_f32_value() {
 #[test]
 fn safetensors_files_round_trip_with_their_metadata_and_bad_ones_are_named() {
     let mut t = BTreeMap::new();
-    t.insert("a".to_string(), Tensor::f32(vec![2, 2], vec![1.0, -2.0, 3.5, 0.0]));
+    t.insert(
+        "a".to_string(),
+        Tensor::f32(vec![2, 2], vec![1.0, -2.0, 3.5, 0.0]),
+    );
     t.insert("b".to_string(), Tensor::f32(vec![1], vec![7.0]));
     let meta = BTreeMap::from([("k".to_string(), "v".to_string())]);
     let bytes = safetensors::write(&t, &meta).unwrap();

@@ -1,12 +1,14 @@
-//! Line charts drawn by pnlk itself, as SVG (text) and PNG (a small rasteriser with a bitmap
-//! font, so no system fonts are needed): axes with ticks and units, a legend, optional log
-//! scales, and a labelled threshold line.
+//! Line charts drawn with plotters, as SVG (text) and PNG (anti-aliased, with a TrueType font
+//! compiled in: Ubuntu Light from `epaint_default_fonts`, so no system fonts are needed):
+//! axes with ticks and units, a legend beside the plot, optional log scales, and labelled
+//! reference lines. [`Picture`] is the pixel canvas of `render`'s pictures.
 
-mod font;
-pub mod raster;
-mod svg;
-
-pub use raster::Canvas;
+use plotters::coord::Shift;
+use plotters::coord::combinators::IntoLogRange;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 /// An RGB colour.
 pub type Rgb = [u8; 3];
@@ -56,65 +58,6 @@ pub struct Chart {
     pub v_line: Option<(f64, String)>,
 }
 
-/// What a chart is drawn from, in pixels; both back ends draw the same list.
-#[derive(Debug, Clone)]
-pub(crate) enum Shape {
-    Line {
-        a: (f64, f64),
-        b: (f64, f64),
-        color: Rgb,
-        width: f64,
-        dashed: bool,
-    },
-    Dot {
-        at: (f64, f64),
-        color: Rgb,
-        r: f64,
-    },
-    /// Text anchored at its start (`align` 0), centre (1) or end (2); `vertical` turns it 90°
-    /// counter-clockwise.
-    Text {
-        at: (f64, f64),
-        text: String,
-        size: f64,
-        align: u8,
-        vertical: bool,
-    },
-}
-
-const PLOT_W: f64 = 560.0;
-const H: f64 = 500.0;
-const LEFT: f64 = 80.0;
-const TOP: f64 = 40.0;
-const BOTTOM: f64 = 60.0;
-/// Pixels per character of 12-point text (the raster font at scale 2).
-const CHAR_W: f64 = 12.0;
-
-/// "Nice" tick positions covering `[lo, hi]`.
-fn linear_ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let span = (hi - lo).max(1e-12);
-    let raw = span / 6.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| span / s <= 10.0 + 1e-9)
-        .unwrap_or(10.0 * mag);
-    let first = (lo / step).ceil() * step;
-    (0..)
-        .map(|i| first + i as f64 * step)
-        .take_while(|v| *v <= hi + step * 1e-9)
-        .collect()
-}
-
-fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let (a, b) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
-    (a..=b)
-        .map(|e| 10f64.powi(e))
-        .filter(|v| *v >= lo * 0.999 && *v <= hi * 1.001)
-        .collect()
-}
-
 fn label(v: f64, log: bool) -> String {
     if log {
         let e = v.log10().round() as i32;
@@ -141,6 +84,38 @@ fn label(v: f64, log: bool) -> String {
     let s = format!("{:.4}", v);
     let s = s.trim_end_matches('0').trim_end_matches('.').to_string();
     if s == "-0" { "0".into() } else { s }
+}
+
+/// The font family every text is drawn in.
+const FONT: &str = "sans-serif";
+
+/// Registers the compiled-in font with plotters (once per process).
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TrueType font, so this cannot fail; were it to, texts would
+        // be left out of PNGs and nothing else.
+        let _ = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        );
+    });
+}
+
+fn color(c: Rgb) -> RGBColor {
+    RGBColor(c[0], c[1], c[2])
+}
+
+/// The plot's size in pixels; the legend goes to its right.
+const PLOT_W: u32 = 640;
+const H: u32 = 500;
+/// Pixels per character of the legend's text (an upper bound, for the image's width).
+const CHAR_W: u32 = 8;
+
+/// A drawing failure, as text (plotters' errors are generic over the backend).
+fn drawing<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
 }
 
 impl Chart {
@@ -185,165 +160,204 @@ impl Chart {
         (lo, hi)
     }
 
-    /// The image width: the plot plus room for the longest legend entry and the title.
-    fn width(&self) -> f64 {
+    /// The image size: the plot plus room for the longest legend entry.
+    fn size(&self) -> (u32, u32) {
         let legend = self
             .series
             .iter()
-            .map(|s| s.name.chars().count())
+            .map(|s| s.name.chars().count() as u32)
             .max()
-            .unwrap_or(0) as f64;
-        let right = 60.0 + legend * CHAR_W;
-        let title = self.title.chars().count() as f64 * CHAR_W + 40.0;
-        (LEFT + PLOT_W + right).max(title)
+            .unwrap_or(0);
+        (PLOT_W + 60 + legend * CHAR_W, H)
     }
 
-    pub(crate) fn shapes(&self) -> Vec<Shape> {
+    /// Draws the chart on `root` with the axes' scales.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        // Text is laid out with the font's metrics, in SVG too.
+        register_font();
+        root.fill(&WHITE).map_err(drawing)?;
+        let (plot, legend) = root.split_horizontally(PLOT_W);
         let (x0, x1) = self.range(true);
         let (y0, y1) = self.range(false);
-        let (pw, ph) = (PLOT_W, H - TOP - BOTTOM);
-        let w = self.width();
-        let tx = |v: f64| -> f64 {
-            let f = if self.log_x {
-                (v.log10() - x0.log10()) / (x1.log10() - x0.log10())
+        match (self.log_x, self.log_y) {
+            (false, false) => self.plot(&plot, x0..x1, y0..y1)?,
+            (true, false) => self.plot(&plot, (x0..x1).log_scale(), y0..y1)?,
+            (false, true) => self.plot(&plot, x0..x1, (y0..y1).log_scale())?,
+            (true, true) => self.plot(&plot, (x0..x1).log_scale(), (y0..y1).log_scale())?,
+        }
+        // The legend, beside the plot: a line segment in the series' style and its name.
+        for (i, s) in self.series.iter().enumerate() {
+            let style = color(PALETTE[i % PALETTE.len()]).stroke_width(2);
+            let y = 52 + 22 * i as i32;
+            let segment = vec![(8, y), (32, y)];
+            if s.dashed {
+                legend
+                    .draw(&DashedPathElement::new(segment, 6, 4, style))
+                    .map_err(drawing)?;
             } else {
-                (v - x0) / (x1 - x0)
-            };
-            LEFT + f * pw
-        };
-        let ty = |v: f64| -> f64 {
-            let f = if self.log_y {
-                (v.log10() - y0.log10()) / (y1.log10() - y0.log10())
-            } else {
-                (v - y0) / (y1 - y0)
-            };
-            TOP + (1.0 - f) * ph
-        };
-        let black = [0, 0, 0];
-        let grey = [220, 220, 220];
-        let mut out = Vec::new();
-        let line = |a, b, color, width, dashed| Shape::Line {
-            a,
-            b,
-            color,
-            width,
-            dashed,
-        };
-        let text = |at, t: &str, size, align, vertical| Shape::Text {
-            at,
-            text: t.to_string(),
-            size,
-            align,
-            vertical,
-        };
-        // Grid and ticks.
-        let xt = if self.log_x {
-            log_ticks(x0, x1)
-        } else {
-            linear_ticks(x0, x1)
-        };
-        let yt = if self.log_y {
-            log_ticks(y0, y1)
-        } else {
-            linear_ticks(y0, y1)
-        };
-        for &v in &xt {
-            let x = tx(v);
-            out.push(line((x, TOP), (x, TOP + ph), grey, 1.0, false));
-            out.push(line((x, TOP + ph), (x, TOP + ph + 5.0), black, 1.0, false));
-            out.push(text(
-                (x, TOP + ph + 20.0),
-                &label(v, self.log_x),
-                12.0,
-                1,
-                false,
-            ));
+                legend
+                    .draw(&PathElement::new(segment, style))
+                    .map_err(drawing)?;
+            }
+            let text = Text::new(
+                s.name.clone(),
+                (38, y),
+                TextStyle::from((FONT, 14).into_font()).pos(Pos::new(HPos::Left, VPos::Center)),
+            );
+            legend.draw(&text).map_err(drawing)?;
         }
-        for &v in &yt {
-            let y = ty(v);
-            out.push(line((LEFT, y), (LEFT + pw, y), grey, 1.0, false));
-            out.push(line((LEFT - 5.0, y), (LEFT, y), black, 1.0, false));
-            out.push(text(
-                (LEFT - 8.0, y + 4.0),
-                &label(v, self.log_y),
-                12.0,
-                2,
-                false,
-            ));
-        }
-        // Axes box.
-        for (a, b) in [
-            ((LEFT, TOP), (LEFT + pw, TOP)),
-            ((LEFT + pw, TOP), (LEFT + pw, TOP + ph)),
-            ((LEFT + pw, TOP + ph), (LEFT, TOP + ph)),
-            ((LEFT, TOP + ph), (LEFT, TOP)),
-        ] {
-            out.push(line(a, b, black, 1.0, false));
-        }
-        out.push(text((w / 2.0, 24.0), &self.title, 12.0, 1, false));
-        out.push(text(
-            (LEFT + pw / 2.0, H - 14.0),
-            &self.x_label,
-            13.0,
-            1,
-            false,
-        ));
-        out.push(text((22.0, TOP + ph / 2.0), &self.y_label, 13.0, 1, true));
-        // Reference lines.
-        let red = [180, 0, 0];
+        root.present().map_err(drawing)
+    }
+
+    /// The plot proper: the mesh, the reference lines and the series, on axes `x` and `y`.
+    fn plot<DB, X, Y>(&self, area: &DrawingArea<DB, Shift>, x: X, y: Y) -> Result<(), String>
+    where
+        DB: DrawingBackend,
+        X: AsRangedCoord<Value = f64>,
+        Y: AsRangedCoord<Value = f64>,
+        X::CoordDescType: ValueFormatter<f64>,
+        Y::CoordDescType: ValueFormatter<f64>,
+    {
+        let mut chart = ChartBuilder::on(area)
+            .caption(&self.title, (FONT, 17))
+            .margin(12)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x, y)
+            .map_err(drawing)?;
+        let (log_x, log_y) = (self.log_x, self.log_y);
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .axis_desc_style((FONT, 15))
+            .label_style((FONT, 13))
+            .x_label_formatter(&|v| label(*v, log_x))
+            .y_label_formatter(&|v| label(*v, log_y))
+            .light_line_style(RGBColor(240, 240, 240))
+            .bold_line_style(RGBColor(215, 215, 215))
+            .draw()
+            .map_err(drawing)?;
+        let (xr, yr) = (chart.x_range(), chart.y_range());
+        let red = RGBColor(180, 0, 0);
+        let note = |t: &str, at: (f64, f64), h: HPos| {
+            Text::new(
+                t.to_string(),
+                at,
+                TextStyle::from((FONT, 13).into_font())
+                    .color(&red)
+                    .pos(Pos::new(h, VPos::Bottom)),
+            )
+        };
         if let Some((v, l)) = &self.h_line {
-            let y = ty(*v);
-            out.push(line((LEFT, y), (LEFT + pw, y), red, 1.0, true));
-            out.push(text((LEFT + pw - 4.0, y - 5.0), l, 11.0, 2, false));
+            let line = vec![(xr.start, *v), (xr.end, *v)];
+            chart
+                .draw_series(DashedLineSeries::new(line, 8, 5, red.stroke_width(1)))
+                .map_err(drawing)?;
+            chart
+                .draw_series([note(l, (xr.end, *v), HPos::Right)])
+                .map_err(drawing)?;
         }
         if let Some((v, l)) = &self.v_line {
-            let x = tx(*v);
-            out.push(line((x, TOP), (x, TOP + ph), red, 1.0, true));
-            out.push(text((x + 4.0, TOP + 14.0), l, 11.0, 0, false));
+            let line = vec![(*v, yr.start), (*v, yr.end)];
+            chart
+                .draw_series(DashedLineSeries::new(line, 8, 5, red.stroke_width(1)))
+                .map_err(drawing)?;
+            chart
+                .draw_series([note(l, (*v, yr.end), HPos::Left)])
+                .map_err(drawing)?;
         }
-        // Series and legend.
-        let inside = |p: &(f64, f64)| {
-            p.0.is_finite()
-                && p.1.is_finite()
-                && (!self.log_x || p.0 > 0.0)
-                && (!self.log_y || p.1 > 0.0)
+        let inside = |p: &&(f64, f64)| {
+            p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0) && (!log_y || p.1 > 0.0)
         };
         for (i, s) in self.series.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
+            let c = color(PALETTE[i % PALETTE.len()]);
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
-                .filter(|p| inside(p))
-                .map(|p| (tx(p.0), ty(p.1).clamp(TOP, TOP + ph)))
+                .filter(inside)
+                .map(|&(px, py)| (px, py.clamp(yr.start.min(yr.end), yr.end.max(yr.start))))
                 .collect();
-            for w in pts.windows(2) {
-                out.push(line(w[0], w[1], color, 2.0, s.dashed));
+            if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(pts.clone(), 8, 5, c.stroke_width(2)))
+                    .map_err(drawing)?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                    .map_err(drawing)?;
             }
-            for p in &pts {
-                out.push(Shape::Dot {
-                    at: *p,
-                    color,
-                    r: 3.0,
-                });
-            }
-            let ly = TOP + 12.0 + 20.0 * i as f64;
-            let lx = LEFT + pw + 12.0;
-            out.push(line((lx, ly), (lx + 24.0, ly), color, 2.0, s.dashed));
-            out.push(text((lx + 30.0, ly + 4.0), &s.name, 12.0, 0, false));
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
+                .map_err(drawing)?;
         }
-        out
+        Ok(())
     }
 
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
-        svg::render(&self.shapes(), self.width(), H)
+        let mut s = String::new();
+        {
+            let root = SVGBackend::with_string(&mut s, self.size()).into_drawing_area();
+            // The SVG backend writes into a string, and the font is compiled in: nothing
+            // here fails on a chart's content.
+            let _ = self.draw(&root);
+        }
+        s
     }
 
     /// The chart as PNG bytes.
     pub fn to_png(&self) -> Vec<u8> {
-        let mut c = Canvas::new(self.width().ceil() as usize, H as usize, [255, 255, 255]);
-        c.draw(&self.shapes());
-        c.to_png()
+        let mut p = Picture::new(self.size());
+        p.draw(|root| self.draw(root));
+        p.to_png()
+    }
+}
+
+/// An RGB image drawn by plotters' bitmap backend, encoded as PNG.
+pub struct Picture {
+    size: (u32, u32),
+    rgb: Vec<u8>,
+}
+
+impl Picture {
+    /// A white picture of `size` pixels.
+    pub fn new(size: (u32, u32)) -> Self {
+        register_font();
+        Self {
+            size,
+            rgb: vec![255; size.0 as usize * size.1 as usize * 3],
+        }
+    }
+
+    /// Draws on the picture through plotters; a drawing error leaves what was drawn.
+    pub fn draw(
+        &mut self,
+        f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+    ) {
+        let root = BitMapBackend::with_buffer(&mut self.rgb, self.size).into_drawing_area();
+        let _ = f(&root);
+        let _ = root.present();
+    }
+
+    /// The colour at `(x, y)`.
+    pub fn get(&self, x: u32, y: u32) -> Rgb {
+        let i = 3 * (y as usize * self.size.0 as usize + x as usize);
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+
+    /// The picture as PNG bytes (8-bit RGB).
+    pub fn to_png(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, self.size.0, self.size.1);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            if let Ok(mut w) = enc.write_header() {
+                let _ = w.write_image_data(&self.rgb);
+            }
+        }
+        out
     }
 }
 
@@ -368,22 +382,17 @@ mod tests {
     }
 
     #[test]
-    fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(
-            linear_ticks(0.0, 90.0),
-            vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0]
-        );
-        let t = linear_ticks(0.0, 1.0);
-        assert_eq!(t.len(), 11);
-        assert!((t[10] - 1.0).abs() < 1e-12);
-        assert_eq!(log_ticks(500.0, 1e6), vec![1e3, 1e4, 1e5, 1e6]);
+    fn labels_of_linear_and_log_axes() {
         assert_eq!(label(1e6, true), "10⁶");
+        assert_eq!(label(1000.0, true), "1000");
         assert_eq!(label(0.5, false), "0.5");
+        assert_eq!(label(-0.0, false), "0");
     }
 
     #[test]
     fn svg_has_the_labels_the_legend_and_the_points() {
-        let s = chart().to_svg();
+        // plotters puts each text on its own line inside its element.
+        let s = chart().to_svg().replace('\n', "");
         for t in [
             "angle (degrees)",
             "success (%)",
@@ -397,17 +406,34 @@ mod tests {
     }
 
     #[test]
-    fn png_puts_the_series_where_the_data_is() {
+    fn png_draws_the_series_and_text() {
         let c = chart();
-        let mut canvas = Canvas::new(c.width().ceil() as usize, H as usize, [255, 255, 255]);
-        canvas.draw(&c.shapes());
-        // (0, 100) is the plot's top-left corner, drawn in the first series' colour.
-        assert_eq!(canvas.get(LEFT as usize, TOP as usize + 1), PALETTE[0]);
-        // (90, 0) is the bottom-right corner.
-        assert_eq!(
-            canvas.get((LEFT + PLOT_W) as usize - 1, (H - BOTTOM) as usize - 1),
-            PALETTE[0]
-        );
+        let mut p = Picture::new(c.size());
+        p.draw(|root| c.draw(root));
+        let (w, h) = c.size();
+        let mut series = 0;
+        let mut dark = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let px = p.get(x, y);
+                series += usize::from(px == PALETTE[0]);
+                dark += usize::from(px.iter().all(|&v| v < 90));
+            }
+        }
+        assert!(series > 200, "the line and its dots: {series} pixels");
+        assert!(dark > 200, "axes and text: {dark} pixels");
         assert!(c.to_png().starts_with(b"\x89PNG"));
+        // A log-log chart draws too.
+        let log = Chart {
+            log_x: true,
+            log_y: true,
+            series: vec![Series {
+                name: "t".into(),
+                points: vec![(1e3, 1.0), (1e6, 1e3)],
+                dashed: true,
+            }],
+            ..Default::default()
+        };
+        assert!(log.to_svg().contains("10⁶"));
     }
 }
