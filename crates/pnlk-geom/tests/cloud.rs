@@ -2,7 +2,9 @@
 
 use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, median};
-use pnlk_geom::partial::{SENSOR_SHIFT, visibility_mask};
+use pnlk_geom::partial::{
+    SENSOR_SHIFT, depth_mask, hidden_point_removal, hidden_point_removal_with, visibility_mask,
+};
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{PointCloud, Se3, rng, shapes};
 use rand::Rng;
@@ -167,6 +169,106 @@ fn sensor_model_keeps_the_near_half() {
         }
     }
     assert!(visibility_mask(&[]).is_err());
+}
+
+#[test]
+fn a_sensor_anywhere_keeps_the_near_half() {
+    let mut c = shapes::sphere(0.5, 24, 48)
+        .sample_surface(4000, &mut rng(2))
+        .unwrap();
+    c.centre().unwrap();
+    // The paper's model is the depth mask from −SENSOR_SHIFT.
+    assert_eq!(
+        visibility_mask(c.points()).unwrap(),
+        depth_mask(c.points(), SENSOR_SHIFT.map(|v| -v)).unwrap()
+    );
+    // From +y: the visible points are on the +y side.
+    let mask = depth_mask(c.points(), [0.0, 4.0, 0.0]).unwrap();
+    for (p, &m) in c.points().iter().zip(&mask) {
+        if m {
+            assert!(p[1] > -0.05, "visible point on the far side: {p:?}");
+        }
+    }
+    assert!(depth_mask(&[], [0.0; 3]).is_err());
+    assert!(depth_mask(c.points(), [f64::NAN, 0.0, 0.0]).is_err());
+}
+
+#[test]
+fn hidden_point_removal_sees_one_cap_of_a_sphere() {
+    let r = 0.5f64;
+    let mut c = shapes::sphere(r as f32, 48, 96)
+        .sample_surface(3000, &mut rng(3))
+        .unwrap();
+    c.centre().unwrap();
+    // A sensor on the z axis at distance d sees the cap z > r²/d (tangent lines).
+    let d = 3.0 * r;
+    let mask = hidden_point_removal(c.points(), [0.0, 0.0, d]).unwrap();
+    let cap = r * r / d;
+    let (mut right, mut visible_below) = (0, 0);
+    for (p, &m) in c.points().iter().zip(&mask) {
+        let z = p[2] as f64;
+        right += usize::from(m == (z > cap));
+        visible_below += usize::from(m && z < cap - 0.05);
+    }
+    let n = c.len();
+    assert!(
+        right as f64 >= 0.97 * n as f64,
+        "{right}/{n} classified as the cap"
+    );
+    assert_eq!(visible_below, 0, "points well below the horizon seen");
+}
+
+#[test]
+fn hidden_point_removal_sees_three_faces_of_a_cube_along_its_diagonal() {
+    let c = shapes::cuboid([2.0, 2.0, 2.0])
+        .sample_surface(6000, &mut rng(4))
+        .unwrap();
+    let mask = hidden_point_removal(c.points(), [4.0, 4.0, 4.0]).unwrap();
+    // The faces x = 1, y = 1, z = 1 face the sensor.
+    let on_near_face = |p: &[f32; 3]| p.iter().any(|&v| v > 1.0 - 1e-4);
+    // Far-face points next to the silhouette edges may pass (HPR is exact only in the limit);
+    // none away from them.
+    let (mut near, mut near_seen, mut far_seen, mut deep_seen) = (0, 0, 0, 0);
+    for (p, &m) in c.points().iter().zip(&mask) {
+        if on_near_face(p) {
+            near += 1;
+            near_seen += usize::from(m);
+        } else {
+            far_seen += usize::from(m);
+            deep_seen += usize::from(m && p.iter().all(|&v| v < 0.8));
+        }
+    }
+    assert!(
+        near_seen as f64 >= 0.95 * near as f64,
+        "{near_seen}/{near} near-face points seen"
+    );
+    assert!(far_seen <= c.len() / 100, "{far_seen} far-face points seen");
+    assert_eq!(
+        deep_seen, 0,
+        "far-face points away from the silhouette seen"
+    );
+}
+
+#[test]
+fn hidden_point_removal_names_what_it_cannot_do() {
+    let c = shapes::cuboid([2.0, 2.0, 2.0])
+        .sample_surface(200, &mut rng(5))
+        .unwrap();
+    let e = hidden_point_removal(c.points(), [0.0, 0.0, 0.0]).unwrap_err();
+    assert!(
+        e.to_string().contains("inside the cloud's bounding box"),
+        "{e}"
+    );
+    let e = hidden_point_removal(&c.points()[..3], [5.0, 0.0, 0.0]).unwrap_err();
+    assert!(e.to_string().contains("at least 4"), "{e}");
+    assert!(hidden_point_removal_with(c.points(), [5.0, 0.0, 0.0], 0.5).is_err());
+    // A plane seen edge-on (the sensor in its plane) spans no volume.
+    let plane: Vec<[f32; 3]> = (0..50)
+        .map(|i| [(i % 7) as f32, (i / 7) as f32, 0.0])
+        .collect();
+    let e = hidden_point_removal(&plane, [20.0, 3.0, 0.0]).unwrap_err();
+    assert!(e.to_string().contains("spans no volume"), "{e}");
+    assert!(hidden_point_removal(&[], [1.0; 3]).is_err());
 }
 
 #[test]
