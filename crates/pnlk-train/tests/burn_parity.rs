@@ -108,21 +108,43 @@ fn mask_keeps_points_out_of_the_pooling_and_weights_round_trip() {
             .unwrap()
             .to_weights(&cfg);
         assert_eq!(w, again);
-        let pts = cloud(50, 4);
-        let flat: Vec<f32> = pts.iter().flatten().copied().collect();
-        let x = Tensor::<3>::from_data(TensorData::new(flat, [1, 50, 3]), &device);
-        let mask: Vec<f32> = (0..50).map(|i| if i < 20 { 1.0 } else { 0.0 }).collect();
-        let m = Tensor::<2>::from_data(TensorData::new(mask, [1, 50]), &device);
+        // Two clouds in one batch, each masked by what a sensor sees of it (different
+        // counts, scattered through the cloud).
+        let clouds = [cloud(50, 4), cloud(50, 5)];
+        let masks = [
+            pnlk_geom::partial::depth_mask(&clouds[0], [0.0, 0.0, 3.0]).unwrap(),
+            pnlk_geom::partial::depth_mask(&clouds[1], [3.0, 1.0, 0.0]).unwrap(),
+        ];
+        let flat: Vec<f32> = clouds.iter().flatten().flatten().copied().collect();
+        let x = Tensor::<3>::from_data(TensorData::new(flat, [2, 50, 3]), &device);
+        let bits: Vec<f32> = masks
+            .iter()
+            .flatten()
+            .map(|&v| f32::from(u8::from(v)))
+            .collect();
+        let m = Tensor::<2>::from_data(TensorData::new(bits, [2, 50]), &device);
         let masked = model
             .forward(x, Some(m))
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();
+        let visible: Vec<Vec<[f32; 3]>> = clouds
+            .iter()
+            .zip(&masks)
+            .map(|(c, m)| {
+                c.iter()
+                    .zip(m)
+                    .filter(|(_, v)| **v)
+                    .map(|(p, _)| *p)
+                    .collect()
+            })
+            .collect();
+        assert_ne!(visible[0].len(), visible[1].len());
         let fused = FusedPointNet::new(&w).unwrap();
-        let e = rel(&masked, &fused.features(&[&pts[..20]]));
+        let e = rel(&masked, &fused.features(&[&visible[0], &visible[1]]));
         assert!(
             e < 1e-5,
-            "{pooling:?}: masked pooling differs from pooling the valid points by {e:e}"
+            "{pooling:?}: masked pooling differs from pooling the visible points by {e:e}"
         );
     }
 }

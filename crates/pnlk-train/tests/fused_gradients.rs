@@ -328,3 +328,75 @@ fn sparse_backward_over_many_blocks_equals_the_dense_one() {
     let norm = gs.norm();
     assert!(norm > 1.0, "the gradient should not vanish: {norm}");
 }
+
+/// Partial views (issue 13): each pair keeps only what a sensor sees, so the clouds of one
+/// batch differ in size. The batch's loss and gradient are the means of each pair's alone.
+#[test]
+fn a_batch_of_clouds_of_different_sizes_is_the_mean_of_its_pairs() {
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let mlp = small_mlp(pooling, 21);
+        let full = [cloud(300, 22), cloud(300, 23)];
+        let sensors = [[0.0, 0.0, 3.0], [3.0, -1.0, 0.5]];
+        let visible: Vec<Vec<[f32; 3]>> = full
+            .iter()
+            .zip(sensors)
+            .map(|(c, s)| {
+                let mask = pnlk_geom::partial::depth_mask(c, s).unwrap();
+                c.iter()
+                    .zip(&mask)
+                    .filter(|(_, m)| **m)
+                    .map(|(p, _)| *p)
+                    .collect()
+            })
+            .collect();
+        assert_ne!(visible[0].len(), visible[1].len());
+        let igts = [
+            Se3::exp(&Twist::new(0.2, -0.1, 0.15, 0.05, 0.0, -0.02)),
+            Se3::exp(&Twist::new(-0.1, 0.2, 0.05, 0.0, 0.03, 0.01)),
+        ];
+        let moved: Vec<Vec<[f32; 3]>> = visible
+            .iter()
+            .zip(&igts)
+            .map(|(v, g)| v.iter().map(|p| g.apply_f32(*p)).collect())
+            .collect();
+        let pair = |i: usize| TrainPair {
+            template: &visible[i],
+            source: &moved[i],
+            igt: igts[i],
+        };
+        let cfg = StepConfig {
+            iterations: 2,
+            delta: 0.05,
+            detach_jacobian: false,
+            normalise_features: true,
+            feature_weight: 1.0,
+            translation_weight: 1.0,
+            pose_norm: false,
+        };
+        let both = lk_step(&mlp, &[pair(0), pair(1)], &cfg).unwrap();
+        let one = [
+            lk_step(&mlp, &[pair(0)], &cfg).unwrap(),
+            lk_step(&mlp, &[pair(1)], &cfg).unwrap(),
+        ];
+        for t in 0..3 {
+            let mean = (one[0].loss[t] + one[1].loss[t]) / 2.0;
+            assert!(
+                (both.loss[t] - mean).abs() <= 1e-5 * mean.abs().max(1e-3),
+                "{pooling:?} loss term {t}: {} against the mean {mean}",
+                both.loss[t]
+            );
+        }
+        let (mut diff, mut size) = (0f64, 0f64);
+        for l in 0..both.grads.w.len() {
+            for (i, g) in both.grads.w[l].iter().enumerate() {
+                let mean = (one[0].grads.w[l][i] + one[1].grads.w[l][i]) as f64 / 2.0;
+                diff = diff.max((*g as f64 - mean).abs());
+                size = size.max(mean.abs());
+            }
+        }
+        assert!(
+            diff <= 1e-3 * size,
+            "{pooling:?}: gradients differ by {diff:e} (largest {size:e})"
+        );
+    }
+}

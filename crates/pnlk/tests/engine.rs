@@ -357,3 +357,45 @@ fn a_one_layer_model_has_an_analytic_jacobian_that_agrees_with_finite_difference
     assert!(den > 0.0, "a zero Jacobian");
     assert!(num / den < 0.05, "relative difference {}", num / den);
 }
+
+#[test]
+fn masked_features_pool_the_visible_points_and_name_bad_masks() {
+    use pnlk::model::{
+        FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, masked_features,
+    };
+    let net = FusedPointNet::new(&PointNetWeights::random(PointNetConfig::default(), 3)).unwrap();
+    let a: Vec<[f32; 3]> = (0..300)
+        .map(|i| {
+            [
+                (i as f32 * 0.37).sin(),
+                (i as f32 * 0.11).cos(),
+                i as f32 / 300.0,
+            ]
+        })
+        .collect();
+    let b: Vec<[f32; 3]> = a.iter().map(|p| [p[1], p[2], p[0]]).collect();
+    let ma = pnlk_geom::partial::depth_mask(&a, [0.0, 0.0, 4.0]).unwrap();
+    let mb = pnlk_geom::partial::depth_mask(&b, [4.0, 0.0, 0.0]).unwrap();
+    let f = masked_features(&net, &[&a, &b], &[&ma, &mb]).unwrap();
+    let visible = |c: &[[f32; 3]], m: &[bool]| -> Vec<[f32; 3]> {
+        c.iter()
+            .zip(m)
+            .filter(|(_, s)| **s)
+            .map(|(p, _)| *p)
+            .collect()
+    };
+    let (va, vb) = (visible(&a, &ma), visible(&b, &mb));
+    assert_eq!(f, net.features(&[&va, &vb]));
+    // Pooling over a part differs from pooling over the whole.
+    assert_ne!(&f[..net.dim()], &net.features(&[&a])[..]);
+    let none = vec![false; a.len()];
+    let e = masked_features(&net, &[&a], &[&none])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no point visible"), "{e}");
+    let e = masked_features(&net, &[&a], &[&ma[..10]])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("10 values for 300 points"), "{e}");
+    assert!(masked_features(&net, &[&a, &b], &[&ma]).is_err());
+}

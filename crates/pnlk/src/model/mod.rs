@@ -34,3 +34,51 @@ pub trait FeatureExtractor: Sync {
         None
     }
 }
+
+/// The features of clouds seen through visibility masks (`true`: visible, one per point): each
+/// cloud pooled over its visible points only, as a mask before pooling does (the burn model
+/// takes the same masks as a tensor; the parity tests hold the two together). Clouds and
+/// their visible parts may differ in size. An error names a mask of the wrong length or one
+/// that leaves no point visible.
+pub fn masked_features(
+    net: &dyn FeatureExtractor,
+    clouds: &[&[[f32; 3]]],
+    masks: &[&[bool]],
+) -> Result<Vec<f32>, pnlk_geom::GeomError> {
+    use pnlk_geom::GeomError::InvalidParameter;
+    if clouds.len() != masks.len() {
+        return Err(InvalidParameter(format!(
+            "{} masks for {} clouds",
+            masks.len(),
+            clouds.len()
+        )));
+    }
+    let visible = clouds
+        .iter()
+        .zip(masks)
+        .enumerate()
+        .map(|(i, (c, m))| {
+            if c.len() != m.len() {
+                return Err(InvalidParameter(format!(
+                    "cloud {i}: a mask of {} values for {} points",
+                    m.len(),
+                    c.len()
+                )));
+            }
+            let v: Vec<[f32; 3]> = c
+                .iter()
+                .zip(*m)
+                .filter(|(_, s)| **s)
+                .map(|(p, _)| *p)
+                .collect();
+            if v.is_empty() {
+                return Err(InvalidParameter(format!(
+                    "cloud {i}: the visibility mask leaves no point visible"
+                )));
+            }
+            Ok(v)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&[[f32; 3]]> = visible.iter().map(|v| v.as_slice()).collect();
+    Ok(net.features(&refs))
+}
