@@ -134,6 +134,34 @@ fn distances(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<f64>, GeomErro
         .collect()
 }
 
+/// The paper's sensor distance from the object: |SENSOR_SHIFT| = 2√3.
+pub const SENSOR_DISTANCE: f64 = 3.464_101_615_137_754_6;
+
+/// A sensor position at the paper's distance from `centre`, in a direction uniform on the
+/// sphere drawn from `rng`: a random viewpoint for a partial view.
+pub fn random_sensor<R: rand::Rng + ?Sized>(centre: [f64; 3], rng: &mut R) -> [f64; 3] {
+    use rand_distr::{Distribution, StandardNormal};
+    loop {
+        let d: [f64; 3] = std::array::from_fn(|_| StandardNormal.sample(rng));
+        let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if n > 1e-9 {
+            return std::array::from_fn(|i| centre[i] + SENSOR_DISTANCE * d[i] / n);
+        }
+    }
+}
+
+/// The points of `points` a sensor at `sensor` sees under the paper's model
+/// ([`depth_mask`]).
+pub fn seen_from(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<[f32; 3]>, GeomError> {
+    let mask = depth_mask(points, sensor)?;
+    Ok(points
+        .iter()
+        .zip(&mask)
+        .filter(|(_, m)| **m)
+        .map(|(p, _)| *p)
+        .collect())
+}
+
 /// The visible part of a cloud under the paper's sensor model.
 pub fn visible_part(cloud: &PointCloud) -> Result<PointCloud, GeomError> {
     Ok(cloud.filter(&visibility_mask(cloud.points())?))

@@ -147,6 +147,12 @@ pub struct TrainLkSettings {
     /// Start from this model (a classifier's or a PointNetLK checkpoint) instead of the
     /// seeded initialisation.
     pub init: Option<String>,
+    /// Partial views (the paper's 2.5-D data): template and source each cut to what a sensor
+    /// sees (the paper's mean-depth model, from a random direction at distance 2√3 per pair,
+    /// the source after its perturbation, so the two visible halves differ), validation too.
+    /// Fused engine only (its batches take clouds of different sizes).
+    #[config(default = false)]
+    pub partial: bool,
     /// Train on ModelNet40 in this folder (the `.off` tree or the HDF5 release) instead of
     /// the procedural shapes: the paper's first half of the categories, train split;
     /// validation on `val_shapes_per_family × 8` shapes spread over their test split.

@@ -15,6 +15,7 @@ use pnlk_data::procedural::{Family, ProceduralSet};
 use pnlk_data::{Dataset, Sample, Spread};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::metrics::{PAPER_THRESHOLDS, Summary};
+use pnlk_geom::partial::{random_sensor, seen_from};
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{Se3, rng};
 use rand::Rng;
@@ -73,12 +74,25 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
     } else {
         Se3::exp(&training_twist(s.max_perturbation, &mut r))
     };
-    let source = other.iter().map(|p| igt.apply_f32(*p)).collect();
-    (template, source, igt)
+    let source: Vec<[f32; 3]> = other.iter().map(|p| igt.apply_f32(*p)).collect();
+    if !s.partial {
+        return (template, source, igt);
+    }
+    // One sensor for both: the template's view, and the moved source's from the same place.
+    let sensor = random_sensor(centroid(&template), &mut r);
+    let cut = |c: Vec<[f32; 3]>| seen_from(&c, sensor).unwrap_or(c);
+    (cut(template), cut(source), igt)
+}
+
+/// The mean of the points.
+fn centroid(points: &[[f32; 3]]) -> [f64; 3] {
+    let n = points.len().max(1) as f64;
+    std::array::from_fn(|i| points.iter().map(|p| p[i] as f64).sum::<f64>() / n)
 }
 
 /// Validation: the inference loop `lk` (fused CPU path, 10 updates) on fresh seen shapes, with
-/// the test perturbations at ten angles from 0° to `max_angle`. A trial whose registration
+/// the test perturbations at ten angles from 0° to `max_angle`, on partial views (seeded
+/// sensors) when `partial`. A trial whose registration
 /// fails (a model that collapses a shape to a singular Jacobian) counts as a failure at 180°;
 /// their number is returned beside the summary.
 fn validate(
@@ -86,7 +100,7 @@ fn validate(
     val: &dyn Dataset,
     points: usize,
     max_angle: f64,
-    lk: LkConfig,
+    (lk, partial): (LkConfig, bool),
 ) -> Result<(Summary, usize), TrainError> {
     let net = FusedPointNet::new(weights)?;
     let lk = LkConfig {
@@ -106,7 +120,13 @@ fn validate(
             .iter()
             .map(|q| igt.apply_f32(*q))
             .collect();
-        let r = prepare_template(&net, template, &lk)
+        let (template, source) = if partial {
+            let sensor = random_sensor(centroid(template), &mut rng(7000 + i as u64));
+            (seen_from(template, sensor)?, seen_from(&source, sensor)?)
+        } else {
+            (template.to_vec(), source)
+        };
+        let r = prepare_template(&net, &template, &lk)
             .and_then(|t| register_batch(&net, &[(&t, &source)], &lk));
         match r {
             Ok(r) => errors.push(PoseError::between(&r[0].transform, &igt.inverse())),
@@ -208,6 +228,12 @@ pub fn train_lk(
     let mut state = RunState::default();
     let (train_set, val_set) = shapes(settings)?;
     let train_set = Arc::new(train_set);
+    if settings.partial && settings.engine != EngineKind::Fused {
+        return Err(TrainError::Settings(
+            "partial training needs the fused engine (its batches take clouds of different sizes)"
+                .into(),
+        ));
+    }
     let (init, random) = initial_weights(settings)?;
     let mut engine: Box<dyn Engine> = match settings.engine {
         EngineKind::Burn => Box::new(BurnEngine::new(&init, settings, device)?),
@@ -276,7 +302,7 @@ pub fn train_lk(
             val_set.as_ref(),
             settings.val_points.max(8),
             settings.val_max_angle_deg,
-            val_loop,
+            (val_loop, settings.partial),
         )?;
         let entry = EpochLog {
             epoch: epoch + 1,
@@ -313,4 +339,73 @@ pub fn train_lk(
         atomic(&files.state(), |p| std::fs::write(p, &json))?;
     }
     Ok(state.log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_pairs_are_two_different_views_of_one_shape() {
+        let set = ProceduralSet::seen(1, 2 * 400, 3);
+        let sample = set.get(0).unwrap();
+        let s = TrainLkSettings::new()
+            .with_partial(true)
+            .with_max_angle_deg(60.0);
+        let (t, src, igt) = pair(&sample, 400, false, 11, &s);
+        // About half of each cloud is seen (mean-depth visibility), and the two halves differ.
+        for c in [&t, &src] {
+            assert!(
+                (100..300).contains(&c.len()),
+                "{} of 400 points seen",
+                c.len()
+            );
+        }
+        assert_ne!(t.len(), src.len());
+        // The source is still the perturbed surface: moved back, its points lie on the shape.
+        let whole = pnlk_geom::PointCloud::new(sample.cloud.points().to_vec());
+        let tree = pnlk_geom::NearestNeighbors::new(whole.points()).unwrap();
+        let back: Vec<[f32; 3]> = src.iter().map(|p| igt.inverse().apply_f32(*p)).collect();
+        let d = pnlk_geom::knn::nearest_distances(&tree, &back);
+        assert!(d.iter().all(|&v| v < 0.2), "a source point off the shape");
+        // Without `partial` the pair is whole.
+        let (t, src, _) = pair(&sample, 400, false, 11, &s.clone().with_partial(false));
+        assert_eq!((t.len(), src.len()), (400, 400));
+    }
+
+    #[test]
+    fn partial_training_runs_on_the_fused_engine_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let s = TrainLkSettings::new()
+            .with_epochs(1)
+            .with_batch_size(4)
+            .with_points(64)
+            .with_shapes_per_family(1)
+            .with_val_shapes_per_family(1)
+            .with_val_points(64)
+            .with_iterations(2)
+            .with_partial(true)
+            .with_model(crate::PointNetModelConfig::new().with_widths(vec![3, 8, 16]));
+        let log = train_lk(
+            &s,
+            &dir.path().join("a"),
+            false,
+            &Default::default(),
+            |_| {},
+        )
+        .unwrap();
+        assert_eq!(log.len(), 1);
+        assert!(log[0].loss.is_finite(), "{:?}", log[0]);
+        let burn = s.with_engine(EngineKind::Burn);
+        let e = train_lk(
+            &burn,
+            &dir.path().join("b"),
+            false,
+            &Default::default(),
+            |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("fused engine"), "{e}");
+    }
 }

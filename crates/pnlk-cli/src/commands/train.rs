@@ -122,11 +122,12 @@ pub struct LkArgs {
     /// Override: halve the learning rate every this many epochs (0: never).
     #[arg(long)]
     halve_every: Option<usize>,
-    /// Override: the shapes, `procedural` (pnlk's seen families) or `modelnet40=DIR`
-    /// (ModelNet40's first half of the categories, the `.off` tree or the HDF5 release; train
-    /// split, validation on their test split).
+    /// Override: the shapes, `procedural` (pnlk's seen families), `partial` (the same, each
+    /// template and source cut to what a sensor sees: the paper's 2.5-D data; settings key
+    /// `partial`) or `modelnet40=DIR` (ModelNet40's first half of the categories, the `.off`
+    /// tree or the HDF5 release; train split, validation on their test split).
     #[arg(long, value_name = "SPEC")]
-    data: Option<DataSpec>,
+    data: Option<String>,
 }
 
 pub fn run(w: What) -> anyhow::Result<()> {
@@ -289,14 +290,16 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     if let Some(v) = a.halve_every {
         s.halve_every = v;
     }
-    match a.data {
+    match a.data.as_deref() {
         None => {}
-        Some(DataSpec::Procedural) => s.modelnet40 = None,
-        Some(DataSpec::ModelNet40(dir)) => s.modelnet40 = Some(dir.display().to_string()),
-        Some(DataSpec::File(f)) => anyhow::bail!(
-            "--data {}: training takes `procedural` or `modelnet40=DIR`, not a file",
-            f.display()
-        ),
+        Some("partial") => (s.modelnet40, s.partial) = (None, true),
+        Some(spec) => match spec.parse::<DataSpec>() {
+            Ok(DataSpec::Procedural) => (s.modelnet40, s.partial) = (None, false),
+            Ok(DataSpec::ModelNet40(dir)) => s.modelnet40 = Some(dir.display().to_string()),
+            _ => anyhow::bail!(
+                "--data {spec}: training takes `procedural`, `partial` or `modelnet40=DIR`"
+            ),
+        },
     }
     let device = pnlk_train::training_device(&a.device)?;
     if a.device != "cpu" && s.engine != EngineKind::Burn {
