@@ -15,6 +15,7 @@ pub mod icp;
 pub mod lk;
 pub mod model;
 pub mod register;
+pub mod scan;
 
 pub use error::Error;
 pub use pnlk_geom as geom;

@@ -1,0 +1,89 @@
+//! Scan-to-model registration on scans the tests make: the visible part of a shape placed in
+//! front of a sensor at the origin, with a known pose.
+
+use nalgebra::Vector3;
+use pnlk::icp::{IcpConfig, IcpMethod};
+use pnlk::scan::{ScanOptions, icp_scan, register_scan};
+use pnlk_geom::metrics::PoseError;
+use pnlk_geom::partial::seen_from;
+use pnlk_geom::{PointCloud, Se3, rng, shapes};
+
+/// The model (a whole asymmetric shape in its unit box) and a scan of it: the shape moved by
+/// `truth⁻¹` into the sensor's frame, 3.5 units in front of the origin, and cut to what the
+/// sensor at the origin sees. `truth` maps the scan onto the model.
+fn scan_and_model(angle_deg: f64, seed: u64) -> (PointCloud, PointCloud, Se3) {
+    let mut model = shapes::asymmetric_assembly()
+        .sample_surface(6000, &mut rng(seed))
+        .unwrap()
+        .without_normals();
+    model.normalize_unit_box().unwrap();
+    let axis = Vector3::new(0.3, 1.0, -0.4).normalize();
+    let to_scan = Se3::from_rotation_vector_translation(
+        &(axis * angle_deg.to_radians()),
+        &Vector3::new(0.2, -0.1, 3.5),
+    );
+    let other = shapes::asymmetric_assembly()
+        .sample_surface(6000, &mut rng(seed + 1))
+        .unwrap()
+        .without_normals();
+    let mut other = other;
+    other.normalize_unit_box().unwrap();
+    let placed = other.transformed(&to_scan);
+    let scan = PointCloud::new(seen_from(placed.points(), [0.0; 3]).unwrap());
+    (scan, model, to_scan.inverse())
+}
+
+#[test]
+fn icp_with_visibility_passes_finds_a_scans_pose() {
+    let (scan, model, truth) = scan_and_model(10.0, 1);
+    assert!(
+        scan.len() > 1500 && scan.len() < 4500,
+        "{} points seen",
+        scan.len()
+    );
+    // Trimmed: the scan's edge and the model's visible edge never match exactly, and without
+    // trimming ICP drifts along with the visibility it re-takes.
+    let cfg = IcpConfig {
+        method: IcpMethod::PointToPlane,
+        max_iterations: 3,
+        trim: 0.2,
+        ..IcpConfig::default()
+    };
+    let r = icp_scan(&scan, &model, &cfg, &ScanOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "{e:?} after {} passes",
+        r.passes
+    );
+    assert!(r.passes > 1 && r.visible > 0 && r.residual.is_finite());
+}
+
+#[test]
+fn pointnetlk_runs_the_visibility_loop_and_bad_scans_are_named() {
+    let net = pnlk::builtin::network().unwrap();
+    let (scan, model, _) = scan_and_model(0.0, 2);
+    let lk = pnlk::lk::LkConfig::default();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    assert!(r.passes >= 1 && r.transform.rotation.iter().all(|v| v.is_finite()));
+    // Too few points, a sensor inside the model, a flat model.
+    let few = PointCloud::new(scan.points()[..10].to_vec());
+    let e = register_scan(net, &few, &model, (&lk, 1), &ScanOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("at least 20"), "{e}");
+    let inside = ScanOptions {
+        sensor: [0.2, -0.1, 3.5],
+        ..ScanOptions::default()
+    };
+    let e = register_scan(net, &scan, &model, (&lk, 1), &inside).unwrap_err();
+    assert!(
+        e.to_string().contains("inside the model's bounding box"),
+        "{e}"
+    );
+    let flat = PointCloud::new(
+        (0..400)
+            .map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0])
+            .collect(),
+    );
+    let e = register_scan(net, &scan, &flat, (&lk, 1), &ScanOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("flat"), "{e}");
+}
