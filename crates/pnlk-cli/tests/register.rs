@@ -332,3 +332,100 @@ fn train_lk_runs_resumes_and_its_model_registers() {
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.toml"));
 }
+
+/// `register --scan` and `icp --scan` on a scan the test makes: the part of a shape a sensor
+/// at the origin sees, 3.5 units in front of it, turned by 10°; the model a mesh file.
+#[test]
+fn scan_to_model_registration_from_the_command_line() {
+    use nalgebra::Vector3;
+    use pnlk_geom::{partial::seen_from, rng, shapes};
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = shapes::asymmetric_assembly();
+    // The model in about a unit box; the scan a fresh sample of the same surface.
+    let b = mesh
+        .sample_surface(2000, &mut rng(0))
+        .unwrap()
+        .bounding_box()
+        .unwrap();
+    let centre: [f32; 3] = std::array::from_fn(|i| (b.min[i] + b.max[i]) / 2.0);
+    let unit = pnlk_geom::TriangleMesh {
+        vertices: mesh
+            .vertices
+            .iter()
+            .map(|v| std::array::from_fn(|i| (v[i] - centre[i]) / b.max_extent()))
+            .collect(),
+        triangles: mesh.triangles.clone(),
+    };
+    let whole = unit
+        .sample_surface(6000, &mut rng(1))
+        .unwrap()
+        .without_normals();
+    let model = dir.path().join("model.off");
+    let mut off = format!("OFF\n{} {} 0\n", unit.vertices.len(), unit.triangles.len());
+    for v in &unit.vertices {
+        off += &format!("{} {} {}\n", v[0], v[1], v[2]);
+    }
+    for t in &unit.triangles {
+        off += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    std::fs::write(&model, off).unwrap();
+    let to_scan = Se3::from_rotation_vector_translation(
+        &(Vector3::new(0.3, 1.0, -0.4).normalize() * 10f64.to_radians()),
+        &Vector3::new(0.2, -0.1, 3.5),
+    );
+    let seen = seen_from(whole.transformed(&to_scan).points(), [0.0; 3]).unwrap();
+    let scan = dir.path().join("scan.xyz");
+    pnlk_io::write_xyz(&scan, &pnlk_geom::PointCloud::new(seen)).unwrap();
+    let truth = to_scan.inverse();
+
+    let out = ok(&[
+        "icp",
+        s(&scan),
+        s(&model),
+        "--scan",
+        "--method",
+        "point-to-plane",
+        "--trim",
+        "0.2",
+        "--max-iter",
+        "3",
+        "--json",
+    ]);
+    let e = PoseError::between(&transform(&out), &truth);
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "icp --scan: {e:?}: {out}"
+    );
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["mode"], "scan");
+    assert!(v["passes"].as_u64().unwrap() >= 2 && v["visible"].as_u64().unwrap() > 0);
+
+    let out = ok(&[
+        "register",
+        s(&scan),
+        s(&model),
+        "--scan",
+        "--refine",
+        "icp",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["stages"]["lk"]["passes"].as_u64().unwrap() >= 1, "{out}");
+    assert!(
+        v["stages"]["icp"]["residual"].as_f64().unwrap().is_finite(),
+        "{out}"
+    );
+
+    // A sensor given wrong, or inside the object, is named.
+    let o = pnlk(&["register", s(&scan), s(&model), "--scan", "--sensor", "1,2"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("three numbers"));
+    let o = pnlk(&[
+        "icp",
+        s(&scan),
+        s(&model),
+        "--scan",
+        "--sensor",
+        "0.2,-0.1,3.5",
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("inside the model"));
+}

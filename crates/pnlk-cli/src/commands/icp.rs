@@ -1,6 +1,6 @@
 //! `pnlk icp`.
 
-use super::{LoadArgs, print_json};
+use super::{LoadArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk_geom::Se3;
 use pnlk_io::transform::{read_transform, to_json_rows};
@@ -70,17 +70,49 @@ pub struct Args {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     json: bool,
+    /// With --scan: points of the scan and of the model's visible part per pass (0: all).
+    #[arg(long, default_value_t = 1000, value_name = "N")]
+    points: usize,
+    #[command(flatten)]
+    scan: ScanArgs,
     #[command(flatten)]
     load: LoadArgs,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let source = a.load.load(&a.source)?.cloud;
-    let template = a.load.load(&a.template)?.cloud;
     let init = match &a.init {
-        Some(p) => read_transform(p)?,
-        None => Se3::identity(),
+        Some(p) => Some(read_transform(p)?),
+        None => None,
     };
+    if a.scan.scan {
+        // --max-iter counts ICP iterations per visibility pass here; partial overlap wants
+        // --trim (0.2 works on the tests' scans).
+        let model = ScanArgs::model(&a.load.load(&a.template)?, 0)?;
+        let opts = a.scan.options(a.points, 0, init)?;
+        let cfg = a.icp.config(a.max_iter.min(5));
+        let r = pnlk::scan::icp_scan(&source, &model, &cfg, &opts).map_err(|e| {
+            anyhow::anyhow!(
+                "cannot register the scan {} onto the model {}: {e}",
+                a.source.display(),
+                a.template.display()
+            )
+        })?;
+        if let Some(out) = &a.out {
+            pnlk_io::save(out, &source.transformed(&r.transform))?;
+        }
+        if a.json {
+            let mut v = scan_json(&r);
+            v["mode"] = json!("scan");
+            v["method"] = json!(a.icp.method.to_string());
+            print_json(&v);
+        } else {
+            print_scan("ICP", &r);
+        }
+        return Ok(());
+    }
+    let template = a.load.load(&a.template)?.cloud;
+    let init = init.unwrap_or_else(Se3::identity);
     let start = Instant::now();
     let r = icp(&source, &template, &init, &a.icp.config(a.max_iter)).map_err(|e| {
         anyhow::anyhow!(

@@ -73,6 +73,99 @@ impl LoopArgs {
     }
 }
 
+/// Scan-to-model flags, shared by `register` and `icp`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ScanArgs {
+    /// SOURCE is a scan (what a sensor saw of an object, in the sensor's frame) and TEMPLATE a
+    /// model of the whole object (a mesh is sampled densely): each pass takes the model's
+    /// points the sensor sees from where the estimate puts it (the paper's mean-depth model),
+    /// moves the scan one step toward them, and takes visibility again.
+    #[arg(long)]
+    pub scan: bool,
+    /// With --scan: the sensor's position in the scan's frame (a depth camera's: the origin).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        value_delimiter = ',',
+        default_value = "0,0,0"
+    )]
+    pub sensor: Vec<f64>,
+    /// With --scan: the most visibility passes.
+    #[arg(long, default_value_t = 30)]
+    pub passes: usize,
+}
+
+impl ScanArgs {
+    /// The library settings, `points` per cloud and pass, from `init` when given.
+    pub fn options(
+        &self,
+        points: usize,
+        seed: u64,
+        init: Option<pnlk_geom::Se3>,
+    ) -> anyhow::Result<pnlk::scan::ScanOptions> {
+        let [x, y, z] = self.sensor[..] else {
+            anyhow::bail!(
+                "--sensor takes three numbers X,Y,Z (got {})",
+                self.sensor.len()
+            );
+        };
+        Ok(pnlk::scan::ScanOptions {
+            sensor: [x, y, z],
+            passes: self.passes,
+            points,
+            seed,
+            init,
+            ..Default::default()
+        })
+    }
+
+    /// The model: a mesh's surface sampled at 10 000 points, or the cloud as it is.
+    pub fn model(loaded: &Loaded, seed: u64) -> anyhow::Result<pnlk_geom::PointCloud> {
+        Ok(match loaded.mesh() {
+            Some(m) => m
+                .sample_surface(10_000, &mut pnlk_geom::rng(seed))?
+                .without_normals(),
+            None => loaded.cloud.clone(),
+        })
+    }
+}
+
+/// A scan registration's JSON fields (`transform`, `passes`, `converged`, `visible`,
+/// `residual`, `elapsed_ms`).
+pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
+    serde_json::json!({
+        "transform": pnlk_io::transform::to_json_rows(&r.transform),
+        "passes": r.passes,
+        "converged": r.converged,
+        "visible": r.visible,
+        "residual": r.residual,
+        "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
+    })
+}
+
+/// Prints a scan registration's transform and figures.
+pub fn print_scan(what: &str, r: &pnlk::scan::ScanRegistration) {
+    println!("transform (scan → model, {what}):");
+    for row in r.transform.to_rows() {
+        println!(
+            "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
+            row[0], row[1], row[2], row[3]
+        );
+    }
+    println!(
+        "{} visibility passes ({}), {} model points seen, residual {:.6}, {:.1} ms",
+        r.passes,
+        if r.converged {
+            "converged"
+        } else {
+            "not converged"
+        },
+        r.visible,
+        r.residual,
+        r.elapsed.as_secs_f64() * 1e3
+    );
+}
+
 /// The parser of a core setting's spellings (strum's): they are listed in `--help`, and a
 /// wrong value's error names them.
 pub fn spelled<T>() -> impl clap::builder::TypedValueParser<Value = T>

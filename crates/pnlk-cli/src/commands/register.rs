@@ -1,7 +1,7 @@
 //! `pnlk register`.
 
 use super::model_args::ModelArgs;
-use super::{LoadArgs, LoopArgs, print_json};
+use super::{LoadArgs, LoopArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
 use pnlk::lk::{JacobianKind, LkConfig};
 use pnlk::model::FusedPointNet;
@@ -78,6 +78,8 @@ pub struct Args {
     #[arg(long, default_value_t = 20_000, value_name = "N")]
     refine_points: usize,
     #[command(flatten)]
+    scan: ScanArgs,
+    #[command(flatten)]
     load: LoadArgs,
 }
 
@@ -89,10 +91,13 @@ pub enum Refine {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.scan.scan {
+        return scan(a);
+    }
     let source = a.load.load(&a.source)?.cloud;
     let template = a.load.load(&a.template)?.cloud;
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights).map_err(anyhow::Error::msg)?;
+    let net = FusedPointNet::new(&model.weights)?;
     let opts = RegisterOptions {
         lk: LkConfig {
             max_iterations: a.max_iter,
@@ -225,6 +230,73 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 i.rmse,
                 i.fitness
             );
+        }
+    }
+    Ok(())
+}
+
+/// `--scan`: scan-to-model registration with a PointNetLK update per visibility pass (and,
+/// with `--refine icp`, ICP passes from its result).
+fn scan(a: Args) -> anyhow::Result<()> {
+    let scan = a.load.load(&a.source)?.cloud;
+    let model_cloud = ScanArgs::model(&a.load.load(&a.template)?, a.seed)?;
+    let model = a.model.load()?;
+    let net = FusedPointNet::new(&model.weights)?;
+    let lk = LkConfig {
+        xtol: a.xtol,
+        delta: a.delta,
+        jacobian: a.jacobian,
+        ..a.lk.lk()
+    };
+    let fail = |e: pnlk_geom::GeomError| {
+        anyhow::anyhow!(
+            "cannot register the scan {} onto the model {}: {e}",
+            a.source.display(),
+            a.template.display()
+        )
+    };
+    let points = if a.points == 0 { 0 } else { a.points.min(1000) };
+    let opts = a.scan.options(points, a.seed, None)?;
+    let coarse =
+        pnlk::scan::register_scan(&net, &scan, &model_cloud, (&lk, 1), &opts).map_err(fail)?;
+    let refined = match a.refine {
+        Some(Refine::Icp) => {
+            let cfg = IcpConfig {
+                method: a.refine_method,
+                max_iterations: 3,
+                max_distance: a.refine_max_distance,
+                trim: 0.2,
+                ..IcpConfig::default()
+            };
+            let opts = a.scan.options(points, a.seed, Some(coarse.transform))?;
+            Some(pnlk::scan::icp_scan(&scan, &model_cloud, &cfg, &opts).map_err(fail)?)
+        }
+        None => None,
+    };
+    let last = refined.as_ref().unwrap_or(&coarse);
+    if let Some(out) = &a.out {
+        pnlk_io::save(out, &scan.transformed(&last.transform))?;
+    }
+    super::render::write_views(
+        &scan,
+        &model_cloud,
+        &last.transform,
+        a.render.as_deref(),
+        a.html.as_deref(),
+        &format!("{} onto {}", a.source.display(), a.template.display()),
+    )?;
+    if a.json {
+        let mut v = scan_json(last);
+        v["mode"] = json!("scan");
+        v["model"] = json!(model.layout.name());
+        if let Some(r) = &refined {
+            v["stages"] = json!({ "lk": scan_json(&coarse), "icp": scan_json(r) });
+        }
+        print_json(&v);
+    } else {
+        print_scan("PointNetLK", &coarse);
+        if let Some(r) = &refined {
+            print_scan("then trimmed ICP", r);
         }
     }
     Ok(())
