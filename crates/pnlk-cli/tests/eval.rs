@@ -289,3 +289,42 @@ fn decode(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
     };
     (info.width, info.height, rgb)
 }
+
+#[test]
+fn eval_partial_registers_scans_onto_whole_shapes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("partial");
+    ok(&[
+        "eval",
+        "partial",
+        "--out",
+        s(&out),
+        "--trials",
+        "2",
+        "--shapes",
+        "1",
+        "--angles",
+        "0",
+        "--points",
+        "400",
+    ]);
+    for f in ["trials.csv", "summary.csv", "summary.json", "report.md"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let cells: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let methods: Vec<&str> = cells.iter().filter_map(|c| c["method"].as_str()).collect();
+    for m in [
+        "ICP point-to-plane",
+        "ICP scan-to-model",
+        "PointNetLK (built-in) scan-to-model + ICP",
+    ] {
+        assert!(methods.contains(&m), "{m} missing from {methods:?}");
+    }
+    // From 0°, trimmed ICP with visibility passes about finds the scans' rotation (the seen
+    // and unseen families hold symmetric shapes, whose rotation about the axis is a toss).
+    for c in cells.iter().filter(|c| c["method"] == "ICP scan-to-model") {
+        let e = c["median_rotation_deg"].as_f64().unwrap();
+        assert!(e < 8.0, "{}: median rotation error {e}°", c["group"]);
+    }
+}

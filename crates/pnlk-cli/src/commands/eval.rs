@@ -28,6 +28,31 @@ pub enum Experiment {
     /// Real scans with ground-truth poses: every overlapping pair, from the truth plus an
     /// initial error.
     Scans(ScansArgs),
+    /// Partial views (the paper's Section 4.3): the part of a shape a sensor sees, moved by the
+    /// initial angle, onto the whole shape; ICP and PointNetLK as two clouds and scan-to-model
+    /// with visibility passes, for one or more models.
+    Partial(PartialArgs),
+}
+
+#[derive(clap::Args)]
+pub struct PartialArgs {
+    #[command(flatten)]
+    common: Common,
+    #[command(flatten)]
+    data: DataArgs,
+    /// Models (pnlk files or reference checkpoints), each a set of PointNetLK rows; default:
+    /// the built-in one.
+    #[arg(long = "model", value_name = "PATH")]
+    models: Vec<PathBuf>,
+    /// Initial angles, degrees.
+    #[arg(long, value_delimiter = ',', default_value = "0,30,60,90")]
+    angles: Vec<f64>,
+    /// Trials per group and angle.
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    /// Visibility passes of the scan-to-model methods.
+    #[arg(long, default_value_t = 30)]
+    passes: usize,
 }
 
 #[derive(clap::Args)]
@@ -208,6 +233,7 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
         Experiment::Time(a) => (a.common.out.clone(), time(a)?),
         Experiment::Cost(a) => (a.common.out.clone(), cost(a)?),
         Experiment::Scans(a) => (a.common.out.clone(), scans(a)?),
+        Experiment::Partial(a) => (a.common.out.clone(), partial(a)?),
     };
     let written = report.write(&out)?;
     println!("{}", report.results);
@@ -358,6 +384,56 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
     };
     let (bar, tick) = progress::counter("pairs");
     let report = scans::report(&conf, &methods, &cfg, &c.info(a.model.name()), tick)?;
+    bar.finish_and_clear();
+    Ok(report)
+}
+
+fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
+    use pnlk_lab::eval::partial::{PartialConfig, PartialMethod};
+    let c = &a.common;
+    let paths: Vec<Option<PathBuf>> = if a.models.is_empty() {
+        vec![None]
+    } else {
+        a.models.iter().cloned().map(Some).collect()
+    };
+    let mut nets = Vec::new();
+    for p in paths {
+        let args = ModelArgs {
+            model: p,
+            pooling: Default::default(),
+        };
+        let m = args.load()?;
+        nets.push((args.name(), FusedPointNet::new(&m.weights)?));
+    }
+    let lk = c.lk.lk();
+    let mut methods = vec![
+        ("ICP point-to-plane".to_string(), PartialMethod::Icp),
+        ("ICP scan-to-model".to_string(), PartialMethod::ScanIcp),
+    ];
+    for (name, net) in &nets {
+        methods.push((format!("PointNetLK ({name})"), PartialMethod::Lk(net, lk)));
+        methods.push((
+            format!("PointNetLK ({name}) scan-to-model"),
+            PartialMethod::ScanLk(net, lk, false),
+        ));
+        methods.push((
+            format!("PointNetLK ({name}) scan-to-model + ICP"),
+            PartialMethod::ScanLk(net, lk, true),
+        ));
+    }
+    let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
+    let cfg = PartialConfig {
+        angles: a.angles.clone(),
+        trials: a.trials,
+        points: a.data.points,
+        passes: a.passes,
+        seed: c.seed,
+        ..PartialConfig::default()
+    };
+    let names: Vec<&str> = nets.iter().map(|n| n.0.as_str()).collect();
+    let (bar, tick) = progress::counter("pairs");
+    let report =
+        pnlk_lab::eval::partial::report(&groups, &methods, &cfg, &c.info(names.join(", ")), tick)?;
     bar.finish_and_clear();
     Ok(report)
 }

@@ -10,6 +10,7 @@ pub mod angle;
 pub mod cost;
 pub mod methods;
 pub mod output;
+pub mod partial;
 pub mod scans;
 pub mod time;
 

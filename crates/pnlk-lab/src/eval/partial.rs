@@ -1,0 +1,222 @@
+//! Partial views, the paper's Section 4.3: a scan — the part of an independent sample of a
+//! shape that a sensor sees (the paper's mean-depth model, from a random direction at
+//! distance 2√3) — moved by the initial angle about a random axis plus a translation in
+//! U[0, 0.3]³, registered onto the whole shape. Methods register it as two clouds, or
+//! scan-to-model with visibility passes ([`pnlk::scan`]), told where the sensor was.
+
+use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
+use super::{CellSummary, Protocol, RunInfo, Trial};
+use crate::LabError;
+use crate::eval::angle::Group;
+use pnlk::icp::{IcpConfig, IcpMethod, icp};
+use pnlk::lk::LkConfig;
+use pnlk::model::FeatureExtractor;
+use pnlk::register::{RegisterOptions, register};
+use pnlk::scan::{ScanOptions, icp_scan, register_scan};
+use pnlk_geom::partial::{random_sensor, seen_from};
+use pnlk_geom::perturb::TestPerturbation;
+use pnlk_geom::{PointCloud, Se3, rng};
+use std::time::Instant;
+
+/// Settings of the partial-view experiment.
+#[derive(Debug, Clone)]
+pub struct PartialConfig {
+    /// Initial angles, degrees.
+    pub angles: Vec<f64>,
+    /// Trials per group and angle (cycling through the group's shapes).
+    pub trials: usize,
+    /// Points of the whole-shape template and of the sample the scan is cut from.
+    pub points: usize,
+    /// Each translation component is uniform in `[0, this]`.
+    pub max_translation: f64,
+    /// Visibility passes of the scan-to-model methods.
+    pub passes: usize,
+    /// The seed of every random choice.
+    pub seed: u64,
+}
+
+impl Default for PartialConfig {
+    fn default() -> Self {
+        Self {
+            angles: vec![0.0, 30.0, 60.0, 90.0],
+            trials: 10,
+            points: 1000,
+            max_translation: 0.3,
+            passes: 30,
+            seed: 1,
+        }
+    }
+}
+
+/// A method of the partial-view experiment.
+#[derive(Clone, Copy)]
+pub enum PartialMethod<'a> {
+    /// Point-to-plane ICP from the centroid alignment, the two clouds as they are.
+    Icp,
+    /// Trimmed point-to-plane ICP with visibility passes.
+    ScanIcp,
+    /// PointNetLK on the two clouds as they are (`register`, both ways).
+    Lk(&'a dyn FeatureExtractor, LkConfig),
+    /// PointNetLK with visibility passes, then (when `true`) trimmed ICP passes from it.
+    ScanLk(&'a dyn FeatureExtractor, LkConfig, bool),
+}
+
+/// ICP's settings in this experiment: point-to-plane, trimmed for the partial overlap.
+fn icp_config(max_iterations: usize) -> IcpConfig {
+    IcpConfig {
+        method: IcpMethod::PointToPlane,
+        max_iterations,
+        trim: 0.2,
+        ..IcpConfig::default()
+    }
+}
+
+impl PartialMethod<'_> {
+    fn run(
+        &self,
+        scan: &PointCloud,
+        model: &PointCloud,
+        sensor: [f64; 3],
+        cfg: &PartialConfig,
+    ) -> Result<Se3, LabError> {
+        let opts = ScanOptions {
+            sensor,
+            passes: cfg.passes,
+            points: cfg.points,
+            ..ScanOptions::default()
+        };
+        Ok(match *self {
+            PartialMethod::Icp => {
+                let (s, t) = (scan.centroid()?, model.centroid()?);
+                let init = Se3::from_translation(nalgebra::Vector3::new(
+                    t[0] - s[0],
+                    t[1] - s[1],
+                    t[2] - s[2],
+                ));
+                icp(scan, model, &init, &icp_config(50))?.transform
+            }
+            PartialMethod::ScanIcp => icp_scan(scan, model, &icp_config(3), &opts)?.transform,
+            PartialMethod::Lk(net, lk) => {
+                let o = RegisterOptions {
+                    lk: LkConfig {
+                        max_iterations: 10,
+                        ..lk
+                    },
+                    points: 0,
+                    ..RegisterOptions::default()
+                };
+                register(net, scan, model, &o)?.transform
+            }
+            PartialMethod::ScanLk(net, lk, refine) => {
+                let coarse = register_scan(net, scan, model, (&lk, 1), &opts)?;
+                if refine {
+                    let again = ScanOptions {
+                        init: Some(coarse.transform),
+                        ..opts
+                    };
+                    icp_scan(scan, model, &icp_config(3), &again)?.transform
+                } else {
+                    coarse.transform
+                }
+            }
+        })
+    }
+}
+
+/// The report: success and median rotation error per group, angle and method.
+/// `tick(done, total)` after each pair.
+pub fn report(
+    groups: &[Group],
+    methods: &[(String, PartialMethod)],
+    cfg: &PartialConfig,
+    info: &RunInfo,
+    mut tick: impl FnMut(usize, usize),
+) -> Result<EvalReport, LabError> {
+    if cfg.trials == 0 || cfg.points < 40 {
+        return Err(LabError::Settings(format!(
+            "the partial experiment needs at least 1 trial and 40 points (got {} and {})",
+            cfg.trials, cfg.points
+        )));
+    }
+    let shaped: Vec<&Group> = groups.iter().filter(|g| !g.clouds.is_empty()).collect();
+    let total = shaped.len() * cfg.angles.len() * cfg.trials;
+    let (mut done, mut trials) = (0, Vec::new());
+    for (gi, g) in shaped.iter().enumerate() {
+        for (ai, &angle) in cfg.angles.iter().enumerate() {
+            for t in 0..cfg.trials {
+                let seed = cfg.seed ^ ((gi as u64) << 40) ^ ((ai as u64) << 20) ^ t as u64;
+                let dense = &g.clouds[t % g.clouds.len()];
+                let model = dense.resample(cfg.points, &mut rng(seed.wrapping_add(17)))?;
+                let other = dense.resample(cfg.points, &mut rng(seed.wrapping_add(18)))?;
+                let c = other.centroid()?;
+                let sensor = random_sensor(
+                    [c[0] as f64, c[1] as f64, c[2] as f64],
+                    &mut rng(seed.wrapping_add(19)),
+                );
+                let seen = PointCloud::new(seen_from(other.points(), sensor)?);
+                let p = TestPerturbation::sample(
+                    angle,
+                    cfg.max_translation,
+                    &mut rng(seed.wrapping_add(20)),
+                )?;
+                let igt = p.transform();
+                let scan = seen.transformed(&igt);
+                let at = igt.apply(&nalgebra::Vector3::from(sensor));
+                for (name, m) in methods {
+                    let start = Instant::now();
+                    let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
+                    trials.push(Trial {
+                        group: g.name.clone(),
+                        method: name.clone(),
+                        protocol: Protocol::Resample,
+                        angle_deg: angle,
+                        noise: 0.0,
+                        index: t,
+                        estimate,
+                        truth: igt.inverse(),
+                        seconds: start.elapsed().as_secs_f64(),
+                    });
+                }
+                done += 1;
+                tick(done, total);
+            }
+        }
+    }
+    let grid = Grid::new(trials, info, "initial rotation angle (degrees)", |c| {
+        c.angle_deg
+    });
+    let mut tables = String::new();
+    for g in distinct(grid.cells.iter().map(|x| x.group.clone())) {
+        let sub: Vec<CellSummary> = grid
+            .cells
+            .iter()
+            .filter(|x| x.group == g)
+            .cloned()
+            .collect();
+        tables.push_str(&format!(
+            "## {g}: success rate (median rotation error)\n\n{}\n",
+            markdown_table(
+                &sub,
+                "angle",
+                |x| format!("{:.0}°", x.angle_deg),
+                success_cell
+            )
+        ));
+    }
+    let text = format!(
+        "Each trial: a template of {} points sampled from a shape in the unit box (the whole shape), and a scan: the part \
+of an independent {}-point sample that a sensor sees (visible = nearer than the mean depth; the sensor at distance 2√3 from \
+the sample's centre in a random direction), rotated by the angle about a random axis and translated by U[0, {}]³. \
+{} trials per cell. Methods: point-to-plane ICP (50 iterations) from the centroid alignment; the same with visibility passes \
+(3 trimmed iterations a pass, 20% trimmed); PointNetLK on the two clouds (10 updates, both ways); PointNetLK with visibility \
+passes (one update a pass, at most {} passes), alone and followed by the ICP passes. Scan-to-model methods are told where \
+the sensor was. PointNetLK's loop: {}.",
+        cfg.points,
+        cfg.points,
+        cfg.max_translation,
+        cfg.trials,
+        cfg.passes,
+        info.lk.describe()
+    );
+    grid.report("partial", &text, tables, (info.thresholds, cfg.seed))
+}
