@@ -274,23 +274,35 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
     Ok(report)
 }
 
-fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
-    let c = &a.common;
-    let paths: Vec<Option<PathBuf>> = if a.models.is_empty() {
+/// The models named (the built-in one when none is): each one's name, pooling and network.
+fn load_models(
+    paths: &[PathBuf],
+) -> anyhow::Result<Vec<(String, pnlk::model::Pooling, FusedPointNet)>> {
+    let paths: Vec<Option<PathBuf>> = if paths.is_empty() {
         vec![None]
     } else {
-        a.models.iter().cloned().map(Some).collect()
+        paths.iter().cloned().map(Some).collect()
     };
-    let mut nets = Vec::new();
-    for p in paths {
-        let args = ModelArgs {
-            model: p,
-            pooling: Default::default(),
-        };
-        let m = args.load()?;
-        let name = format!("{} ({} pool)", args.name(), m.weights.config.pooling);
-        nets.push((name, FusedPointNet::new(&m.weights)?));
-    }
+    paths
+        .into_iter()
+        .map(|p| {
+            let args = ModelArgs {
+                model: p,
+                pooling: Default::default(),
+            };
+            let m = args.load()?;
+            let pooling = m.weights.config.pooling;
+            Ok((args.name(), pooling, FusedPointNet::new(&m.weights)?))
+        })
+        .collect()
+}
+
+fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
+    let c = &a.common;
+    let nets: Vec<(String, FusedPointNet)> = load_models(&a.models)?
+        .into_iter()
+        .map(|(name, pooling, net)| (format!("{name} ({pooling} pool)"), net))
+        .collect();
     let methods = angle::noise_methods(&nets, c.lk.lk());
     let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
     let cfg = AngleConfig {
@@ -391,20 +403,10 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
 fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
     use pnlk_lab::eval::partial::{PartialConfig, PartialMethod};
     let c = &a.common;
-    let paths: Vec<Option<PathBuf>> = if a.models.is_empty() {
-        vec![None]
-    } else {
-        a.models.iter().cloned().map(Some).collect()
-    };
-    let mut nets = Vec::new();
-    for p in paths {
-        let args = ModelArgs {
-            model: p,
-            pooling: Default::default(),
-        };
-        let m = args.load()?;
-        nets.push((args.name(), FusedPointNet::new(&m.weights)?));
-    }
+    let nets: Vec<(String, FusedPointNet)> = load_models(&a.models)?
+        .into_iter()
+        .map(|(name, _, net)| (name, net))
+        .collect();
     let lk = c.lk.lk();
     let mut methods = vec![
         ("ICP point-to-plane".to_string(), PartialMethod::Icp),

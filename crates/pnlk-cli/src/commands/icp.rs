@@ -138,13 +138,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "method": a.icp.method.to_string(),
         }));
     } else {
-        println!("transform (source → template):");
-        for row in r.transform.to_rows() {
-            println!(
-                "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
-                row[0], row[1], row[2], row[3]
-            );
-        }
+        super::print_transform("source → template", &r.transform);
         println!(
             "iterations: {} ({})",
             r.iterations,

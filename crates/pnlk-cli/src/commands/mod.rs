@@ -143,15 +143,20 @@ pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
     })
 }
 
-/// Prints a scan registration's transform and figures.
-pub fn print_scan(what: &str, r: &pnlk::scan::ScanRegistration) {
-    println!("transform (scan → model, {what}):");
-    for row in r.transform.to_rows() {
+/// Prints a transform as four rows under `transform (label):`.
+pub fn print_transform(label: &str, g: &pnlk_geom::Se3) {
+    println!("transform ({label}):");
+    for row in g.to_rows() {
         println!(
             "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
             row[0], row[1], row[2], row[3]
         );
     }
+}
+
+/// Prints a scan registration's transform and figures.
+pub fn print_scan(what: &str, r: &pnlk::scan::ScanRegistration) {
+    print_transform(&format!("scan → model, {what}"), &r.transform);
     println!(
         "{} visibility passes ({}), {} model points seen, residual {:.6}, {:.1} ms",
         r.passes,

@@ -195,20 +195,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         print_json(&v);
     } else {
-        println!(
-            "transform (source → template){}:",
-            if refined.is_some() {
-                ", refined by ICP"
-            } else {
-                ""
-            }
-        );
-        for row in final_transform.to_rows() {
-            println!(
-                "  {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
-                row[0], row[1], row[2], row[3]
-            );
-        }
+        let label = if refined.is_some() {
+            "source → template, refined by ICP"
+        } else {
+            "source → template"
+        };
+        super::print_transform(label, &final_transform);
         println!("rotation:    {:.3}°", final_transform.angle_deg());
         println!("translation: {:.6}", final_transform.translation.norm());
         println!(
