@@ -153,6 +153,11 @@ pub struct TrainLkSettings {
     /// Fused engine only (its batches take clouds of different sizes).
     #[config(default = false)]
     pub partial: bool,
+    /// With `partial`: cut the source before its perturbation (the sensor moves with it), so
+    /// both show the same side of the shape, as scan-to-model registration sees them at the
+    /// answer, instead of the paper's two different views.
+    #[config(default = false)]
+    pub partial_same_view: bool,
     /// Train on ModelNet40 in this folder (the `.off` tree or the HDF5 release) instead of
     /// the procedural shapes: the paper's first half of the categories, train split;
     /// validation on `val_shapes_per_family × 8` shapes spread over their test split.

@@ -74,14 +74,20 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
     } else {
         Se3::exp(&training_twist(s.max_perturbation, &mut r))
     };
-    let source: Vec<[f32; 3]> = other.iter().map(|p| igt.apply_f32(*p)).collect();
+    let moved = |c: &[[f32; 3]]| -> Vec<[f32; 3]> { c.iter().map(|p| igt.apply_f32(*p)).collect() };
     if !s.partial {
-        return (template, source, igt);
+        return (template, moved(other), igt);
     }
-    // One sensor for both: the template's view, and the moved source's from the same place.
+    // One sensor for both: the template's view, and the moved source's from the same place
+    // (or, with `partial_same_view`, the source's view before it moved).
     let sensor = random_sensor(centroid(&template), &mut r);
-    let cut = |c: Vec<[f32; 3]>| seen_from(&c, sensor).unwrap_or(c);
-    (cut(template), cut(source), igt)
+    let cut = |c: &[[f32; 3]]| seen_from(c, sensor).unwrap_or_else(|_| c.to_vec());
+    let source = if s.partial_same_view {
+        moved(&cut(other))
+    } else {
+        cut(&moved(other))
+    };
+    (cut(&template), source, igt)
 }
 
 /// The mean of the points.
@@ -92,7 +98,7 @@ fn centroid(points: &[[f32; 3]]) -> [f64; 3] {
 
 /// Validation: the inference loop `lk` (fused CPU path, 10 updates) on fresh seen shapes, with
 /// the test perturbations at ten angles from 0° to `max_angle`, on partial views (seeded
-/// sensors) when `partial`. A trial whose registration
+/// sensors) when `partial.0`, both of the same side when `partial.1`. A trial whose registration
 /// fails (a model that collapses a shape to a singular Jacobian) counts as a failure at 180°;
 /// their number is returned beside the summary.
 fn validate(
@@ -100,7 +106,7 @@ fn validate(
     val: &dyn Dataset,
     points: usize,
     max_angle: f64,
-    (lk, partial): (LkConfig, bool),
+    (lk, partial): (LkConfig, (bool, bool)),
 ) -> Result<(Summary, usize), TrainError> {
     let net = FusedPointNet::new(weights)?;
     let lk = LkConfig {
@@ -120,9 +126,19 @@ fn validate(
             .iter()
             .map(|q| igt.apply_f32(*q))
             .collect();
-        let (template, source) = if partial {
+        let (template, source) = if partial.0 {
             let sensor = random_sensor(centroid(template), &mut rng(7000 + i as u64));
-            (seen_from(template, sensor)?, seen_from(&source, sensor)?)
+            let source = if partial.1 {
+                let unmoved: Vec<[f32; 3]> =
+                    source.iter().map(|q| igt.inverse().apply_f32(*q)).collect();
+                seen_from(&unmoved, sensor)?
+                    .iter()
+                    .map(|q| igt.apply_f32(*q))
+                    .collect()
+            } else {
+                seen_from(&source, sensor)?
+            };
+            (seen_from(template, sensor)?, source)
         } else {
             (template.to_vec(), source)
         };
@@ -302,7 +318,7 @@ pub fn train_lk(
             val_set.as_ref(),
             settings.val_points.max(8),
             settings.val_max_angle_deg,
-            (val_loop, settings.partial),
+            (val_loop, (settings.partial, settings.partial_same_view)),
         )?;
         let entry = EpochLog {
             epoch: epoch + 1,
@@ -368,6 +384,21 @@ mod tests {
         let back: Vec<[f32; 3]> = src.iter().map(|p| igt.inverse().apply_f32(*p)).collect();
         let d = pnlk_geom::knn::nearest_distances(&tree, &back);
         assert!(d.iter().all(|&v| v < 0.2), "a source point off the shape");
+        // With `partial_same_view` both show the same side: moved back, the source lies on the
+        // template's part; the paper's two views overlap less.
+        let overlap = |s: &TrainLkSettings| {
+            let (t, src, igt) = pair(&sample, 400, false, 11, s);
+            let tree = pnlk_geom::NearestNeighbors::new(&t).unwrap();
+            let back: Vec<[f32; 3]> = src.iter().map(|p| igt.inverse().apply_f32(*p)).collect();
+            let d = pnlk_geom::knn::nearest_distances(&tree, &back);
+            d.iter().filter(|&&v| v < 0.12).count() as f64 / d.len() as f64
+        };
+        let same = overlap(&s.clone().with_partial_same_view(true));
+        let different = overlap(&s);
+        assert!(
+            same > different + 0.1,
+            "overlap {same} (same view), {different}"
+        );
         // Without `partial` the pair is whole.
         let (t, src, _) = pair(&sample, 400, false, 11, &s.clone().with_partial(false));
         assert_eq!((t.len(), src.len()), (400, 400));
