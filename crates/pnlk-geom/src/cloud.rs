@@ -54,6 +54,21 @@ impl UnitBox {
     }
 }
 
+/// The mean of `points`, in `f64`; an error for none.
+pub fn centroid(points: &[[f32; 3]]) -> Result<[f64; 3], GeomError> {
+    if points.is_empty() {
+        return Err(GeomError::EmptyCloud);
+    }
+    let mut s = [0.0f64; 3];
+    for p in points {
+        for i in 0..3 {
+            s[i] += p[i] as f64;
+        }
+    }
+    let n = points.len() as f64;
+    Ok(s.map(|v| v / n))
+}
+
 impl PointCloud {
     /// A cloud without normals.
     pub fn new(points: Vec<[f32; 3]>) -> Self {
@@ -149,17 +164,7 @@ impl PointCloud {
 
     /// The mean of the points, accumulated in `f64`.
     pub fn centroid(&self) -> Result<[f64; 3], GeomError> {
-        if self.points.is_empty() {
-            return Err(GeomError::EmptyCloud);
-        }
-        let mut s = [0.0f64; 3];
-        for p in &self.points {
-            for i in 0..3 {
-                s[i] += p[i] as f64;
-            }
-        }
-        let n = self.points.len() as f64;
-        Ok(s.map(|v| v / n))
+        centroid(&self.points)
     }
 
     /// Moves every point by `d`.

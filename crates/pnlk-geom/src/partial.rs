@@ -14,7 +14,7 @@
 //! Masks keep the cloud's coordinates: the sensor position only decides which points count.
 
 use crate::{GeomError, PointCloud};
-use std::collections::HashMap;
+use std::collections::HashSet;
 
 /// How far the paper moves the cloud away from the sensor (at the origin) before depths are
 /// taken: the sensor sits at `−SENSOR_SHIFT` in the cloud's frame.
@@ -98,13 +98,10 @@ pub fn hidden_point_removal_with(
     let (vertices, _) = hull.vertices_indices();
     // The hull's vertices are copies of some images: find them by their bits.
     let key = |v: &[f64]| [v[0].to_bits(), v[1].to_bits(), v[2].to_bits()];
-    let mut on_hull: HashMap<[u64; 3], ()> = HashMap::with_capacity(vertices.len());
-    for v in &vertices {
-        on_hull.insert(key(v), ());
-    }
+    let on_hull: HashSet<[u64; 3]> = vertices.iter().map(|v| key(v)).collect();
     Ok(images[..points.len()]
         .iter()
-        .map(|v| on_hull.contains_key(&key(v)))
+        .map(|v| on_hull.contains(&key(v)))
         .collect())
 }
 

@@ -80,7 +80,10 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
     }
     // One sensor for both: the template's view, and the moved source's from the same place
     // (or, with `partial_same_view`, the source's view before it moved).
-    let sensor = random_sensor(centroid(&template), &mut r);
+    let Ok(centre) = pnlk_geom::centroid(&template) else {
+        return (template, moved(other), igt);
+    };
+    let sensor = random_sensor(centre, &mut r);
     let cut = |c: &[[f32; 3]]| seen_from(c, sensor).unwrap_or_else(|_| c.to_vec());
     let source = if s.partial_same_view {
         moved(&cut(other))
@@ -88,12 +91,6 @@ fn pair(sample: &Sample, points: usize, exact: bool, twist_seed: u64, s: &TrainL
         cut(&moved(other))
     };
     (cut(&template), source, igt)
-}
-
-/// The mean of the points.
-fn centroid(points: &[[f32; 3]]) -> [f64; 3] {
-    let n = points.len().max(1) as f64;
-    std::array::from_fn(|i| points.iter().map(|p| p[i] as f64).sum::<f64>() / n)
 }
 
 /// Validation: the inference loop `lk` (fused CPU path, 10 updates) on fresh seen shapes, with
@@ -127,14 +124,12 @@ fn validate(
             .map(|q| igt.apply_f32(*q))
             .collect();
         let (template, source) = if partial.0 {
-            let sensor = random_sensor(centroid(template), &mut rng(7000 + i as u64));
+            let centre = pnlk_geom::centroid(template)?;
+            let sensor = random_sensor(centre, &mut rng(7000 + i as u64));
             let source = if partial.1 {
-                let unmoved: Vec<[f32; 3]> =
-                    source.iter().map(|q| igt.inverse().apply_f32(*q)).collect();
-                seen_from(&unmoved, sensor)?
-                    .iter()
-                    .map(|q| igt.apply_f32(*q))
-                    .collect()
+                // The source's view before it moved, then moved.
+                let seen = seen_from(&pts[points..2 * points], sensor)?;
+                seen.iter().map(|q| igt.apply_f32(*q)).collect()
             } else {
                 seen_from(&source, sensor)?
             };

@@ -147,7 +147,7 @@ fn scaled(c: &PointCloud, scale: f64, n: usize, seed: u64) -> Result<Vec<[f32; 3
 /// along its thinnest axis below 10⁻⁴ of that along its widest), whose visible side and
 /// pose the scan cannot fix.
 fn flatness(points: &[[f32; 3]]) -> Result<(), GeomError> {
-    let c = centroid(points);
+    let c = centroid(points)?;
     let mut cov = nalgebra::Matrix3::<f64>::zeros();
     for p in points {
         let d = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - c;
@@ -165,11 +165,8 @@ fn flatness(points: &[[f32; 3]]) -> Result<(), GeomError> {
     }
 }
 
-fn centroid(points: &[[f32; 3]]) -> nalgebra::Vector3<f64> {
-    let n = points.len().max(1) as f64;
-    points.iter().fold(nalgebra::Vector3::zeros(), |a, p| {
-        a + nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) / n
-    })
+fn centroid(points: &[[f32; 3]]) -> Result<nalgebra::Vector3<f64>, GeomError> {
+    Ok(pnlk_geom::centroid(points)?.into())
 }
 
 /// The visibility loop; `step(visible model points, moved scan)` returns the update that
@@ -206,7 +203,7 @@ fn passes(
     let mut g = match opts.init {
         Some(g) => Se3::new(g.rotation, g.translation / scale),
         None => {
-            let (c, m) = (centroid(&scan_pts), centroid(&model_pts));
+            let (c, m) = (centroid(&scan_pts)?, centroid(&model_pts)?);
             Se3::from_translation(m - c)
         }
     };

@@ -40,10 +40,8 @@ pub struct PartialArgs {
     common: Common,
     #[command(flatten)]
     data: DataArgs,
-    /// Models (pnlk files or reference checkpoints), each a set of PointNetLK rows; default:
-    /// the built-in one.
-    #[arg(long = "model", value_name = "PATH")]
-    models: Vec<PathBuf>,
+    #[command(flatten)]
+    models: ModelList,
     /// Initial angles, degrees.
     #[arg(long, value_delimiter = ',', default_value = "0,30,60,90")]
     angles: Vec<f64>,
@@ -143,9 +141,8 @@ pub struct NoiseArgs {
     common: Common,
     #[command(flatten)]
     data: DataArgs,
-    /// Models (pnlk files or reference checkpoints); default: the built-in one.
-    #[arg(long = "model", value_name = "PATH")]
-    models: Vec<PathBuf>,
+    #[command(flatten)]
+    models: ModelList,
     /// Noise standard deviations.
     #[arg(long, default_value = "0,0.01,0.02,0.03,0.04", value_delimiter = ',')]
     noise: Vec<f64>,
@@ -227,13 +224,25 @@ pub struct ScansArgs {
 }
 
 pub fn run(e: Experiment) -> anyhow::Result<()> {
-    let (out, report) = match e {
-        Experiment::Angle(a) => (a.common.out.clone(), angle(a)?),
-        Experiment::Noise(a) => (a.common.out.clone(), noise(a)?),
-        Experiment::Time(a) => (a.common.out.clone(), time(a)?),
-        Experiment::Cost(a) => (a.common.out.clone(), cost(a)?),
-        Experiment::Scans(a) => (a.common.out.clone(), scans(a)?),
-        Experiment::Partial(a) => (a.common.out.clone(), partial(a)?),
+    let out = match &e {
+        Experiment::Angle(a) => &a.common.out,
+        Experiment::Noise(a) => &a.common.out,
+        Experiment::Time(a) => &a.common.out,
+        Experiment::Cost(a) => &a.common.out,
+        Experiment::Scans(a) => &a.common.out,
+        Experiment::Partial(a) => &a.common.out,
+    }
+    .clone();
+    // The folder first, so a long run does not end on a folder it cannot write.
+    std::fs::create_dir_all(&out)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", out.display()))?;
+    let report = match e {
+        Experiment::Angle(a) => angle(a)?,
+        Experiment::Noise(a) => noise(a)?,
+        Experiment::Time(a) => time(a)?,
+        Experiment::Cost(a) => cost(a)?,
+        Experiment::Scans(a) => scans(a)?,
+        Experiment::Partial(a) => partial(a)?,
     };
     let written = report.write(&out)?;
     println!("{}", report.results);
@@ -274,14 +283,23 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
     Ok(report)
 }
 
+/// Several models, each a set of rows.
+#[derive(clap::Args)]
+pub struct ModelList {
+    /// Models (pnlk files or reference checkpoints), each a set of PointNetLK rows; default:
+    /// the built-in one.
+    #[arg(long = "model", value_name = "PATH")]
+    models: Vec<PathBuf>,
+}
+
 /// The models named (the built-in one when none is): each one's name, pooling and network.
 fn load_models(
-    paths: &[PathBuf],
+    list: &ModelList,
 ) -> anyhow::Result<Vec<(String, pnlk::model::Pooling, FusedPointNet)>> {
-    let paths: Vec<Option<PathBuf>> = if paths.is_empty() {
+    let paths: Vec<Option<PathBuf>> = if list.models.is_empty() {
         vec![None]
     } else {
-        paths.iter().cloned().map(Some).collect()
+        list.models.iter().cloned().map(Some).collect()
     };
     paths
         .into_iter()

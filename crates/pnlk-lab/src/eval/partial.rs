@@ -8,6 +8,7 @@ use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
 use super::{CellSummary, Protocol, RunInfo, Trial};
 use crate::LabError;
 use crate::eval::angle::Group;
+use crate::eval::methods::centroid_alignment;
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
@@ -87,12 +88,7 @@ impl PartialMethod<'_> {
         };
         Ok(match *self {
             PartialMethod::Icp => {
-                let (s, t) = (scan.centroid()?, model.centroid()?);
-                let init = Se3::from_translation(nalgebra::Vector3::new(
-                    t[0] - s[0],
-                    t[1] - s[1],
-                    t[2] - s[2],
-                ));
+                let init = centroid_alignment(scan, model)?;
                 icp(scan, model, &init, &icp_config(50))?.transform
             }
             PartialMethod::ScanIcp => icp_scan(scan, model, &icp_config(3), &opts)?.transform,

@@ -114,16 +114,16 @@ fn scaled(g: &Se3, s: f64) -> Se3 {
     Se3::new(g.rotation, g.translation / s)
 }
 
-/// Registers every overlapping pair (`tick(done, total)` after each trial): the source is scan `j` brought into scan `i`'s frame by
+/// Registers every pair of `pairs` ([`overlapping_pairs`]; `tick(done, total)` after each trial): the source is scan `j` brought into scan `i`'s frame by
 /// the ground truth, then turned by the initial error about its centroid. Translations in the
 /// trials are divided by the template's largest extent, so errors read in unit-box units.
 pub fn run(
     scans: &[Scan],
+    pairs: &[(usize, usize, f64)],
     methods: &[Method],
     cfg: &ScansConfig,
     mut tick: impl FnMut(usize, usize),
 ) -> Result<Vec<Trial>, pnlk_geom::GeomError> {
-    let pairs = overlapping_pairs(scans, cfg);
     let (total, mut done) = (pairs.len() * cfg.errors_deg.len() * cfg.trials, 0);
     let mut trials = Vec::new();
     for (pi, &(i, j, _)) in pairs.iter().enumerate() {
@@ -181,8 +181,9 @@ pub fn report(
     tick: impl FnMut(usize, usize),
 ) -> Result<EvalReport, LabError> {
     let scans = read_conf_scans(conf)?;
-    let trials = run(&scans, methods, cfg, tick)?;
-    let pairs = overlapping_pairs(&scans, cfg).len();
+    let overlapping = overlapping_pairs(&scans, cfg);
+    let trials = run(&scans, &overlapping, methods, cfg, tick)?;
+    let pairs = overlapping.len();
     let mut all = trials.clone();
     for t in &mut all {
         t.group = "all pairs".into();
