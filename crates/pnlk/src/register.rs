@@ -108,7 +108,8 @@ pub fn register<F: FeatureExtractor + ?Sized>(
 }
 
 /// Registers many pairs at once (their features are computed together, and each pair stops
-/// on its own).
+/// on its own). Each pair is subsampled with `opts.seed`, so its result is the one
+/// [`register`] gives it alone.
 pub fn register_many<F: FeatureExtractor + ?Sized>(
     net: &F,
     pairs: &[(&PointCloud, &PointCloud)],
@@ -119,7 +120,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
     let mut templates = Vec::with_capacity(pairs.len());
     let mut templates_points = Vec::with_capacity(pairs.len());
     let mut sources = Vec::with_capacity(pairs.len());
-    for (i, (s, t)) in pairs.iter().enumerate() {
+    for (s, t) in pairs {
         t.validate()?;
         let scale = t
             .bounding_box()
@@ -128,15 +129,14 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         if !(scale > 0.0 && scale.is_finite()) {
             return Err(GeomError::ZeroExtent);
         }
-        let seed = opts.seed.wrapping_add(2 * i as u64);
-        let tp = scaled_subsample(t, scale, opts.points, seed)?;
+        let tp = scaled_subsample(t, scale, opts.points, opts.seed)?;
         templates.push(prepare_template(net, &tp, &opts.lk)?);
         templates_points.push(tp);
         sources.push(scaled_subsample(
             s,
             scale,
             opts.points,
-            seed.wrapping_add(1),
+            opts.seed.wrapping_add(1),
         )?);
         scales.push(scale);
     }
@@ -228,6 +228,19 @@ pub fn register_refined<F: FeatureExtractor + ?Sized>(
     icp_points: usize,
 ) -> Result<Refined, GeomError> {
     let coarse = register(net, source, template, opts)?;
+    refine(coarse, source, template, opts.seed, icp_cfg, icp_points)
+}
+
+/// The ICP stage of [`register_refined`] from a registration already made (`coarse`, of
+/// `source` onto `template`, subsampled with `seed`): what [`register_refined`] returns.
+pub fn refine(
+    coarse: Registration,
+    source: &PointCloud,
+    template: &PointCloud,
+    seed: u64,
+    icp_cfg: &crate::icp::IcpConfig,
+    icp_points: usize,
+) -> Result<Refined, GeomError> {
     let start = Instant::now();
     let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
         if icp_points > 0 && c.len() > icp_points {
@@ -236,8 +249,8 @@ pub fn register_refined<F: FeatureExtractor + ?Sized>(
             Ok(c.clone())
         }
     };
-    let s = limit(source, opts.seed.wrapping_add(101))?;
-    let t = limit(template, opts.seed.wrapping_add(102))?;
+    let s = limit(source, seed.wrapping_add(101))?;
+    let t = limit(template, seed.wrapping_add(102))?;
     let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
     Ok(Refined {
         coarse,

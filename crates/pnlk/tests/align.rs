@@ -45,3 +45,41 @@ fn align_names_an_empty_or_flat_cloud() {
         "{err}"
     );
 }
+
+#[test]
+fn register_many_gives_each_pair_what_register_gives_it_alone() {
+    // Three pairs of different sizes, subsampled (more points than `points`) and not: the
+    // batch computes their features together, and each result must be the single call's.
+    let net = pnlk::builtin::network().unwrap();
+    let opts = pnlk::register::RegisterOptions {
+        points: 700,
+        seed: 5,
+        ..Default::default()
+    };
+    let clouds: Vec<(PointCloud, PointCloud)> = [(1500, 11u64), (600, 12), (900, 13)]
+        .into_iter()
+        .enumerate()
+        .map(|(i, (n, seed))| {
+            let g = Se3::exp(&Twist::new(0.3, 0.1 * i as f64, -0.2, 0.05, 0.0, -0.04));
+            (
+                chair_like(n, seed).transformed(&g),
+                chair_like(n + 100, seed + 50),
+            )
+        })
+        .collect();
+    let pairs: Vec<(&PointCloud, &PointCloud)> = clouds.iter().map(|(s, t)| (s, t)).collect();
+    let batch = pnlk::register::register_many(net, &pairs, &opts).unwrap();
+    for (i, ((s, t), b)) in pairs.iter().zip(&batch).enumerate() {
+        let one = pnlk::register::register(net, s, t, &opts).unwrap();
+        let (a, b) = (one.transform.to_rows(), b.transform.to_rows());
+        for r in 0..4 {
+            for c in 0..4 {
+                assert!(
+                    (a[r][c] - b[r][c]).abs() < 1e-9,
+                    "pair {i}: alone {a:?}, in the batch {b:?}"
+                );
+            }
+        }
+        assert_eq!(one.lk.iterations, batch[i].lk.iterations, "pair {i}");
+    }
+}
