@@ -204,6 +204,10 @@ fn combine(forward: LkResult, reversed: LkResult) -> LkResult {
     }
 }
 
+/// Points per cloud that the ICP refinement uses by default (a seeded subsample of larger
+/// clouds): enough for ICP's accuracy, bounded in cost on dense scans.
+pub const REFINE_POINTS: usize = 20_000;
+
 /// PointNetLK followed by ICP from its result: the coarse stage's own figures and the
 /// refinement's.
 #[derive(Debug, Clone)]

@@ -20,6 +20,46 @@ use std::time::{Duration, Instant};
 /// The fewest points a scan may have.
 pub const MIN_SCAN_POINTS: usize = 20;
 
+/// The most points of the scan and of the model's visible part that `register --scan` uses
+/// per pass: visibility is taken again every pass, so more points cost more than they give.
+pub const MAX_POINTS_PER_PASS: usize = 1000;
+
+/// Points sampled on a mesh's surface when it is the model.
+pub const MODEL_SAMPLES: usize = 10_000;
+
+/// The model as the scan loop takes it from a file: a mesh's surface sampled at
+/// [`MODEL_SAMPLES`] points (seeded), or the cloud as it is.
+pub fn model_cloud(loaded: &pnlk_io::Loaded, seed: u64) -> Result<PointCloud, GeomError> {
+    Ok(match loaded.mesh() {
+        Some(m) => m
+            .sample_surface(MODEL_SAMPLES, &mut rng(seed))?
+            .without_normals(),
+        None => loaded.cloud.clone(),
+    })
+}
+
+/// Points per pass for a request of `points` (0: all): at most [`MAX_POINTS_PER_PASS`].
+pub fn points_per_pass(points: usize) -> usize {
+    if points == 0 {
+        0
+    } else {
+        points.min(MAX_POINTS_PER_PASS)
+    }
+}
+
+/// The ICP passes that refine a PointNetLK scan registration (`register --scan --refine
+/// icp`): three iterations of `method` per visibility pass, the worst 20% of the pairs
+/// dropped (the scan's points beyond the model's visible part).
+pub fn refine_config(method: crate::icp::IcpMethod, max_distance: Option<f64>) -> IcpConfig {
+    IcpConfig {
+        method,
+        max_iterations: 3,
+        max_distance,
+        trim: 0.2,
+        ..IcpConfig::default()
+    }
+}
+
 /// Settings of scan-to-model registration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScanOptions {

@@ -119,14 +119,9 @@ impl ScanArgs {
         })
     }
 
-    /// The model: a mesh's surface sampled at 10 000 points, or the cloud as it is.
+    /// The model: a mesh's surface sampled densely, or the cloud as it is.
     pub fn model(loaded: &Loaded, seed: u64) -> anyhow::Result<pnlk_geom::PointCloud> {
-        Ok(match loaded.mesh() {
-            Some(m) => m
-                .sample_surface(10_000, &mut pnlk_geom::rng(seed))?
-                .without_normals(),
-            None => loaded.cloud.clone(),
-        })
+        Ok(pnlk::scan::model_cloud(loaded, seed)?)
     }
 }
 

@@ -75,7 +75,7 @@ pub struct Args {
     #[arg(long, value_name = "D")]
     refine_max_distance: Option<f64>,
     /// Points per cloud for the refinement (0: all).
-    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    #[arg(long, default_value_t = pnlk::register::REFINE_POINTS, value_name = "N")]
     refine_points: usize,
     #[command(flatten)]
     scan: ScanArgs,
@@ -247,19 +247,13 @@ fn scan(a: Args) -> anyhow::Result<()> {
             a.template.display()
         )
     };
-    let points = if a.points == 0 { 0 } else { a.points.min(1000) };
+    let points = pnlk::scan::points_per_pass(a.points);
     let opts = a.scan.options(points, a.seed, None)?;
     let coarse =
         pnlk::scan::register_scan(&net, &scan, &model_cloud, (&lk, 1), &opts).map_err(fail)?;
     let refined = match a.refine {
         Some(Refine::Icp) => {
-            let cfg = IcpConfig {
-                method: a.refine_method,
-                max_iterations: 3,
-                max_distance: a.refine_max_distance,
-                trim: 0.2,
-                ..IcpConfig::default()
-            };
+            let cfg = pnlk::scan::refine_config(a.refine_method, a.refine_max_distance);
             let opts = a.scan.options(points, a.seed, Some(coarse.transform))?;
             Some(pnlk::scan::icp_scan(&scan, &model_cloud, &cfg, &opts).map_err(fail)?)
         }

@@ -1,0 +1,107 @@
+//! `pnlk.Model`: a feature network ready to register with, from the built-in model or a file.
+//! It pickles as pnlk's own model file (safetensors bytes), so Ray and multiprocessing can
+//! ship it to workers once.
+
+use crate::errors;
+use pnlk::checkpoint::{LoadedModel, model_bytes, parse_model};
+use pnlk::model::{FusedPointNet, PointNetConfig, Pooling};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
+use std::path::PathBuf;
+
+/// A PointNet feature network for registration: `Model.builtin()` (the one pnlk ships) or
+/// `Model.load(path)` (a pnlk model file, or a PointNetLK checkpoint: learning3d or the
+/// original, safetensors or PyTorch .pth/.t7, read without executing anything).
+#[pyclass(frozen, module = "pnlk._pnlk", name = "Model")]
+pub struct Model {
+    net: FusedPointNet,
+    loaded: LoadedModel,
+    name: String,
+}
+
+impl Model {
+    fn new(loaded: LoadedModel, name: String) -> PyResult<Self> {
+        let net = FusedPointNet::new(&loaded.weights).map_err(errors::model)?;
+        Ok(Self { net, loaded, name })
+    }
+
+    /// The network.
+    pub fn net(&self) -> &FusedPointNet {
+        &self.net
+    }
+}
+
+#[pymethods]
+impl Model {
+    /// The model built into pnlk (trained by `pnlk train lk` on procedural shapes).
+    #[staticmethod]
+    fn builtin() -> PyResult<Self> {
+        let loaded = pnlk::builtin::model().map_err(errors::checkpoint)?;
+        Self::new(loaded, "built-in".into())
+    }
+
+    /// Reads a model file. `pooling` applies to reference checkpoints, which do not record
+    /// it ("max" or "avg"); pnlk's own files carry theirs.
+    #[staticmethod]
+    #[pyo3(signature = (path, pooling = "max"))]
+    fn load(path: PathBuf, pooling: &str) -> PyResult<Self> {
+        let pooling: Pooling = pooling
+            .parse()
+            .map_err(|_| errors::setting("pooling", format!("{pooling:?} is not max or avg")))?;
+        let base = PointNetConfig {
+            pooling,
+            ..PointNetConfig::default()
+        };
+        let loaded = pnlk::checkpoint::load_model(&path, &base).map_err(errors::checkpoint)?;
+        Self::new(loaded, path.display().to_string())
+    }
+
+    /// A model from the bytes of a pnlk model file (what `to_bytes` and pickling give).
+    #[staticmethod]
+    #[pyo3(signature = (data, name = "bytes".to_string()))]
+    fn from_bytes(data: &[u8], name: String) -> PyResult<Self> {
+        let loaded =
+            parse_model(data, &PointNetConfig::default()).map_err(errors::checkpoint)?;
+        Self::new(loaded, name)
+    }
+
+    /// The model as the bytes of a pnlk model file (safetensors).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = model_bytes(&self.loaded.weights).map_err(errors::checkpoint)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// Where the model came from: "built-in" or the file.
+    #[getter]
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// "max" or "avg".
+    #[getter]
+    fn pooling(&self) -> String {
+        self.loaded.weights.config.pooling.to_string()
+    }
+
+    /// The layout the file's tensors were in (pnlk, learning3d, original…).
+    #[getter]
+    fn layout(&self) -> &'static str {
+        self.loaded.layout.name()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Model({:?}, pooling={:?}, layout={:?})",
+            self.name,
+            self.pooling(),
+            self.layout()
+        )
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let make = py.get_type::<Model>().getattr("from_bytes")?;
+        let args = (slf.get().to_bytes(py)?, slf.get().name.clone());
+        (make, args).into_pyobject(py)
+    }
+}
