@@ -53,16 +53,16 @@ def main() -> None:
     rust_ms = statistics.median([pnlk.register(source, template).elapsed_ms for _ in range(5)])
 
     import ray
-    import pnlk.distributed
+    from pnlk import distributed
 
     pairs = pairs_of(a.pairs, 1000)
     t0 = time.perf_counter()
     serial = [pnlk.register(s, t) for s, t in pairs]
     serial_s = time.perf_counter() - t0
     ray.init(num_cpus=a.workers, include_dashboard=False, log_to_driver=False)
-    pnlk.distributed.register_pairs(pairs[: a.workers * 2])  # warm-up: workers started
+    distributed.register_pairs(pairs[: a.workers * 2])  # warm-up: workers started
     t0 = time.perf_counter()
-    remote = pnlk.distributed.register_pairs(pairs)
+    remote = distributed.register_pairs(pairs)
     ray_s = time.perf_counter() - t0
     ray.shutdown()
     identical = all(np.array_equal(x.transform, y.transform) for x, y in zip(serial, remote))

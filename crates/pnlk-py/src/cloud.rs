@@ -69,7 +69,11 @@ impl CloudArg<'_> {
 }
 
 fn f32_bytes<'py>(py: Python<'py>, rows: &[[f32; 3]]) -> Bound<'py, PyBytes> {
-    let bytes: Vec<u8> = rows.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+    let bytes: Vec<u8> = rows
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     PyBytes::new(py, &bytes)
 }
 

@@ -15,7 +15,7 @@ mod options;
 use cloud::CloudArg;
 use model::Model;
 use options::{IcpArgs, RegisterArgs};
-use pnlk::register::{Registration, register_many, refine};
+use pnlk::register::{Registration, refine, register_many};
 use pnlk_geom::PointCloud;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -81,22 +81,6 @@ fn scan_dict<'py>(
     Ok(d)
 }
 
-/// One registration as `pnlk register` runs it: PointNetLK, then ICP from its result with
-/// `refine="icp"` (the dict then holds the final transform and each stage under "stages").
-fn register_one<'py>(
-    py: Python<'py>,
-    net: &pnlk::model::FusedPointNet,
-    source: &PointCloud,
-    template: &PointCloud,
-    a: &RegisterArgs,
-) -> PyResult<Bound<'py, PyDict>> {
-    let opts = a.register_options()?;
-    let coarse = py
-        .detach(|| pnlk::register::register(net, source, template, &opts))
-        .map_err(errors::geom)?;
-    finish(py, coarse, source, template, a)
-}
-
 /// The refinement (when asked for) and the dict of a registration made.
 fn finish<'py>(
     py: Python<'py>,
@@ -144,9 +128,7 @@ fn register_scan<'py>(
         .detach(|| pnlk::scan::register_scan(net, scan, model, (&lk, 1), &opts))
         .map_err(errors::geom)?;
     if a.refine.is_none() {
-        let d = scan_dict(py, &coarse)?;
-        d.set_item("mode", "scan")?;
-        return Ok(d);
+        return scan_dict(py, &coarse);
     }
     let cfg = pnlk::scan::refine_config(a.refine_method()?, a.refine_max_distance);
     let opts = a.scan_options(points, Some(coarse.transform))?;
@@ -154,7 +136,6 @@ fn register_scan<'py>(
         .detach(|| pnlk::scan::icp_scan(scan, model, &cfg, &opts))
         .map_err(errors::geom)?;
     let d = scan_dict(py, &refined)?;
-    d.set_item("mode", "scan")?;
     let stages = PyDict::new(py);
     stages.set_item("lk", scan_dict(py, &coarse)?)?;
     stages.set_item("icp", scan_dict(py, &refined)?)?;
@@ -162,7 +143,9 @@ fn register_scan<'py>(
     Ok(d)
 }
 
-/// `register(source, template, model, args)`: see `pnlk.register`.
+/// `register(source, template, model, args)`: see `pnlk.register`. PointNetLK, then ICP from
+/// its result with `refine="icp"` (the dict then holds the final transform and each stage
+/// under "stages"), as `pnlk register` runs them.
 #[pyfunction]
 #[pyo3(signature = (source, template, model, args))]
 fn register<'py>(
@@ -178,7 +161,11 @@ fn register<'py>(
         return register_scan(py, model.net(), &source, &model_cloud, &args);
     }
     let template = template.cloud("template", args.skip_invalid)?;
-    register_one(py, model.net(), &source, &template, &args)
+    let opts = args.register_options()?;
+    let coarse = py
+        .detach(|| pnlk::register::register(model.net(), &source, &template, &opts))
+        .map_err(errors::geom)?;
+    finish(py, coarse, &source, &template, &args)
 }
 
 /// `register_many(pairs, model, args)`: see `pnlk.register_many`. The pairs' features are

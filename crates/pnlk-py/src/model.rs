@@ -60,8 +60,7 @@ impl Model {
     #[staticmethod]
     #[pyo3(signature = (data, name = "bytes".to_string()))]
     fn from_bytes(data: &[u8], name: String) -> PyResult<Self> {
-        let loaded =
-            parse_model(data, &PointNetConfig::default()).map_err(errors::checkpoint)?;
+        let loaded = parse_model(data, &PointNetConfig::default()).map_err(errors::checkpoint)?;
         Self::new(loaded, name)
     }
 

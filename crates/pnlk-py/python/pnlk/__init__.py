@@ -81,19 +81,13 @@ class Registration:
     def _from(cls, d: Dict[str, Any]) -> "Registration":
         stages = d.get("stages")
         return cls(
-            transform=_matrix(d["transform"]),
-            iterations=d["iterations"],
-            converged=d["converged"],
-            status=d["status"],
-            residual=d["residual"],
-            elapsed_ms=d["elapsed_ms"],
-            scale=d["scale"],
-            trajectory=[_matrix(g) for g in d["trajectory"]] if "trajectory" in d else None,
-            stages=(
-                {"lk": cls._from(stages["lk"]), "icp": IcpResult._from(stages["icp"])}
-                if stages
-                else None
-            ),
+            **{
+                **d,
+                "transform": _matrix(d["transform"]),
+                "trajectory": [_matrix(g) for g in d["trajectory"]] if "trajectory" in d else None,
+                "stages": stages
+                and {"lk": cls._from(stages["lk"]), "icp": IcpResult._from(stages["icp"])},
+            }
         )
 
 
@@ -119,13 +113,11 @@ class ScanRegistration:
     def _from(cls, d: Dict[str, Any]) -> "ScanRegistration":
         stages = d.get("stages")
         return cls(
-            transform=_matrix(d["transform"]),
-            passes=d["passes"],
-            converged=d["converged"],
-            visible=d["visible"],
-            residual=d["residual"],
-            elapsed_ms=d["elapsed_ms"],
-            stages={k: cls._from(v) for k, v in stages.items()} if stages else None,
+            **{
+                **d,
+                "transform": _matrix(d["transform"]),
+                "stages": stages and {k: cls._from(v) for k, v in stages.items()},
+            }
         )
 
 

@@ -16,6 +16,7 @@ Ray is not a dependency of ``pnlk``: ``pip install ray`` (or ``pip install pnlk[
 
 from __future__ import annotations
 
+import os
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import pnlk
@@ -49,9 +50,12 @@ _MODELS: Dict[str, pnlk.Model] = {}
 
 
 def _register_pair(
-    model_ref: List[Any], source: Any, template: Any, options: Dict[str, Any]
+    model_ref: List[Any], threads: int, source: Any, template: Any, options: Dict[str, Any]
 ) -> pnlk.Registration:
     ray = _ray()
+    # The registration's thread pool starts at the worker's first one: as many threads as the
+    # task has CPUs, so that workers do not each take every core of their node.
+    os.environ.setdefault("RAYON_NUM_THREADS", str(threads))
     key = model_ref[0].hex()
     model = _MODELS.get(key)
     if model is None:
@@ -64,6 +68,7 @@ def register_pairs(
     *,
     model: pnlk.ModelLike = None,
     address: Optional[str] = None,
+    num_cpus: int = 1,
     max_retries: int = 3,
     **options: Any,
 ) -> List[pnlk.Registration]:
@@ -71,7 +76,8 @@ def register_pairs(
     keyword arguments (``options``), and returns the results in the order of ``pairs``.
 
     Connects to ``address`` (``ray.init(address=...)``) when Ray is not initialised yet;
-    without one, starts a local instance with one worker per core. ``max_retries``: how
+    without one, starts a local instance with one worker per core. ``num_cpus``: the CPUs
+    each task reserves, and the threads its registration uses. ``max_retries``: how
     often Ray reruns a task whose worker died. Raises :class:`PairError` naming the pairs
     that failed (with the others' results), ``ValueError``/``TypeError`` at once for bad
     options.
@@ -85,8 +91,8 @@ def register_pairs(
     if not ray.is_initialized():
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     model_ref = ray.put(pnlk._model(model))
-    task = ray.remote(_register_pair).options(max_retries=max_retries)
-    refs = [task.remote([model_ref], s, t, options) for s, t in pairs]
+    task = ray.remote(_register_pair).options(num_cpus=num_cpus, max_retries=max_retries)
+    refs = [task.remote([model_ref], num_cpus, s, t, options) for s, t in pairs]
     results: List[Any] = [None] * len(refs)
     failures: List[Tuple[int, str]] = []
     for i, ref in enumerate(refs):
