@@ -30,10 +30,16 @@ fn registration_dict<'py>(
     d.set_item("transform", r.transform.to_rows())?;
     d.set_item("iterations", r.lk.iterations)?;
     d.set_item("converged", r.lk.converged)?;
-    d.set_item("status", r.lk.status.name())?;
+    let status = if r.kept_start {
+        "kept-start"
+    } else {
+        r.lk.status.name()
+    };
+    d.set_item("status", status)?;
     d.set_item("residual", r.lk.residual)?;
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
     d.set_item("scale", r.scale)?;
+    fit_items(&d, &r.fit)?;
     if trajectory {
         let rows: Vec<_> = r.lk.trajectory.iter().map(|g| g.to_rows()).collect();
         d.set_item("trajectory", rows)?;
@@ -41,24 +47,32 @@ fn registration_dict<'py>(
     Ok(d)
 }
 
+/// The confidence and the figures it is made of.
+fn fit_items(d: &Bound<'_, PyDict>, fit: &pnlk::fit::Fit) -> PyResult<()> {
+    d.set_item("confidence", fit.confidence)?;
+    d.set_item("inlier_fraction", fit.inlier_fraction)?;
+    d.set_item("trimmed_distance", fit.trimmed_distance)
+}
+
+/// An ICP result's fields, `checked` against its start (as `pnlk icp` prints them).
 fn icp_dict<'py>(
     py: Python<'py>,
     r: &pnlk::icp::IcpResult,
+    checked: &pnlk::fit::Checked,
     method: pnlk::icp::IcpMethod,
     elapsed: std::time::Duration,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("transform", r.transform.to_rows())?;
+    d.set_item("transform", checked.transform.to_rows())?;
     d.set_item("iterations", r.iterations)?;
     d.set_item("converged", r.converged)?;
-    d.set_item(
-        "status",
-        if r.converged {
-            "converged"
-        } else {
-            "max-iterations"
-        },
-    )?;
+    let status = match (checked.kept_start, r.converged) {
+        (true, _) => "kept-start",
+        (false, true) => "converged",
+        (false, false) => "max-iterations",
+    };
+    d.set_item("status", status)?;
+    fit_items(&d, &checked.fit)?;
     d.set_item("residual", r.rmse)?;
     d.set_item("elapsed_ms", elapsed.as_secs_f64() * 1e3)?;
     d.set_item("rmse", r.rmse)?;
@@ -78,6 +92,13 @@ fn scan_dict<'py>(
     d.set_item("visible", r.visible)?;
     d.set_item("residual", r.residual)?;
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
+    let status = match (r.kept_start, r.converged) {
+        (true, _) => "kept-start",
+        (false, true) => "converged",
+        (false, false) => "max-passes",
+    };
+    d.set_item("status", status)?;
+    fit_items(&d, &r.fit)?;
     Ok(d)
 }
 
@@ -89,21 +110,32 @@ fn finish<'py>(
     template: &PointCloud,
     a: &RegisterArgs,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let opts = a.register_options()?;
     let Some(cfg) = a.refine_config()? else {
         return registration_dict(py, &coarse, a.trajectory);
     };
     let refined = py
-        .detach(|| refine(coarse, source, template, a.seed, &cfg, a.refine_points))
+        .detach(|| refine(coarse, source, template, &opts, &cfg, a.refine_points))
         .map_err(errors::geom)?;
     let lk = registration_dict(py, &refined.coarse, a.trajectory)?;
+    let icp_stage = pnlk::fit::Checked {
+        transform: refined.refinement.transform,
+        fit: refined.fit,
+        kept_start: false,
+    };
     let icp = icp_dict(
         py,
         &refined.refinement,
+        &icp_stage,
         cfg.method,
         refined.refinement_elapsed,
     )?;
     let d = lk.copy()?;
-    d.set_item("transform", refined.refinement.transform.to_rows())?;
+    d.set_item("transform", refined.transform.to_rows())?;
+    fit_items(&d, &refined.fit)?;
+    if refined.kept_start {
+        d.set_item("status", "kept-start")?;
+    }
     let total = refined.coarse.elapsed + refined.refinement_elapsed;
     d.set_item("elapsed_ms", total.as_secs_f64() * 1e3)?;
     let stages = PyDict::new(py);
@@ -219,10 +251,14 @@ fn icp<'py>(
     let template = template.cloud("template", args.skip_invalid)?;
     let (cfg, init) = args.config()?;
     let start = std::time::Instant::now();
-    let r = py
-        .detach(|| pnlk::icp::icp(&source, &template, &init, &cfg))
+    let (r, checked) = py
+        .detach(|| {
+            let r = pnlk::icp::icp(&source, &template, &init, &cfg)?;
+            let scorer = pnlk::fit::FitScorer::new(&source, &template, 0)?;
+            Ok((r, scorer.keep_better(&init, &r.transform)))
+        })
         .map_err(errors::geom)?;
-    icp_dict(py, &r, cfg.method, start.elapsed())
+    icp_dict(py, &r, &checked, cfg.method, start.elapsed())
 }
 
 /// `read(path, skip_invalid)`: see `pnlk.read`.

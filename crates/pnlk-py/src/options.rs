@@ -27,6 +27,7 @@ fn spelled<T: FromStr + strum::VariantNames>(name: &str, value: &str) -> PyResul
 pub struct RegisterArgs {
     pub points: usize,
     pub seed: u64,
+    pub keep_start: bool,
     pub max_iter: usize,
     pub xtol: f64,
     pub delta: f64,
@@ -67,6 +68,7 @@ impl RegisterArgs {
             lk: self.lk_config()?,
             points: self.points,
             seed: self.seed,
+            keep_start: self.keep_start,
         })
     }
 
@@ -103,6 +105,7 @@ impl RegisterArgs {
             points,
             seed: self.seed,
             init,
+            keep_start: self.keep_start,
             ..ScanOptions::default()
         })
     }

@@ -22,6 +22,8 @@ def test_register_recovers_a_known_pose(pair):
     assert rot < 3.0 and trans < 0.02, (rot, trans)
     assert r.transform.shape == (4, 4) and r.transform.dtype == np.float64
     assert r.iterations > 0 and r.elapsed_ms > 0 and np.isfinite(r.residual)
+    assert 0.5 < r.confidence <= 1.0 and r.inlier_fraction > 0.9, r
+    assert r.status != "kept-start"
     # float64 and float32 arrays of the same points give the same answer.
     r64 = pnlk.register(source.astype(np.float64), template.astype(np.float64))
     assert np.array_equal(r.transform, r64.transform)
@@ -94,6 +96,18 @@ def test_scan_onto_a_model_equals_the_cli(pnlk_bin, tmp_path):
     assert r.passes == cli["passes"]
     rot, trans = pose_error(r.transform, np.linalg.inv(to_sensor))
     assert rot < 5.0 and trans < 0.05, (rot, trans)
+
+
+def test_a_registration_that_would_end_worse_keeps_its_start():
+    # The source already lies on the template; a loop with a useless Jacobian walks away.
+    source, template = chair(1500, 6), chair(1500, 5)
+    broken = dict(delta=3.0, max_iter=5, lk_steps="plain", points=0)
+    away = pnlk.register(source, template, keep_start=False, **broken)
+    kept = pnlk.register(source, template, **broken)
+    assert away.confidence < kept.confidence, (away, kept)
+    assert kept.status == "kept-start" and np.array_equal(kept.transform, np.eye(4))
+    icp = pnlk.icp(source, template, init=np.eye(4), max_iter=0)
+    assert icp.confidence == pytest.approx(kept.confidence, abs=0.05)
 
 
 def test_register_many_equals_register_pair_by_pair(pair):

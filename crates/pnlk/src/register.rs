@@ -5,6 +5,7 @@
 //! features, registered by the LK loop, and the result is scaled back: the transform applies
 //! to the full clouds in their own units.
 
+use crate::fit::{Fit, FitScorer};
 use crate::lk::{AGREE_DEG, Directions, LkConfig, LkResult, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
@@ -20,6 +21,9 @@ pub struct RegisterOptions {
     pub points: usize,
     /// The seed of the subsampling.
     pub seed: u64,
+    /// Keep the start (the identity) when it lays the source on the template better than the
+    /// result does ([`crate::fit`]): a registration then never ends worse than it began.
+    pub keep_start: bool,
 }
 
 impl Default for RegisterOptions {
@@ -28,6 +32,7 @@ impl Default for RegisterOptions {
             lk: LkConfig::default(),
             points: 2048,
             seed: 0,
+            keep_start: true,
         }
     }
 }
@@ -35,8 +40,14 @@ impl Default for RegisterOptions {
 /// The result of [`register`], in the clouds' own units.
 #[derive(Debug, Clone)]
 pub struct Registration {
-    /// Maps the source onto the template.
+    /// Maps the source onto the template: the loop's result, or the start where
+    /// [`RegisterOptions::keep_start`] kept it.
     pub transform: Se3,
+    /// How well `transform` lays the source on the template.
+    pub fit: Fit,
+    /// Whether the start was kept because it scored better than the loop's result (which
+    /// `lk.transform` still holds).
+    pub kept_start: bool,
     /// The loop's own figures (its residual is in feature units; its trajectory is scaled
     /// back to the clouds' units).
     pub lk: LkResult,
@@ -164,21 +175,34 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             .map(|(forward, reversed)| combine(forward, reversed))
             .collect();
     }
-    let elapsed = start.elapsed();
-    Ok(results
+    let registrations = results
         .into_iter()
         .zip(scales)
-        .map(|(mut lk, scale)| {
+        .zip(pairs)
+        .map(|((mut lk, scale), (s, t))| {
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
-            let transform = unscale(&lk.transform, scale);
-            lk.transform = transform;
-            Registration {
-                transform,
+            lk.transform = unscale(&lk.transform, scale);
+            let scorer = FitScorer::new(s, t, opts.seed)?;
+            let start = if opts.keep_start {
+                Se3::identity()
+            } else {
+                lk.transform
+            };
+            let checked = scorer.keep_better(&start, &lk.transform);
+            Ok(Registration {
+                transform: checked.transform,
+                fit: checked.fit,
+                kept_start: checked.kept_start,
                 lk,
                 scale,
-                elapsed,
-            }
+                elapsed: Duration::ZERO,
+            })
         })
+        .collect::<Result<Vec<_>, GeomError>>()?;
+    let elapsed = start.elapsed();
+    Ok(registrations
+        .into_iter()
+        .map(|r| Registration { elapsed, ..r })
         .collect())
 }
 
@@ -212,9 +236,15 @@ pub const REFINE_POINTS: usize = 20_000;
 /// refinement's.
 #[derive(Debug, Clone)]
 pub struct Refined {
+    /// The final transform: the ICP stage's, or the start's where that scores better.
+    pub transform: Se3,
+    /// How well `transform` lays the source on the template.
+    pub fit: Fit,
+    /// Whether the start was kept because it scored better than ICP's result.
+    pub kept_start: bool,
     /// The PointNetLK stage.
     pub coarse: Registration,
-    /// The ICP stage; its transform is the final one.
+    /// The ICP stage.
     pub refinement: crate::icp::IcpResult,
     /// Wall time of the ICP stage.
     pub refinement_elapsed: Duration,
@@ -232,16 +262,16 @@ pub fn register_refined<F: FeatureExtractor + ?Sized>(
     icp_points: usize,
 ) -> Result<Refined, GeomError> {
     let coarse = register(net, source, template, opts)?;
-    refine(coarse, source, template, opts.seed, icp_cfg, icp_points)
+    refine(coarse, source, template, opts, icp_cfg, icp_points)
 }
 
 /// The ICP stage of [`register_refined`] from a registration already made (`coarse`, of
-/// `source` onto `template`, subsampled with `seed`): what [`register_refined`] returns.
+/// `source` onto `template` with `opts`): what [`register_refined`] returns.
 pub fn refine(
     coarse: Registration,
     source: &PointCloud,
     template: &PointCloud,
-    seed: u64,
+    opts: &RegisterOptions,
     icp_cfg: &crate::icp::IcpConfig,
     icp_points: usize,
 ) -> Result<Refined, GeomError> {
@@ -253,10 +283,20 @@ pub fn refine(
             Ok(c.clone())
         }
     };
-    let s = limit(source, seed.wrapping_add(101))?;
-    let t = limit(template, seed.wrapping_add(102))?;
+    let s = limit(source, opts.seed.wrapping_add(101))?;
+    let t = limit(template, opts.seed.wrapping_add(102))?;
     let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
+    let scorer = FitScorer::new(source, template, opts.seed)?;
+    let from = if opts.keep_start {
+        Se3::identity()
+    } else {
+        refinement.transform
+    };
+    let checked = scorer.keep_better(&from, &refinement.transform);
     Ok(Refined {
+        transform: checked.transform,
+        fit: checked.fit,
+        kept_start: checked.kept_start,
         coarse,
         refinement,
         refinement_elapsed: start.elapsed(),

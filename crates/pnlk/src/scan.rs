@@ -10,6 +10,7 @@
 //! Both clouds are divided by the model's largest extent (as [`crate::register`] does), so
 //! the network sees objects of about unit size; the transform is scaled back.
 
+use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
@@ -77,6 +78,9 @@ pub struct ScanOptions {
     /// The starting estimate, scan → model; `None`: the translation that puts the scan's
     /// centroid on the model's.
     pub init: Option<Se3>,
+    /// Keep the start when it lays the scan on the model better than the result does
+    /// ([`crate::fit`]).
+    pub keep_start: bool,
 }
 
 impl Default for ScanOptions {
@@ -88,6 +92,7 @@ impl Default for ScanOptions {
             points: 1000,
             seed: 0,
             init: None,
+            keep_start: true,
         }
     }
 }
@@ -105,6 +110,10 @@ pub struct ScanRegistration {
     pub visible: usize,
     /// The last pass's residual: PointNetLK's feature residual, or ICP's RMSE (model units).
     pub residual: f64,
+    /// How well `transform` lays the scan on the model.
+    pub fit: Fit,
+    /// Whether the start was kept because it scored better than the passes' result.
+    pub kept_start: bool,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -247,6 +256,8 @@ fn passes(
             Se3::from_translation(m - c)
         }
     };
+    let unscaled = |g: &Se3| Se3::new(g.rotation, g.translation * scale);
+    let first = unscaled(&g);
     let (mut done, mut converged, mut visible_count, mut residual) = (0, false, 0, f64::NAN);
     for pass in 0..opts.passes.max(1) {
         let at = g.apply(&nalgebra::Vector3::from(sensor));
@@ -288,8 +299,13 @@ fn passes(
             break;
         }
     }
+    let result = unscaled(&g);
+    let scorer = FitScorer::new(scan, model, opts.seed)?;
+    let checked = scorer.keep_better(if opts.keep_start { &first } else { &result }, &result);
     Ok(ScanRegistration {
-        transform: Se3::new(g.rotation, g.translation * scale),
+        transform: checked.transform,
+        fit: checked.fit,
+        kept_start: checked.kept_start,
         passes: done,
         converged,
         visible: visible_count,

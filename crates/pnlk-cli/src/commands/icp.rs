@@ -121,24 +121,37 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.template.display()
         )
     })?;
+    let checked =
+        pnlk::fit::FitScorer::new(&source, &template, 0)?.keep_better(&init, &r.transform);
     let elapsed_ms = start.elapsed().as_secs_f64() * 1e3;
     if let Some(out) = &a.out {
-        pnlk_io::save(out, &source.transformed(&r.transform))?;
+        pnlk_io::save(out, &source.transformed(&checked.transform))?;
     }
+    let status = match (checked.kept_start, r.converged) {
+        (true, _) => "kept-start",
+        (false, true) => "converged",
+        (false, false) => "max-iterations",
+    };
     if a.json {
         print_json(&json!({
-            "transform": to_json_rows(&r.transform),
+            "transform": to_json_rows(&checked.transform),
             "iterations": r.iterations,
             "converged": r.converged,
-            "status": if r.converged { "converged" } else { "max-iterations" },
+            "status": status,
             "residual": r.rmse,
             "elapsed_ms": elapsed_ms,
+            "confidence": checked.fit.confidence,
+            "inlier_fraction": checked.fit.inlier_fraction,
+            "trimmed_distance": checked.fit.trimmed_distance,
             "rmse": r.rmse,
             "fitness": r.fitness,
             "method": a.icp.method.to_string(),
         }));
     } else {
-        super::print_transform("source → template", &r.transform);
+        super::print_transform("source → template", &checked.transform);
+        if checked.kept_start {
+            println!("kept the start: it scored better than ICP's result");
+        }
         println!(
             "iterations: {} ({})",
             r.iterations,
@@ -150,6 +163,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
         println!("rmse:       {:.6}", r.rmse);
         println!("fitness:    {:.4}", r.fitness);
+        println!("confidence: {:.3}", checked.fit.confidence);
         println!("time:       {elapsed_ms:.1} ms");
     }
     Ok(())

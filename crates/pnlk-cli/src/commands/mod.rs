@@ -135,6 +135,10 @@ pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
         "visible": r.visible,
         "residual": r.residual,
         "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
+        "status": if r.kept_start { "kept-start" } else if r.converged { "converged" } else { "max-passes" },
+        "confidence": r.fit.confidence,
+        "inlier_fraction": r.fit.inlier_fraction,
+        "trimmed_distance": r.fit.trimmed_distance,
     })
 }
 
@@ -153,7 +157,7 @@ pub fn print_transform(label: &str, g: &pnlk_geom::Se3) {
 pub fn print_scan(what: &str, r: &pnlk::scan::ScanRegistration) {
     print_transform(&format!("scan → model, {what}"), &r.transform);
     println!(
-        "{} visibility passes ({}), {} model points seen, residual {:.6}, {:.1} ms",
+        "{} visibility passes ({}), {} model points seen, residual {:.6}, confidence {:.3}{}, {:.1} ms",
         r.passes,
         if r.converged {
             "converged"
@@ -162,6 +166,12 @@ pub fn print_scan(what: &str, r: &pnlk::scan::ScanRegistration) {
         },
         r.visible,
         r.residual,
+        r.fit.confidence,
+        if r.kept_start {
+            " (the start scored better and was kept)"
+        } else {
+            ""
+        },
         r.elapsed.as_secs_f64() * 1e3
     );
 }

@@ -46,6 +46,10 @@ pub struct Args {
     /// The seed of the subsampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Return the result even where the start (the identity) lays SOURCE on TEMPLATE better
+    /// by the confidence score; by default the start is kept then ("status": "kept-start").
+    #[arg(long)]
+    no_keep_start: bool,
     /// Write the source, moved onto the template, here (.ply, .xyz or .csv).
     #[arg(long, value_name = "ALIGNED")]
     out: Option<PathBuf>,
@@ -109,6 +113,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
         points: a.points,
         seed: a.seed,
+        keep_start: !a.no_keep_start,
     };
     let fail = |e: pnlk_geom::GeomError| {
         anyhow::anyhow!(
@@ -136,9 +141,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(f) => f.coarse.clone(),
         None => register(&net, &source, &template, &opts).map_err(fail)?,
     };
-    let final_transform = refined
+    let final_transform = refined.as_ref().map_or(r.transform, |f| f.transform);
+    let (fit, kept_start) = refined
         .as_ref()
-        .map_or(r.transform, |f| f.refinement.transform);
+        .map_or((r.fit, r.kept_start), |f| (f.fit, f.kept_start));
+    let status = if kept_start {
+        "kept-start"
+    } else {
+        r.lk.status.name()
+    };
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&final_transform))?;
     }
@@ -160,9 +171,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "transform": to_json_rows(&final_transform),
             "iterations": r.lk.iterations,
             "converged": r.lk.converged,
-            "status": r.lk.status.name(),
+            "status": status,
             "residual": r.lk.residual,
             "elapsed_ms": elapsed_ms,
+            "confidence": fit.confidence,
+            "inlier_fraction": fit.inlier_fraction,
+            "trimmed_distance": fit.trimmed_distance,
             "scale": r.scale,
             "points": a.points,
             "model": model.layout.name(),
@@ -178,7 +192,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "transform": to_json_rows(&r.transform),
                     "iterations": r.lk.iterations,
                     "converged": r.lk.converged,
-                    "status": r.lk.status.name(),
+                    "status": if r.kept_start { "kept-start" } else { r.lk.status.name() },
+                    "confidence": r.fit.confidence,
                     "residual": r.lk.residual,
                     "elapsed_ms": lk_ms,
                 },
@@ -203,6 +218,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         super::print_transform(label, &final_transform);
         println!("rotation:    {:.3}°", final_transform.angle_deg());
         println!("translation: {:.6}", final_transform.translation.norm());
+        println!(
+            "confidence:  {:.3} ({:.1}% of the source within {:.4} of the template, {:.4} apart){}",
+            fit.confidence,
+            100.0 * fit.inlier_fraction,
+            fit.inlier_distance,
+            fit.trimmed_distance,
+            if kept_start {
+                "; the start scored better than the result and was kept"
+            } else {
+                ""
+            }
+        );
         println!(
             "PointNetLK:  {} iterations ({}), residual {:.6}, {lk_ms:.1} ms",
             r.lk.iterations,

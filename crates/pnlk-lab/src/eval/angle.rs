@@ -276,6 +276,7 @@ pub fn run(
                                 estimate: estimate.transform,
                                 truth: pair.truth,
                                 seconds: estimate.seconds,
+                                confidence: Some(estimate.confidence),
                             });
                         }
                         done += 1;

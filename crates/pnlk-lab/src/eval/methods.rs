@@ -72,6 +72,8 @@ pub struct Estimate {
     pub transform: Se3,
     /// Seconds, the PointNetLK stage included for PointNetLK + ICP.
     pub seconds: f64,
+    /// The estimate's geometric confidence ([`pnlk::fit`]; not counted in `seconds`).
+    pub confidence: f64,
 }
 
 impl Method<'_> {
@@ -85,6 +87,7 @@ impl Method<'_> {
         template: &PointCloud,
         budget: &Budget,
     ) -> Result<Vec<Estimate>, GeomError> {
+        let scorer = pnlk::fit::FitScorer::new(source, template, 0)?;
         let mut coarse: Vec<(*const (), LkConfig, Estimate)> = Vec::new();
         let mut lk_stage = |net: &dyn FeatureExtractor, lk: LkConfig| {
             let key = (net as *const dyn FeatureExtractor).cast::<()>();
@@ -100,10 +103,11 @@ impl Method<'_> {
                 },
                 ..RegisterOptions::default()
             };
-            let transform = register(net, source, template, &options)?.transform;
+            let r = register(net, source, template, &options)?;
             let e = Estimate {
-                transform,
+                transform: r.transform,
                 seconds: start.elapsed().as_secs_f64(),
+                confidence: r.fit.confidence,
             };
             coarse.push((key, lk, e));
             Ok(e)
@@ -130,6 +134,7 @@ impl Method<'_> {
                         Estimate {
                             transform,
                             seconds: start.elapsed().as_secs_f64(),
+                            confidence: scorer.fit(&transform).confidence,
                         }
                     }
                     Kind::LkIcp(net, lk, method) => {
@@ -140,6 +145,7 @@ impl Method<'_> {
                         Estimate {
                             transform,
                             seconds: c.seconds + start.elapsed().as_secs_f64(),
+                            confidence: scorer.fit(&transform).confidence,
                         }
                     }
                 })

@@ -63,6 +63,8 @@ pub struct Trial {
     pub truth: Se3,
     /// Registration wall time in seconds.
     pub seconds: f64,
+    /// The estimate's geometric confidence ([`pnlk::fit`]), where the experiment measures it.
+    pub confidence: Option<f64>,
 }
 
 impl Trial {
@@ -244,6 +246,7 @@ mod tests {
             ),
             truth,
             seconds: 0.5,
+            confidence: None,
         };
         let s = summarise(
             &[mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)],

@@ -95,6 +95,7 @@ struct TrialRow<'a> {
     translation_error: f64,
     success: u8,
     seconds: f64,
+    confidence: Option<f64>,
 }
 
 /// The per-trial CSV.
@@ -114,6 +115,7 @@ pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> Result<Vec<u8>, L
                 translation_error: e.translation,
                 success: u8::from(e.within(thresholds.0, thresholds.1)),
                 seconds: t.seconds,
+                confidence: t.confidence,
             }
         }),
     )
@@ -166,10 +168,14 @@ errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).",
             thresholds.1,
             env!("CARGO_PKG_VERSION")
         );
+        let results = match confidence_table(&self.trials, thresholds) {
+            Some(c) => format!("{tables}\n{c}"),
+            None => tables,
+        };
         Ok(EvalReport {
             name: name.into(),
             description,
-            results: tables,
+            results,
             files: vec![
                 ("trials.csv".into(), trials_csv(&self.trials, thresholds)?),
                 (
@@ -182,6 +188,55 @@ errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).",
             charts: self.charts,
         })
     }
+}
+
+/// The confidence above which a result is called solved in reports.
+pub const CONFIDENT: f64 = 0.5;
+
+/// How well the confidence separates successes from failures: per method, the trials at or
+/// above [`CONFIDENT`] and below it, and the success rate of each (`None` when no trial has a
+/// confidence).
+pub fn confidence_table(trials: &[Trial], thresholds: (f64, f64)) -> Option<String> {
+    let scored: Vec<(&Trial, f64)> = trials
+        .iter()
+        .filter_map(|t| t.confidence.map(|c| (t, c)))
+        .collect();
+    if scored.is_empty() {
+        return None;
+    }
+    let mut out = format!(
+        "Confidence ≥ {CONFIDENT} against success, all cells together:\n\n\
+| method | trials ≥ {CONFIDENT} | success among them | trials < {CONFIDENT} | success among them |\n|---|---|---|---|---|\n"
+    );
+    let rate = |v: &[bool]| {
+        if v.is_empty() {
+            "–".to_string()
+        } else {
+            format!(
+                "{:.0}%",
+                100.0 * v.iter().filter(|s| **s).count() as f64 / v.len() as f64
+            )
+        }
+    };
+    for method in distinct(scored.iter().map(|(t, _)| t.method.clone())) {
+        let (mut high, mut low) = (Vec::new(), Vec::new());
+        for (t, c) in scored.iter().filter(|(t, _)| t.method == method) {
+            let ok = t.error().within(thresholds.0, thresholds.1);
+            if *c >= CONFIDENT {
+                high.push(ok);
+            } else {
+                low.push(ok);
+            }
+        }
+        out.push_str(&format!(
+            "| {method} | {} | {} | {} | {} |\n",
+            high.len(),
+            rate(&high),
+            low.len(),
+            rate(&low)
+        ));
+    }
+    Some(out)
 }
 
 /// Success-rate charts, one per group and protocol; the title states the thresholds.

@@ -158,6 +158,7 @@ pub fn report(
                 let igt = p.transform();
                 let scan = seen.transformed(&igt);
                 let at = igt.apply(&nalgebra::Vector3::from(sensor));
+                let scorer = pnlk::fit::FitScorer::new(&scan, &model, 0)?;
                 for (name, m) in methods {
                     let start = Instant::now();
                     let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
@@ -171,6 +172,7 @@ pub fn report(
                         estimate,
                         truth: igt.inverse(),
                         seconds: start.elapsed().as_secs_f64(),
+                        confidence: Some(scorer.fit(&estimate).confidence),
                     });
                 }
                 done += 1;

@@ -161,6 +161,7 @@ pub fn run(
                         estimate: scaled(&estimate.transform, scale),
                         truth: scaled(&truth, scale),
                         seconds: estimate.seconds,
+                        confidence: Some(estimate.confidence),
                     });
                 }
                 done += 1;

@@ -62,7 +62,12 @@ class Registration:
 
     ``transform`` (4×4 float64) maps the source onto the template, in the clouds' units.
     ``residual`` is the feature residual ‖φ(G·source) − φ(template)‖; ``status`` says why the
-    loop stopped (``converged``, ``settled``, ``max-iterations``...). With ``refine="icp"``,
+    loop stopped (``converged``, ``settled``, ``max-iterations``...), or ``kept-start`` where
+    the start (the identity) laid the source on the template better than the result and was
+    kept (``keep_start=False`` returns the result anyway). ``confidence`` (0–1) is
+    ``inlier_fraction × (1 − trimmed_distance / τ)``: the share of source points within τ
+    (3× the template's neighbour spacing) of the template, and their mean distance. With
+    ``refine="icp"``,
     ``transform`` is ICP's and ``stages`` holds ``{"lk": Registration, "icp": IcpResult}``;
     ``elapsed_ms`` is then the two stages' total.
     """
@@ -74,6 +79,9 @@ class Registration:
     residual: float
     elapsed_ms: float
     scale: float
+    confidence: float
+    inlier_fraction: float
+    trimmed_distance: float
     trajectory: Optional[List[np.ndarray]] = None
     stages: Optional[Dict[str, Any]] = None
 
@@ -107,6 +115,10 @@ class ScanRegistration:
     visible: int
     residual: float
     elapsed_ms: float
+    status: str
+    confidence: float
+    inlier_fraction: float
+    trimmed_distance: float
     stages: Optional[Dict[str, "ScanRegistration"]] = None
 
     @classmethod
@@ -126,7 +138,9 @@ class IcpResult:
     """The result of :func:`icp`: ``transform`` maps the source onto the template.
 
     ``fitness`` is the fraction of source points with a partner within ``max_distance``
-    (all of them without it), ``rmse`` (= ``residual``) their RMS distance.
+    (all of them without it), ``rmse`` (= ``residual``) their RMS distance. ``confidence``
+    is :class:`Registration`'s score; ``status`` is ``kept-start`` where ``init`` scored
+    better than the result and was kept.
     """
 
     transform: np.ndarray
@@ -135,6 +149,9 @@ class IcpResult:
     status: str
     residual: float
     elapsed_ms: float
+    confidence: float
+    inlier_fraction: float
+    trimmed_distance: float
     rmse: float
     fitness: float
     method: str
@@ -217,7 +234,7 @@ def _register_args(**kw: Any) -> Dict[str, Any]:
     if sensor.shape != (3,):
         raise ValueError(f"sensor: {kw['sensor']!r}; three coordinates (x, y, z) are needed")
     kw["sensor"] = [float(v) for v in sensor]
-    for name in ("trajectory", "scan", "skip_invalid"):
+    for name in ("trajectory", "scan", "skip_invalid", "keep_start"):
         kw[name] = bool(kw[name])
     return kw
 
@@ -231,6 +248,7 @@ def register(
     max_iter: int = _D["max_iter"],
     refine: Optional[str] = None,
     seed: int = _D["seed"],
+    keep_start: bool = True,
     xtol: float = _D["xtol"],
     delta: float = _D["delta"],
     jacobian: str = _D["jacobian"],

@@ -1,0 +1,162 @@
+//! How well a transform lays the source on the template, judged by geometry alone: the
+//! confidence of a registration, and the check that keeps the start when a registration
+//! would end worse than it began.
+//!
+//! Distances are measured against the template's own sampling: the inlier distance τ is
+//! [`SPACING_FACTOR`] times the median distance between neighbouring template points, so the
+//! score means the same for a unit-size CAD sample and a 50 m LiDAR scan. Of (up to
+//! [`FIT_POINTS`]) source points moved by the transform, the *inlier fraction* is the share
+//! whose nearest template point is within τ, the *trimmed distance* the mean distance of
+//! those inliers, and
+//!
+//! `confidence = inlier fraction × (1 − trimmed distance / τ)`,
+//!
+//! in [0, 1]: 0 when no point lands on the template, near 1 when all land close to it. A
+//! partial overlap caps the inlier fraction at the overlap.
+
+use pnlk_geom::knn::{NearestNeighbors, median};
+use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use rand::seq::index::sample;
+
+/// The inlier distance in units of the template's median neighbour spacing.
+pub const SPACING_FACTOR: f64 = 3.0;
+
+/// The most source points scored (a seeded subsample of larger clouds).
+pub const FIT_POINTS: usize = 1000;
+
+/// Template points whose neighbour spacing is measured.
+const SPACING_SAMPLES: usize = 500;
+
+/// The geometric score of one transform.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    /// `inlier_fraction × (1 − trimmed_distance / inlier_distance)`, in [0, 1].
+    pub confidence: f64,
+    /// The share of scored source points within `inlier_distance` of the template.
+    pub inlier_fraction: f64,
+    /// The inliers' mean distance to the template (the clouds' units).
+    pub trimmed_distance: f64,
+    /// τ: [`SPACING_FACTOR`] × the template's median neighbour spacing (the clouds' units).
+    pub inlier_distance: f64,
+}
+
+/// Scores transforms of one source against one template (the template's tree and spacing
+/// computed once).
+pub struct FitScorer {
+    tree: NearestNeighbors,
+    source: Vec<[f32; 3]>,
+    tau: f64,
+}
+
+impl FitScorer {
+    /// Prepares the scoring of `source` onto `template` (`seed`: the subsamples).
+    pub fn new(source: &PointCloud, template: &PointCloud, seed: u64) -> Result<Self, GeomError> {
+        source.validate()?;
+        template.validate()?;
+        let t = template.points();
+        let tree = NearestNeighbors::new(t)?;
+        let mut r = rng(seed ^ 0xF17);
+        let probes: Vec<usize> = if t.len() > SPACING_SAMPLES {
+            sample(&mut r, t.len(), SPACING_SAMPLES).into_vec()
+        } else {
+            (0..t.len()).collect()
+        };
+        // The nearest *other* point: the second of the two nearest (the first is itself).
+        let spacing: Vec<f32> = probes
+            .iter()
+            .filter_map(|&i| tree.k_nearest(&t[i], 2).get(1).map(|n| n.1.sqrt()))
+            .collect();
+        let spacing = median(&spacing).unwrap_or(0.0) as f64;
+        let extent = template
+            .bounding_box()
+            .map_or(0.0, |b| b.max_extent() as f64);
+        // A template of coincident points has no spacing; fall back on a share of its size
+        // (and a zero-size template cannot be registered at all).
+        let tau = if spacing > 0.0 {
+            SPACING_FACTOR * spacing
+        } else {
+            0.01 * extent
+        };
+        if !(tau > 0.0 && tau.is_finite()) {
+            return Err(GeomError::ZeroExtent);
+        }
+        let s = source.points();
+        let source = if s.len() > FIT_POINTS {
+            sample(&mut r, s.len(), FIT_POINTS)
+                .into_iter()
+                .map(|i| s[i])
+                .collect()
+        } else {
+            s.to_vec()
+        };
+        Ok(Self { tree, source, tau })
+    }
+
+    /// The score of `g` (source → template).
+    pub fn fit(&self, g: &Se3) -> Fit {
+        let mut inliers = 0usize;
+        let mut sum = 0.0f64;
+        for p in &self.source {
+            let q = g.apply_f32(*p);
+            let d = (self.tree.nearest(&q).1 as f64).sqrt();
+            if d < self.tau {
+                inliers += 1;
+                sum += d;
+            }
+        }
+        let inlier_fraction = inliers as f64 / self.source.len() as f64;
+        let trimmed_distance = if inliers > 0 {
+            sum / inliers as f64
+        } else {
+            self.tau
+        };
+        Fit {
+            confidence: (inlier_fraction * (1.0 - trimmed_distance / self.tau)).clamp(0.0, 1.0),
+            inlier_fraction,
+            trimmed_distance,
+            inlier_distance: self.tau,
+        }
+    }
+}
+
+/// The score of `g` laying `source` on `template`.
+pub fn fit(
+    source: &PointCloud,
+    template: &PointCloud,
+    g: &Se3,
+    seed: u64,
+) -> Result<Fit, GeomError> {
+    Ok(FitScorer::new(source, template, seed)?.fit(g))
+}
+
+/// A result checked against its start: the better of the two by [`Fit::confidence`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Checked {
+    /// The result's transform, or the start's where that scores higher.
+    pub transform: Se3,
+    /// The score of `transform`.
+    pub fit: Fit,
+    /// Whether the start was kept (it scored higher than the result).
+    pub kept_start: bool,
+}
+
+impl FitScorer {
+    /// The better of `start` and `result` (a tie keeps the result): a registration never
+    /// ends worse, by this score, than where it began.
+    pub fn keep_better(&self, start: &Se3, result: &Se3) -> Checked {
+        let (s, r) = (self.fit(start), self.fit(result));
+        if s.confidence > r.confidence {
+            Checked {
+                transform: *start,
+                fit: s,
+                kept_start: true,
+            }
+        } else {
+            Checked {
+                transform: *result,
+                fit: r,
+                kept_start: false,
+            }
+        }
+    }
+}
