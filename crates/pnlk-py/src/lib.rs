@@ -255,7 +255,7 @@ fn icp<'py>(
         .detach(|| {
             let r = pnlk::icp::icp(&source, &template, &init, &cfg)?;
             let scorer = pnlk::fit::FitScorer::new(&source, &template, 0)?;
-            Ok((r, scorer.keep_better(&init, &r.transform)))
+            Ok((r, scorer.check(&r.transform, Some(&init))))
         })
         .map_err(errors::geom)?;
     icp_dict(py, &r, &checked, cfg.method, start.elapsed())

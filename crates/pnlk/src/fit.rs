@@ -141,11 +141,13 @@ pub struct Checked {
 }
 
 impl FitScorer {
-    /// The better of `start` and `result` (a tie keeps the result): a registration never
-    /// ends worse, by this score, than where it began.
-    pub fn keep_better(&self, start: &Se3, result: &Se3) -> Checked {
-        let (s, r) = (self.fit(start), self.fit(result));
-        if s.confidence > r.confidence {
+    /// `result` scored, and replaced by `start` where that scores higher (a tie keeps the
+    /// result; `start: None` keeps it always): a registration never ends worse, by this
+    /// score, than where it began.
+    pub fn check(&self, result: &Se3, start: Option<&Se3>) -> Checked {
+        let r = self.fit(result);
+        let s = start.map(|g| (g, self.fit(g)));
+        if let Some((start, s)) = s.filter(|(_, s)| s.confidence > r.confidence) {
             Checked {
                 transform: *start,
                 fit: s,

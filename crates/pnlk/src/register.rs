@@ -182,13 +182,8 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .map(|((mut lk, scale), (s, t))| {
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
             lk.transform = unscale(&lk.transform, scale);
-            let scorer = FitScorer::new(s, t, opts.seed)?;
-            let start = if opts.keep_start {
-                Se3::identity()
-            } else {
-                lk.transform
-            };
-            let checked = scorer.keep_better(&start, &lk.transform);
+            let checked = FitScorer::new(s, t, opts.seed)?
+                .check(&lk.transform, opts.keep_start.then_some(&Se3::identity()));
             Ok(Registration {
                 transform: checked.transform,
                 fit: checked.fit,
@@ -286,13 +281,10 @@ pub fn refine(
     let s = limit(source, opts.seed.wrapping_add(101))?;
     let t = limit(template, opts.seed.wrapping_add(102))?;
     let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
-    let scorer = FitScorer::new(source, template, opts.seed)?;
-    let from = if opts.keep_start {
-        Se3::identity()
-    } else {
-        refinement.transform
-    };
-    let checked = scorer.keep_better(&from, &refinement.transform);
+    let checked = FitScorer::new(source, template, opts.seed)?.check(
+        &refinement.transform,
+        opts.keep_start.then_some(&Se3::identity()),
+    );
     Ok(Refined {
         transform: checked.transform,
         fit: checked.fit,

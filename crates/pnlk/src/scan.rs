@@ -300,8 +300,8 @@ fn passes(
         }
     }
     let result = unscaled(&g);
-    let scorer = FitScorer::new(scan, model, opts.seed)?;
-    let checked = scorer.keep_better(if opts.keep_start { &first } else { &result }, &result);
+    let checked =
+        FitScorer::new(scan, model, opts.seed)?.check(&result, opts.keep_start.then_some(&first));
     Ok(ScanRegistration {
         transform: checked.transform,
         fit: checked.fit,

@@ -122,7 +122,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )
     })?;
     let checked =
-        pnlk::fit::FitScorer::new(&source, &template, 0)?.keep_better(&init, &r.transform);
+        pnlk::fit::FitScorer::new(&source, &template, 0)?.check(&r.transform, Some(&init));
     let elapsed_ms = start.elapsed().as_secs_f64() * 1e3;
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&checked.transform))?;
