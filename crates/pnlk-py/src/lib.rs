@@ -15,7 +15,8 @@ mod options;
 use cloud::CloudArg;
 use model::Model;
 use options::{IcpArgs, RegisterArgs};
-use pnlk::register::{Registration, refine, register_many};
+use pnlk::icp::IcpConfig;
+use pnlk::register::{RegisterOptions, Registration, refine, register_many};
 use pnlk_geom::PointCloud;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -109,13 +110,13 @@ fn finish<'py>(
     source: &PointCloud,
     template: &PointCloud,
     a: &RegisterArgs,
+    (opts, refine_cfg): (&RegisterOptions, Option<&IcpConfig>),
 ) -> PyResult<Bound<'py, PyDict>> {
-    let opts = a.register_options()?;
-    let Some(cfg) = a.refine_config()? else {
+    let Some(cfg) = refine_cfg else {
         return registration_dict(py, &coarse, a.trajectory);
     };
     let refined = py
-        .detach(|| refine(coarse, source, template, &opts, &cfg, a.refine_points))
+        .detach(|| refine(coarse, source, template, opts, cfg, a.refine_points))
         .map_err(errors::geom)?;
     let lk = registration_dict(py, &refined.coarse, a.trajectory)?;
     let icp_stage = pnlk::fit::Checked {
@@ -197,7 +198,15 @@ fn register<'py>(
     let coarse = py
         .detach(|| pnlk::register::register(model.net(), &source, &template, &opts))
         .map_err(errors::geom)?;
-    finish(py, coarse, &source, &template, &args)
+    let refine_cfg = args.refine_config()?;
+    finish(
+        py,
+        coarse,
+        &source,
+        &template,
+        &args,
+        (&opts, refine_cfg.as_ref()),
+    )
 }
 
 /// `register_many(pairs, model, args)`: see `pnlk.register_many`. The pairs' features are
@@ -226,6 +235,7 @@ fn register_many_py<'py>(
         })
         .collect::<PyResult<Vec<_>>>()?;
     let opts = args.register_options()?;
+    let refine_cfg = args.refine_config()?;
     let net = model.net();
     let refs: Vec<(&PointCloud, &PointCloud)> = clouds.iter().map(|(s, t)| (s, t)).collect();
     let coarse = py
@@ -234,7 +244,7 @@ fn register_many_py<'py>(
     coarse
         .into_iter()
         .zip(&clouds)
-        .map(|(r, (s, t))| finish(py, r, s, t, &args))
+        .map(|(r, (s, t))| finish(py, r, s, t, &args, (&opts, refine_cfg.as_ref())))
         .collect()
 }
 
