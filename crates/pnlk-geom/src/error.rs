@@ -28,6 +28,13 @@ pub enum GeomError {
     /// A 4×4 matrix is not a rigid transform.
     #[error("not a rigid transform: {0}")]
     NotRigid(String),
+    /// Fewer points than the operation needs.
+    #[error("the {what} has {points} points; at least {needed} are needed")]
+    TooFewPoints {
+        what: &'static str,
+        points: usize,
+        needed: usize,
+    },
     /// A parameter is out of its range.
     #[error("invalid parameter: {0}")]
     InvalidParameter(String),

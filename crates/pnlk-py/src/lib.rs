@@ -41,6 +41,22 @@ fn registration_dict<'py>(
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
     d.set_item("scale", r.scale)?;
     fit_items(&d, &r.fit)?;
+    if let Some(o) = &r.overlap {
+        let od = PyDict::new(py);
+        od.set_item(
+            "from",
+            if o.start == 0 {
+                "pointnetlk"
+            } else {
+                "identity"
+            },
+        )?;
+        od.set_item("confidence", o.fit.confidence)?;
+        od.set_item("iterations", o.icp.iterations)?;
+        od.set_item("converged", o.icp.converged)?;
+        od.set_item("elapsed_ms", o.elapsed.as_secs_f64() * 1e3)?;
+        d.set_item("overlap", od)?;
+    }
     if trajectory {
         let rows: Vec<_> = r.lk.trajectory.iter().map(|g| g.to_rows()).collect();
         d.set_item("trajectory", rows)?;
@@ -119,10 +135,11 @@ fn finish<'py>(
         .detach(|| refine(coarse, source, template, opts, cfg, a.refine_points))
         .map_err(errors::geom)?;
     let lk = registration_dict(py, &refined.coarse, a.trajectory)?;
+    // ICP's own start is the coarse transform: "kept-start" where that scored better.
     let icp_stage = pnlk::fit::Checked {
         transform: refined.refinement.transform,
         fit: refined.fit,
-        kept_start: false,
+        kept_start: refined.kept_coarse,
     };
     let icp = icp_dict(
         py,

@@ -4,6 +4,7 @@
 use crate::errors;
 use pnlk::icp::{IcpConfig, IcpMethod};
 use pnlk::lk::{Directions, FeatureWeights, JacobianKind, LkConfig, StepRule};
+use pnlk::overlap::OverlapMode;
 use pnlk::register::{REFINE_POINTS, RegisterOptions};
 use pnlk::scan::ScanOptions;
 use pnlk_geom::Se3;
@@ -28,6 +29,7 @@ pub struct RegisterArgs {
     pub points: usize,
     pub seed: u64,
     pub keep_start: bool,
+    pub overlap: String,
     pub max_iter: usize,
     pub xtol: f64,
     pub delta: f64,
@@ -69,6 +71,7 @@ impl RegisterArgs {
             points: self.points,
             seed: self.seed,
             keep_start: self.keep_start,
+            overlap: spelled::<OverlapMode>("overlap", &self.overlap)?,
         })
     }
 
@@ -156,6 +159,7 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("points", r.points)?;
     d.set_item("seed", r.seed)?;
+    d.set_item("overlap", r.overlap.to_string())?;
     d.set_item("max_iter", r.lk.max_iterations)?;
     d.set_item("xtol", r.lk.xtol)?;
     d.set_item("delta", r.lk.delta)?;

@@ -92,6 +92,11 @@ impl FitScorer {
         Ok(Self { tree, source, tau })
     }
 
+    /// τ, the inlier distance ([`Fit::inlier_distance`]).
+    pub fn inlier_distance(&self) -> f64 {
+        self.tau
+    }
+
     /// The score of `g` (source → template).
     pub fn fit(&self, g: &Se3) -> Fit {
         let mut inliers = 0usize;

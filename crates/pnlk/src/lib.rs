@@ -3,7 +3,8 @@
 //! The data path, one module a stage: files ([`pnlk_io`]) → clouds ([`pnlk_geom`]) →
 //! features ([`model`]) → Lucas–Kanade ([`lk`]) → transform ([`register`]). [`icp`] is the
 //! classical baseline and refinement, [`fit`] the geometric confidence of a result (and the
-//! check that keeps the start when a result is worse), [`checkpoint`] reads and writes model files, [`builtin`]
+//! check that keeps the start when a result is worse), [`overlap`] the stage for pairs that
+//! overlap in part, [`checkpoint`] reads and writes model files, [`builtin`]
 //! is the model pnlk ships. [`align`] is the one call for the common case.
 //!
 //! The experiments (evaluations, demo, plots, reports) live in `pnlk-lab`, the data sets in
@@ -16,6 +17,7 @@ pub mod fit;
 pub mod icp;
 pub mod lk;
 pub mod model;
+pub mod overlap;
 pub mod register;
 pub mod scan;
 

@@ -8,8 +8,13 @@
 use crate::fit::{Fit, FitScorer};
 use crate::lk::{AGREE_DEG, Directions, LkConfig, LkResult, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
+use crate::overlap::{OverlapAlignment, OverlapMode, align_overlap};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
+
+/// The fewest points a cloud may have: below this neither the features nor the local planes
+/// of the overlap stage mean anything.
+pub const MIN_POINTS: usize = 20;
 
 /// Settings of [`register`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,6 +29,8 @@ pub struct RegisterOptions {
     /// Keep the start (the identity) when it lays the source on the template better than the
     /// result does ([`crate::fit`]): a registration then never ends worse than it began.
     pub keep_start: bool,
+    /// When to align the pair as a partial overlap after the loop ([`crate::overlap`]).
+    pub overlap: OverlapMode,
 }
 
 impl Default for RegisterOptions {
@@ -33,6 +40,7 @@ impl Default for RegisterOptions {
             points: 2048,
             seed: 0,
             keep_start: true,
+            overlap: OverlapMode::Auto,
         }
     }
 }
@@ -46,8 +54,11 @@ pub struct Registration {
     /// How well `transform` lays the source on the template.
     pub fit: Fit,
     /// Whether the start was kept because it scored better than the loop's result (which
-    /// `lk.transform` still holds).
+    /// `lk.transform` still holds) and the overlap stage's.
     pub kept_start: bool,
+    /// The partial-overlap stage, where it ran ([`RegisterOptions::overlap`]): `transform`
+    /// is then its result (or the start's).
+    pub overlap: Option<OverlapAlignment>,
     /// The loop's own figures (its residual is in feature units; its trajectory is scaled
     /// back to the clouds' units).
     pub lk: LkResult,
@@ -133,6 +144,15 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
     let mut sources = Vec::with_capacity(pairs.len());
     for (s, t) in pairs {
         t.validate()?;
+        for (what, c) in [("source", s), ("template", t)] {
+            if c.len() < MIN_POINTS {
+                return Err(GeomError::TooFewPoints {
+                    what,
+                    points: c.len(),
+                    needed: MIN_POINTS,
+                });
+            }
+        }
         let scale = t
             .bounding_box()
             .map(|b| b.max_extent() as f64)
@@ -182,12 +202,20 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .map(|((mut lk, scale), (s, t))| {
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
             lk.transform = unscale(&lk.transform, scale);
-            let checked = FitScorer::new(s, t, opts.seed)?
-                .check(&lk.transform, opts.keep_start.then_some(&Se3::identity()));
+            let scorer = FitScorer::new(s, t, opts.seed)?;
+            let start = opts.keep_start.then_some(Se3::identity());
+            let mut checked = scorer.check(&lk.transform, start.as_ref());
+            let mut overlap = None;
+            if opts.overlap.applies(&checked.fit) {
+                let a = align_overlap(s, t, &[lk.transform, Se3::identity()], &scorer, opts.seed)?;
+                checked = scorer.check(&a.transform, start.as_ref());
+                overlap = Some(a);
+            }
             Ok(Registration {
                 transform: checked.transform,
                 fit: checked.fit,
                 kept_start: checked.kept_start,
+                overlap,
                 lk,
                 scale,
                 elapsed: Duration::ZERO,
@@ -231,12 +259,16 @@ pub const REFINE_POINTS: usize = 20_000;
 /// refinement's.
 #[derive(Debug, Clone)]
 pub struct Refined {
-    /// The final transform: the ICP stage's, or the start's where that scores better.
+    /// The final transform: the ICP stage's, or the coarse stage's or the start's where that
+    /// scores better.
     pub transform: Se3,
     /// How well `transform` lays the source on the template.
     pub fit: Fit,
-    /// Whether the start was kept because it scored better than ICP's result.
+    /// Whether the final transform is the start (the identity).
     pub kept_start: bool,
+    /// Whether ICP's result scored worse than its own start, the coarse stage's transform,
+    /// which was kept.
+    pub kept_coarse: bool,
     /// The PointNetLK stage.
     pub coarse: Registration,
     /// The ICP stage.
@@ -281,14 +313,17 @@ pub fn refine(
     let s = limit(source, opts.seed.wrapping_add(101))?;
     let t = limit(template, opts.seed.wrapping_add(102))?;
     let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
-    let checked = FitScorer::new(source, template, opts.seed)?.check(
-        &refinement.transform,
+    let scorer = FitScorer::new(source, template, opts.seed)?;
+    let from_coarse = scorer.check(&refinement.transform, Some(&coarse.transform));
+    let checked = scorer.check(
+        &from_coarse.transform,
         opts.keep_start.then_some(&Se3::identity()),
     );
     Ok(Refined {
         transform: checked.transform,
         fit: checked.fit,
-        kept_start: checked.kept_start,
+        kept_start: checked.kept_start || (from_coarse.kept_start && coarse.kept_start),
+        kept_coarse: from_coarse.kept_start,
         coarse,
         refinement,
         refinement_elapsed: start.elapsed(),

@@ -137,7 +137,11 @@ fn point_to_plane_recovers_exact_and_resampled_pairs() {
     let e = PoseError::between(&r.transform, &pair.truth);
     assert!(e.rotation_deg < 1e-3 && e.translation < 1e-4, "{e:?}");
     let (s, t, truth) = resampled_pair(20.0, 9, 2000);
-    for method in [IcpMethod::PointToPoint, IcpMethod::PointToPlane] {
+    for method in [
+        IcpMethod::PointToPoint,
+        IcpMethod::PointToPlane,
+        IcpMethod::Gicp,
+    ] {
         let r = icp(
             &s,
             &t,
@@ -292,4 +296,67 @@ fn an_initial_guess_near_the_truth_converges_to_it() {
     )
     .unwrap();
     assert!(PoseError::between(&r.transform, &truth).within(2.0, 0.01));
+}
+
+#[test]
+fn gicp_recovers_an_exact_pair_and_aligns_two_partial_views() {
+    let c = shape(3000, 31);
+    let pair = make_pair(
+        &c,
+        &PairSpec {
+            angle_deg: 20.0,
+            seed: 32,
+            ..PairSpec::default()
+        },
+    )
+    .unwrap();
+    let gicp = IcpConfig {
+        method: IcpMethod::Gicp,
+        ..IcpConfig::default()
+    };
+    let r = icp(&pair.source, &c, &Se3::identity(), &gicp).unwrap();
+    let e = PoseError::between(&r.transform, &pair.truth);
+    assert!(e.rotation_deg < 1e-3 && e.translation < 1e-4, "{e:?}");
+    assert!(r.converged && r.rmse < 1e-4, "{r:?}");
+
+    // Two views from sensors 60° apart (each about half the shape, overlapping in part), the
+    // source turned 15° about its centroid: with a maximum correspondence distance, the
+    // plane-to-plane error aligns the overlap, and it does better than point-to-point.
+    let dense = shape(8000, 33);
+    let a = [2.0, 0.0, 0.0];
+    let b = [2.0 * 0.5, 2.0 * 0.75f64.sqrt(), 0.0];
+    let view = |sensor: [f64; 3], seed: u64| {
+        let pts = pnlk_geom::partial::seen_from(dense.points(), sensor).unwrap();
+        PointCloud::new(pts).resample(1200, &mut rng(seed)).unwrap()
+    };
+    let template = view(a, 34);
+    let seen = view(b, 35);
+    let turn = Se3::exp(&Twist::new(0.0, 0.26, 0.0, 0.0, 0.0, 0.0));
+    let source = seen.transformed(&turn.inverse());
+    let bounded = |method| IcpConfig {
+        method,
+        max_distance: Some(0.1),
+        ..IcpConfig::default()
+    };
+    let r = icp(
+        &source,
+        &template,
+        &Se3::identity(),
+        &bounded(IcpMethod::Gicp),
+    )
+    .unwrap();
+    let e = PoseError::between(&r.transform, &turn);
+    assert!(e.within(1.0, 0.005), "gicp on two views: {e:?}");
+    let p2p = icp(
+        &source,
+        &template,
+        &Se3::identity(),
+        &bounded(IcpMethod::PointToPoint),
+    )
+    .unwrap();
+    let e2 = PoseError::between(&p2p.transform, &turn);
+    assert!(
+        e.rotation_deg < e2.rotation_deg,
+        "gicp {e:?} against point-to-point {e2:?}"
+    );
 }

@@ -11,8 +11,9 @@ use std::time::Instant;
 /// ICP settings on the command line (shared with `register --refine icp`).
 #[derive(clap::Args, Debug, Clone)]
 pub struct IcpArgs {
-    /// The error minimised: point-to-point (Besl–McKay) or point-to-plane (template normals;
-    /// estimated by PCA over 20 neighbours when the file has none).
+    /// The error minimised: point-to-point (Besl–McKay), point-to-plane (template normals;
+    /// estimated by PCA over 20 neighbours when the file has none) or gicp (generalized ICP:
+    /// plane-to-plane over both clouds' local covariances; best on partial scans).
     #[arg(long, default_value = "point-to-point", value_parser = super::spelled::<IcpMethod>())]
     pub method: IcpMethod,
     /// Ignore pairs farther apart than D (the clouds' units); default: use every pair.

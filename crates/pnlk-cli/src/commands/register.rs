@@ -5,6 +5,7 @@ use super::{LoadArgs, LoopArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
 use pnlk::lk::{JacobianKind, LkConfig};
 use pnlk::model::FusedPointNet;
+use pnlk::overlap::OverlapMode;
 use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk_io::transform::to_json_rows;
 use serde_json::json;
@@ -50,6 +51,12 @@ pub struct Args {
     /// by the confidence score; by default the start is kept then ("status": "kept-start").
     #[arg(long)]
     no_keep_start: bool,
+    /// Align as a partial overlap (two scans from different viewpoints): generalized ICP in
+    /// two stages, from the PointNetLK result and from the identity, the best kept. `auto`
+    /// (default) does it when fewer than 90% of the source points land on the template after
+    /// PointNetLK; `on` always; `off` never (JSON: "overlap").
+    #[arg(long, default_value = "auto", value_parser = super::spelled::<OverlapMode>())]
+    overlap: OverlapMode,
     /// Write the source, moved onto the template, here (.ply, .xyz or .csv).
     #[arg(long, value_name = "ALIGNED")]
     out: Option<PathBuf>,
@@ -114,6 +121,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         points: a.points,
         seed: a.seed,
         keep_start: !a.no_keep_start,
+        overlap: a.overlap,
     };
     let fail = |e: pnlk_geom::GeomError| {
         anyhow::anyhow!(
@@ -182,6 +190,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "model": model.layout.name(),
             "pooling": model.weights.config.pooling,
         });
+        v["overlap"] = r.overlap.as_ref().map_or(serde_json::Value::Null, |o| {
+            json!({
+                "from": if o.start == 0 { "pointnetlk" } else { "identity" },
+                "confidence": o.fit.confidence,
+                "iterations": o.icp.iterations,
+                "converged": o.icp.converged,
+                "elapsed_ms": o.elapsed.as_secs_f64() * 1e3,
+            })
+        });
         if a.trajectory {
             v["trajectory"] = r.lk.trajectory.iter().map(to_json_rows).collect();
         }
@@ -204,6 +221,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "rmse": i.rmse,
                     "fitness": i.fitness,
                     "method": a.refine_method.to_string(),
+                    "kept_coarse": f.kept_coarse,
                     "elapsed_ms": icp_ms,
                 },
             });
@@ -236,6 +254,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             r.lk.status.name(),
             r.lk.residual
         );
+        if let Some(o) = &r.overlap {
+            println!(
+                "Overlap:     partial; generalized ICP from {}, {} iterations, confidence {:.3}, {:.1} ms",
+                if o.start == 0 {
+                    "the PointNetLK result"
+                } else {
+                    "the identity"
+                },
+                o.icp.iterations,
+                o.fit.confidence,
+                o.elapsed.as_secs_f64() * 1e3
+            );
+        }
         if let Some(f) = &refined {
             let i = &f.refinement;
             println!(

@@ -4,6 +4,7 @@
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
+use pnlk::overlap::{OverlapMode, align_overlap};
 use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{GeomError, PointCloud, Se3};
 use std::time::Instant;
@@ -17,6 +18,11 @@ pub enum Kind<'a> {
     Icp(IcpMethod),
     /// PointNetLK, then ICP from its estimate.
     LkIcp(&'a dyn FeatureExtractor, LkConfig, IcpMethod),
+    /// PointNetLK with the partial-overlap stage where `pnlk register` runs it
+    /// ([`pnlk::overlap`], `--overlap auto`).
+    LkOverlap(&'a dyn FeatureExtractor, LkConfig),
+    /// The partial-overlap stage alone from ICP's start: two-stage generalized ICP.
+    Gicp,
 }
 
 /// A named method.
@@ -89,9 +95,11 @@ impl Method<'_> {
     ) -> Result<Vec<Estimate>, GeomError> {
         let scorer = pnlk::fit::FitScorer::new(source, template, 0)?;
         let mut coarse: Vec<(*const (), LkConfig, Estimate)> = Vec::new();
-        let mut lk_stage = |net: &dyn FeatureExtractor, lk: LkConfig| {
+        let mut lk_stage = |net: &dyn FeatureExtractor, lk: LkConfig, overlap: OverlapMode| {
             let key = (net as *const dyn FeatureExtractor).cast::<()>();
-            if let Some(&(_, _, e)) = coarse.iter().find(|c| c.0 == key && c.1 == lk) {
+            if overlap == OverlapMode::Off
+                && let Some(&(_, _, e)) = coarse.iter().find(|c| c.0 == key && c.1 == lk)
+            {
                 return Ok::<_, GeomError>(e);
             }
             let start = Instant::now();
@@ -101,6 +109,7 @@ impl Method<'_> {
                     max_iterations: budget.lk_iterations,
                     ..lk
                 },
+                overlap,
                 ..RegisterOptions::default()
             };
             let r = register(net, source, template, &options)?;
@@ -109,7 +118,9 @@ impl Method<'_> {
                 seconds: start.elapsed().as_secs_f64(),
                 confidence: r.fit.confidence,
             };
-            coarse.push((key, lk, e));
+            if overlap == OverlapMode::Off {
+                coarse.push((key, lk, e));
+            }
             Ok(e)
         };
         let icp_cfg = |method| IcpConfig {
@@ -118,18 +129,31 @@ impl Method<'_> {
             trim: budget.icp_trim,
             ..IcpConfig::default()
         };
+        let icp_start = || {
+            if budget.icp_from_centroids {
+                centroid_alignment(source, template)
+            } else {
+                Ok(Se3::identity())
+            }
+        };
         methods
             .iter()
             .map(|m| {
                 Ok(match m.kind {
-                    Kind::Lk(net, lk) => lk_stage(net, lk)?,
+                    Kind::Lk(net, lk) => lk_stage(net, lk, OverlapMode::Off)?,
+                    Kind::LkOverlap(net, lk) => lk_stage(net, lk, OverlapMode::Auto)?,
+                    Kind::Gicp => {
+                        let start = Instant::now();
+                        let a = align_overlap(source, template, &[icp_start()?], &scorer, 0)?;
+                        Estimate {
+                            transform: a.transform,
+                            seconds: start.elapsed().as_secs_f64(),
+                            confidence: a.fit.confidence,
+                        }
+                    }
                     Kind::Icp(method) => {
                         let start = Instant::now();
-                        let init = if budget.icp_from_centroids {
-                            centroid_alignment(source, template)?
-                        } else {
-                            Se3::identity()
-                        };
+                        let init = icp_start()?;
                         let transform = icp(source, template, &init, &icp_cfg(method))?.transform;
                         Estimate {
                             transform,
@@ -138,7 +162,7 @@ impl Method<'_> {
                         }
                     }
                     Kind::LkIcp(net, lk, method) => {
-                        let c = lk_stage(net, lk)?;
+                        let c = lk_stage(net, lk, OverlapMode::Off)?;
                         let start = Instant::now();
                         let transform =
                             icp(source, template, &c.transform, &icp_cfg(method))?.transform;
@@ -174,6 +198,12 @@ pub enum MethodSpec {
     /// PointNetLK, then point-to-plane ICP.
     #[strum(serialize = "lk+icp-pl")]
     LkIcpPl,
+    /// PointNetLK with the partial-overlap stage where `pnlk register` runs it.
+    #[strum(serialize = "lk+overlap")]
+    LkOverlap,
+    /// Two-stage generalized ICP (the partial-overlap stage alone).
+    #[strum(serialize = "gicp")]
+    Gicp,
 }
 
 /// The methods `specs` name, for a model named `model_name` whose PointNetLK runs the loop
@@ -206,6 +236,10 @@ pub fn methods<'a>(
                     format!("{lk_name} + ICP point-to-plane"),
                     Kind::LkIcp(net, lk, IcpMethod::PointToPlane),
                 ),
+                MethodSpec::LkOverlap => {
+                    (format!("{lk_name}, overlap auto"), Kind::LkOverlap(net, lk))
+                }
+                MethodSpec::Gicp => ("GICP (two-stage)".to_string(), Kind::Gicp),
             };
             Method { name, kind }
         })

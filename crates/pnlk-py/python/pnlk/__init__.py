@@ -69,7 +69,9 @@ class Registration:
     (3× the template's neighbour spacing) of the template, and their mean distance. With
     ``refine="icp"``,
     ``transform`` is ICP's and ``stages`` holds ``{"lk": Registration, "icp": IcpResult}``;
-    ``elapsed_ms`` is then the two stages' total.
+    ``elapsed_ms`` is then the two stages' total. ``overlap`` is ``None``, or where the pair
+    was aligned as a partial overlap ``{"from", "confidence", "iterations", "converged",
+    "elapsed_ms"}``.
     """
 
     transform: np.ndarray
@@ -84,6 +86,7 @@ class Registration:
     trimmed_distance: float
     trajectory: Optional[List[np.ndarray]] = None
     stages: Optional[Dict[str, Any]] = None
+    overlap: Optional[Dict[str, Any]] = None
 
     @classmethod
     def _from(cls, d: Dict[str, Any]) -> "Registration":
@@ -249,6 +252,7 @@ def register(
     refine: Optional[str] = None,
     seed: int = _D["seed"],
     keep_start: bool = True,
+    overlap: str = _D["overlap"],
     xtol: float = _D["xtol"],
     delta: float = _D["delta"],
     jacobian: str = _D["jacobian"],
@@ -276,6 +280,11 @@ def register(
     pairs within ``refine_max_distance``, ``refine_points`` points per cloud) from the
     PointNetLK result. ``jacobian`` is ``"fd"`` or ``"analytic"``; ``lk_steps``,
     ``lk_weights`` and ``lk_directions`` are ``pnlk register``'s ``--lk-*`` flags.
+
+    ``overlap`` (``"auto"``, ``"on"``, ``"off"``) is ``--overlap``: with ``"auto"``, a pair
+    that fewer than 90% of the source points land on after PointNetLK is aligned as a
+    partial overlap (two-stage generalized ICP from the PointNetLK result and from the
+    identity); the result's ``overlap`` then describes that stage.
 
     ``scan=True``: ``source`` is a partial scan in the sensor's frame (the sensor at
     ``sensor``), ``template`` a model of the whole object (a mesh file is sampled densely);

@@ -1,5 +1,7 @@
 //! ICP, the classical baseline and the refinement stage: point-to-point (Besl–McKay, closed-form
-//! step by SVD with the reflection fix) and point-to-plane (linearised 6×6 step), with a
+//! step by SVD with the reflection fix), point-to-plane (linearised 6×6 step) and generalized
+//! ICP (plane-to-plane, Segal–Haehnel–Thrun: a Gauss–Newton step on both clouds' local plane
+//! covariances, the robust choice for partial scans), with a
 //! maximum correspondence distance, trimming of the worst pairs, an initial transform, and
 //! correspondences by kd-tree or by brute force (the paper's O(n²) timing baseline), in
 //! parallel over the source points.
@@ -11,7 +13,8 @@ pub mod correspond;
 pub mod step;
 
 use correspond::Matcher;
-use pnlk_geom::normals::estimate_normals_with;
+use nalgebra::Matrix3;
+use pnlk_geom::normals::{estimate_normals_with, plane_covariances_with};
 use pnlk_geom::{GeomError, NearestNeighbors, PointCloud, Se3};
 use rayon::prelude::*;
 use strum::{Display, EnumString, VariantNames};
@@ -29,6 +32,14 @@ pub enum IcpMethod {
     /// Σ ((R·p + t − q)·n_q)² (Chen–Medioni), normals of the template.
     #[strum(to_string = "point-to-plane", serialize = "p2l")]
     PointToPlane,
+    /// Σ rᵀ (C_q + R C_p Rᵀ)⁻¹ r, r = q − (R·p + t) (generalized ICP): both clouds' plane
+    /// covariances from their neighbours.
+    #[strum(
+        to_string = "gicp",
+        serialize = "generalized",
+        serialize = "plane-to-plane"
+    )]
+    Gicp,
 }
 
 /// ICP settings.
@@ -47,7 +58,8 @@ pub struct IcpConfig {
     pub trim: f64,
     /// Nearest neighbours by scanning every template point instead of a kd-tree.
     pub brute_force: bool,
-    /// Neighbours for the template's PCA normals when it has none (point-to-plane).
+    /// Neighbours for the template's PCA normals when it has none (point-to-plane), and for
+    /// both clouds' covariances (generalized ICP).
     pub normal_neighbours: usize,
 }
 
@@ -109,7 +121,7 @@ pub fn icp(
         Some(NearestNeighbors::new(template.points())?)
     };
     let normals: Option<Vec<[f32; 3]>> = match cfg.method {
-        IcpMethod::PointToPoint => None,
+        IcpMethod::PointToPoint | IcpMethod::Gicp => None,
         IcpMethod::PointToPlane => Some(match template.normals() {
             Some(n) => n.to_vec(),
             None => estimate_normals_with(
@@ -119,6 +131,23 @@ pub fn icp(
             ),
         }),
     };
+    // Generalized ICP: the covariances of both clouds in their own frames.
+    let covariances: Option<(Vec<Matrix3<f64>>, Vec<Matrix3<f64>>)> = match cfg.method {
+        IcpMethod::Gicp => {
+            let k = cfg.normal_neighbours;
+            let source_tree = NearestNeighbors::new(source.points())?;
+            Some((
+                plane_covariances_with(&source_tree, source.points(), k),
+                plane_covariances_with(
+                    tree.as_ref().expect("built for generalized ICP"),
+                    template.points(),
+                    k,
+                ),
+            ))
+        }
+        _ => None,
+    };
+    let mut moved_cov: Vec<Matrix3<f64>> = Vec::new();
     let matcher = Matcher::new(
         template.points(),
         if cfg.brute_force { None } else { tree.as_ref() },
@@ -141,6 +170,13 @@ pub fn icp(
                 normals.as_deref().unwrap_or(&[]),
                 &pairs,
             ),
+            IcpMethod::Gicp => {
+                let (source_cov, template_cov) = covariances.as_ref().expect("computed above");
+                let r = g.rotation;
+                moved_cov.clear();
+                moved_cov.extend(source_cov.iter().map(|c| r * c * r.transpose()));
+                step::plane_to_plane(&moved, &moved_cov, template.points(), template_cov, &pairs)
+            }
         };
         let Some(step) = step else { break };
         iterations += 1;

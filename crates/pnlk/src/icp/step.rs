@@ -94,3 +94,47 @@ pub fn point_to_plane(
         Vector3::new(x[3], x[4], x[5]),
     ))
 }
+
+/// The generalized-ICP (plane-to-plane) Gauss–Newton step: minimises
+/// `Σ rᵀ (C_q + R C_p Rᵀ)⁻¹ r` with `r = q − (p + ω×p + t)` over (ω, t), the covariances held
+/// at the current rotation. `moved_cov` holds the source covariances already rotated by it.
+/// `None` when the system is singular.
+pub fn plane_to_plane(
+    moved: &[[f32; 3]],
+    moved_cov: &[Matrix3<f64>],
+    template: &[[f32; 3]],
+    template_cov: &[Matrix3<f64>],
+    pairs: &[(usize, usize, f64)],
+) -> Option<Se3> {
+    if pairs.len() < 6 || moved_cov.len() != moved.len() || template_cov.len() != template.len() {
+        return None;
+    }
+    let (h, g) = pairs
+        .iter()
+        .map(|&(i, j, _)| {
+            let p = v(&moved[i]);
+            let r = v(&template[j]) - p;
+            let w = (template_cov[j] + moved_cov[i])
+                .try_inverse()
+                .unwrap_or_else(Matrix3::zeros);
+            // r(ω, t) ≈ r + [p]× ω − t: the Jacobian is [ [p]× | −I ].
+            let mut jac = nalgebra::Matrix3x6::<f64>::zeros();
+            jac.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&pnlk_geom::so3::hat(&p));
+            jac.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-Matrix3::identity()));
+            let jtw = jac.transpose() * w;
+            (jtw * jac, jtw * r)
+        })
+        .fold((Matrix6::zeros(), Vector6::zeros()), |a, b| {
+            (a.0 + b.0, a.1 + b.1)
+        });
+    let x = h.cholesky()?.solve(&(-g));
+    if x.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    Some(Se3::new(
+        pnlk_geom::so3::exp(&Vector3::new(x[0], x[1], x[2])),
+        Vector3::new(x[3], x[4], x[5]),
+    ))
+}

@@ -1,0 +1,123 @@
+//! Pairs that overlap in part: `register` detects them and aligns them (the overlap stage),
+//! and leaves whole shapes to PointNetLK.
+
+use pnlk::geom::metrics::PoseError;
+use pnlk::geom::partial::seen_from;
+use pnlk::geom::{PointCloud, Se3, Twist, rng, shapes};
+use pnlk::overlap::OverlapMode;
+use pnlk::register::{RegisterOptions, register};
+
+fn dense(seed: u64) -> PointCloud {
+    let mut c = shapes::asymmetric_assembly()
+        .sample_surface(12_000, &mut rng(seed))
+        .unwrap()
+        .without_normals();
+    c.normalize_unit_box().unwrap();
+    c
+}
+
+/// What a sensor at `angle_deg` about the vertical axis (distance 2) sees, 1000 points.
+fn view(cloud: &PointCloud, angle_deg: f64, seed: u64) -> PointCloud {
+    let a = angle_deg.to_radians();
+    let sensor = [2.0 * a.cos(), 2.0 * a.sin(), 0.6];
+    PointCloud::new(seen_from(cloud.points(), sensor).unwrap())
+        .resample(1000, &mut rng(seed))
+        .unwrap()
+}
+
+/// `cloud` turned by `twist`'s rotation about its own centroid: (moved, the transform back).
+fn turned(cloud: &PointCloud, w: [f64; 3]) -> (PointCloud, Se3) {
+    let c = cloud.centroid().unwrap();
+    let c = nalgebra::Vector3::new(c[0], c[1], c[2]);
+    let r = Se3::exp(&Twist::new(w[0], w[1], w[2], 0.0, 0.0, 0.0)).rotation;
+    let turn = Se3::new(r, c - r * c);
+    (cloud.transformed(&turn), turn.inverse())
+}
+
+#[test]
+fn two_views_of_a_shape_are_detected_as_a_partial_overlap_and_aligned() {
+    let net = pnlk::builtin::network().unwrap();
+    let shape = dense(1);
+    let template = view(&shape, 0.0, 2);
+    let (source, truth) = turned(&view(&shape, 60.0, 3), [0.1, 0.35, -0.2]);
+    let r = register(net, &source, &template, &RegisterOptions::default()).unwrap();
+    let o = r.overlap.expect("a partial overlap");
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(e.within(2.0, 0.01), "overlap stage: {e:?}, {o:?}");
+    assert!(r.fit.confidence > 0.3 && !r.kept_start, "{:?}", r.fit);
+    // PointNetLK alone ends well off on the same pair, and says so with a lower confidence.
+    let off = RegisterOptions {
+        overlap: OverlapMode::Off,
+        ..RegisterOptions::default()
+    };
+    let plain = register(net, &source, &template, &off).unwrap();
+    assert!(plain.overlap.is_none());
+    let e0 = PoseError::between(&plain.transform, &truth);
+    assert!(e0.rotation_deg > e.rotation_deg, "{e0:?} against {e:?}");
+    assert!(plain.fit.confidence < r.fit.confidence);
+}
+
+#[test]
+fn a_whole_shape_pointnetlk_aligns_is_left_to_it() {
+    let net = pnlk::builtin::network().unwrap();
+    let shape = dense(4);
+    let template = shape.resample(1000, &mut rng(5)).unwrap();
+    let (source, truth) = turned(
+        &shape.resample(1000, &mut rng(6)).unwrap(),
+        [0.2, -0.25, 0.1],
+    );
+    let r = register(net, &source, &template, &RegisterOptions::default()).unwrap();
+    assert!(r.overlap.is_none(), "{:?}", r.fit);
+    assert!(r.fit.inlier_fraction > 0.95);
+    assert!(PoseError::between(&r.transform, &truth).within(3.0, 0.02));
+    // Forced on, the stage runs and still lands on the truth.
+    let on = RegisterOptions {
+        overlap: OverlapMode::On,
+        ..RegisterOptions::default()
+    };
+    let forced = register(net, &source, &template, &on).unwrap();
+    assert!(forced.overlap.is_some());
+    assert!(PoseError::between(&forced.transform, &truth).within(2.0, 0.01));
+}
+
+#[test]
+fn disjoint_parts_give_a_finite_result_and_a_tiny_scan_a_clear_error() {
+    let net = pnlk::builtin::network().unwrap();
+    let shape = dense(7);
+    // Two parts of one shape that share no surface, in their true poses: the stage runs
+    // (few points land on the template) and ends finite, with a confidence that says how
+    // much it laid on the template.
+    let part = |keep: fn(f32) -> bool| {
+        let pts: Vec<_> = shape
+            .points()
+            .iter()
+            .copied()
+            .filter(|p| keep(p[0]))
+            .collect();
+        PointCloud::new(pts).resample(800, &mut rng(8)).unwrap()
+    };
+    let template = part(|x| x < -0.2);
+    let source = part(|x| x > 0.2);
+    let r = register(net, &source, &template, &RegisterOptions::default()).unwrap();
+    assert!(r.overlap.is_some());
+    assert!(r.transform.to_matrix().iter().all(|v| v.is_finite()));
+    assert!(
+        (0.0..=r.fit.inlier_fraction).contains(&r.fit.confidence),
+        "{:?}",
+        r.fit
+    );
+    // A scan of two points: a clear error, not a panic.
+    let few = PointCloud::new(source.points()[..2].to_vec());
+    let err = register(net, &few, &template, &RegisterOptions::default()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            pnlk::geom::GeomError::TooFewPoints {
+                what: "source",
+                points: 2,
+                ..
+            }
+        ),
+        "{err}"
+    );
+}
