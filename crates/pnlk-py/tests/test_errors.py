@@ -95,7 +95,7 @@ def test_icp_settings(good):
     with pytest.raises(ValueError, match="init: not a rigid transform"):
         pnlk.icp(good, good, init=skew)
     with pytest.raises(ValueError, match="method"):
-        pnlk.icp(good, good, method="gicp")
+        pnlk.icp(good, good, method="ndt")
 
 
 def test_register_many_names_the_pair_and_the_keyword(good):

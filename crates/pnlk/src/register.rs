@@ -266,8 +266,8 @@ pub struct Refined {
     pub fit: Fit,
     /// Whether the final transform is the start (the identity).
     pub kept_start: bool,
-    /// Whether ICP's result scored worse than its own start, the coarse stage's transform,
-    /// which was kept.
+    /// Whether ICP's result, after the overlap stage ran, scored worse than that stage's
+    /// transform, which was kept.
     pub kept_coarse: bool,
     /// The PointNetLK stage.
     pub coarse: Registration,
@@ -314,7 +314,10 @@ pub fn refine(
     let t = limit(template, opts.seed.wrapping_add(102))?;
     let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
     let scorer = FitScorer::new(source, template, opts.seed)?;
-    let from_coarse = scorer.check(&refinement.transform, Some(&coarse.transform));
+    // After the overlap stage, ICP (often run without a distance limit) can pull the overlap
+    // apart: its result must then score better than the stage's to replace it.
+    let guard = coarse.overlap.is_some().then_some(&coarse.transform);
+    let from_coarse = scorer.check(&refinement.transform, guard);
     let checked = scorer.check(
         &from_coarse.transform,
         opts.keep_start.then_some(&Se3::identity()),
