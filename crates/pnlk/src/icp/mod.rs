@@ -93,6 +93,9 @@ pub struct IcpResult {
     pub fitness: f64,
 }
 
+/// One 3×3 covariance per point.
+type Covariances = Vec<Matrix3<f64>>;
+
 /// Registers `source` onto `template` from `init`.
 pub fn icp(
     source: &PointCloud,
@@ -132,7 +135,7 @@ pub fn icp(
         }),
     };
     // Generalized ICP: the covariances of both clouds in their own frames.
-    let covariances: Option<(Vec<Matrix3<f64>>, Vec<Matrix3<f64>>)> = match cfg.method {
+    let covariances: Option<(Covariances, Covariances)> = match cfg.method {
         IcpMethod::Gicp => {
             let k = cfg.normal_neighbours;
             let source_tree = NearestNeighbors::new(source.points())?;
