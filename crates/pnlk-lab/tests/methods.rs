@@ -54,6 +54,8 @@ fn a_shared_lk_stage_gives_the_estimates_of_separate_runs() {
             max_iterations: budget.lk_iterations,
             ..lk
         },
+        // What `Kind::Lk` runs: PointNetLK alone.
+        overlap: pnlk::overlap::OverlapMode::Off,
         ..RegisterOptions::default()
     };
     let alone = register(&net, &pair.source, &template, &options)

@@ -150,9 +150,15 @@ impl FitScorer {
     /// result; `start: None` keeps it always): a registration never ends worse, by this
     /// score, than where it began.
     pub fn check(&self, result: &Se3, start: Option<&Se3>) -> Checked {
+        self.check_with_margin(result, start, 0.0)
+    }
+
+    /// [`FitScorer::check`] where `result` must score at least `margin` above the start to
+    /// replace it: for searches that can always find a slightly better score near any start.
+    pub fn check_with_margin(&self, result: &Se3, start: Option<&Se3>, margin: f64) -> Checked {
         let r = self.fit(result);
         let s = start.map(|g| (g, self.fit(g)));
-        if let Some((start, s)) = s.filter(|(_, s)| s.confidence > r.confidence) {
+        if let Some((start, s)) = s.filter(|(_, s)| s.confidence > r.confidence - margin) {
             Checked {
                 transform: *start,
                 fit: s,

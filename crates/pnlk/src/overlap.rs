@@ -7,15 +7,18 @@
 //! treated as a partial overlap ([`OverlapMode::Auto`]). Whole shapes that the loop aligned
 //! score 0.95–1 and are left as they are.
 //!
-//! **Alignment.** Generalized ICP ([`crate::icp::IcpMethod::Gicp`]) in two stages from each
-//! start given (the loop's result and the identity): first with pairs up to
-//! [`CAPTURE_EXTENT`] of the template's extent apart (the basin), then up to
-//! [`TIGHT_SPACINGS`] template point spacings (only the overlap counts, so the parts that
-//! the other scan never saw do not drag the estimate). The start whose result scores the
-//! highest confidence wins.
+//! **Alignment.** Generalized ICP ([`crate::icp::IcpMethod::Gicp`]) in stages from each start
+//! given (the loop's result and the identity), each stage from the last one's result: the
+//! maximum correspondence distance starts at [`CAPTURE_EXTENT`] of the template's extent (the
+//! basin) and halves down to [`TIGHT_SPACINGS`] template point spacings, so that in the end
+//! only the overlap counts and what the other scan never saw does not drag the estimate.
+//! (Two stages, capture then tight, left the LiDAR pair of the shared data 0.20 m off where
+//! the halving ends 0.04 m off; on the bunny scans the two did equally well.) The start whose
+//! result scores the highest confidence wins, and it replaces the start only where it scores
+//! [`OVERLAP_MARGIN`] higher.
 
 use crate::fit::{Fit, FitScorer};
-use crate::icp::{IcpConfig, IcpMethod, IcpResult, icp};
+use crate::icp::{IcpConfig, IcpMethod, IcpResult, icp_stages};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
@@ -50,14 +53,34 @@ pub const WHOLE_INLIER_FRACTION: f64 = 0.9;
 /// The first stage's maximum correspondence distance, × the template's largest extent.
 pub const CAPTURE_EXTENT: f64 = 0.1;
 
-/// The second stage's, × the template's median point spacing.
+/// The last stage's, × the template's median point spacing.
 pub const TIGHT_SPACINGS: f64 = 2.0;
+
+/// How much higher than the start's the stage's confidence must be to replace the start
+/// (with `keep_start`): searched from two starts over shrinking distances, the stage can
+/// nearly always slide to a few more inliers, which is no evidence of a better pose. (On
+/// the 3DMatch pair of the shared data the stage scored 0.100 against the start's 0.054 and
+/// ended 1.3 m off, against the start's 0.5 m.)
+pub const OVERLAP_MARGIN: f64 = 0.05;
 
 /// Iterations of each stage at most.
 pub const STAGE_ITERATIONS: usize = 50;
 
 /// The points per cloud the stage uses at most (a seeded subsample of denser clouds).
 pub const OVERLAP_POINTS: usize = 20_000;
+
+/// The maximum correspondence distances of the stages: from `capture` halving down to
+/// `tight` (the last), or `capture` alone when it is already tighter.
+fn schedule(capture: f64, tight: f64) -> Vec<Option<f64>> {
+    let mut d = vec![capture];
+    while d[d.len() - 1] * 0.5 > tight && d.len() < 30 {
+        d.push(d[d.len() - 1] * 0.5);
+    }
+    if tight < capture {
+        d.push(tight);
+    }
+    d.into_iter().map(Some).collect()
+}
 
 /// The outcome of [`align_overlap`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -100,20 +123,15 @@ pub fn align_overlap(
     let t = limit(template, seed.wrapping_add(202))?;
     let extent = t.bounding_box().map_or(0.0, |b| b.max_extent() as f64);
     let spacing = scorer.inlier_distance() / crate::fit::SPACING_FACTOR;
-    let stage = |max_distance: f64| IcpConfig {
+    let cfg = IcpConfig {
         method: IcpMethod::Gicp,
         max_iterations: STAGE_ITERATIONS,
-        max_distance: Some(max_distance),
         ..IcpConfig::default()
     };
-    let (capture, tight) = (
-        stage(CAPTURE_EXTENT * extent),
-        stage(TIGHT_SPACINGS * spacing),
-    );
+    let distances = schedule(CAPTURE_EXTENT * extent, TIGHT_SPACINGS * spacing);
     let mut best: Option<OverlapAlignment> = None;
     for (i, g) in starts.iter().enumerate() {
-        let first = icp(&s, &t, g, &capture)?;
-        let second = icp(&s, &t, &first.transform, &tight)?;
+        let second = icp_stages(&s, &t, g, &cfg, &distances)?;
         let fit = scorer.fit(&second.transform);
         if best.is_none_or(|b| fit.confidence > b.fit.confidence) {
             best = Some(OverlapAlignment {

@@ -8,7 +8,7 @@
 use crate::fit::{Fit, FitScorer};
 use crate::lk::{AGREE_DEG, Directions, LkConfig, LkResult, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
-use crate::overlap::{OverlapAlignment, OverlapMode, align_overlap};
+use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
 
@@ -208,7 +208,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {
                 let a = align_overlap(s, t, &[lk.transform, Se3::identity()], &scorer, opts.seed)?;
-                checked = scorer.check(&a.transform, start.as_ref());
+                checked = scorer.check_with_margin(&a.transform, start.as_ref(), OVERLAP_MARGIN);
                 overlap = Some(a);
             }
             Ok(Registration {

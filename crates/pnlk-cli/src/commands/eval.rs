@@ -32,6 +32,31 @@ pub enum Experiment {
     /// initial angle, onto the whole shape; ICP and PointNetLK as two clouds and scan-to-model
     /// with visibility passes, for one or more models.
     Partial(PartialArgs),
+    /// Two partial views of one shape from two sensor positions (overlap 40–90%), the second
+    /// turned by the initial error: scan-to-scan registration on any mesh.
+    Views(ViewsArgs),
+}
+
+#[derive(clap::Args)]
+pub struct ViewsArgs {
+    #[command(flatten)]
+    common: Common,
+    #[command(flatten)]
+    data: DataArgs,
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Methods, comma-separated.
+    #[arg(long, default_value = "lk,lk+overlap,gicp,icp-pl", value_delimiter = ',', value_parser = spelled::<MethodSpec>())]
+    methods: Vec<MethodSpec>,
+    /// Initial rotation errors, degrees.
+    #[arg(long, value_delimiter = ',', default_value = "0,15,30,45")]
+    errors: Vec<f64>,
+    /// Trials per group and error.
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    /// ICP's trimming (the fraction of the worst correspondences dropped each step).
+    #[arg(long, default_value_t = 0.3)]
+    trim: f64,
 }
 
 #[derive(clap::Args)]
@@ -231,6 +256,7 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
         Experiment::Cost(a) => &a.common.out,
         Experiment::Scans(a) => &a.common.out,
         Experiment::Partial(a) => &a.common.out,
+        Experiment::Views(a) => &a.common.out,
     }
     .clone();
     // The folder first, so a long run does not end on a folder it cannot write.
@@ -243,6 +269,7 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
         Experiment::Cost(a) => cost(a)?,
         Experiment::Scans(a) => scans(a)?,
         Experiment::Partial(a) => partial(a)?,
+        Experiment::Views(a) => views(a)?,
     };
     let written = report.write(&out)?;
     println!("{}", report.results);
@@ -414,6 +441,33 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
     };
     let (bar, tick) = progress::counter("pairs");
     let report = scans::report(&conf, &methods, &cfg, &c.info(a.model.name()), tick)?;
+    bar.finish_and_clear();
+    Ok(report)
+}
+
+fn views(a: ViewsArgs) -> anyhow::Result<EvalReport> {
+    use pnlk_lab::eval::views::{ViewsConfig, report};
+    let c = &a.common;
+    let model = a.model.load()?;
+    let net = FusedPointNet::new(&model.weights)?;
+    let methods = methods(&a.methods, &net, &a.model.name(), c.lk.lk());
+    let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
+    let defaults = ViewsConfig::default();
+    let cfg = ViewsConfig {
+        errors_deg: a.errors.clone(),
+        trials: a.trials,
+        points: a.data.points,
+        // Two views start from the (turned) truth: ICP from there, not from the centroids.
+        budget: Budget {
+            icp_from_centroids: false,
+            icp_trim: a.trim,
+            ..c.budget()
+        },
+        seed: c.seed,
+        ..defaults
+    };
+    let (bar, tick) = progress::counter("pairs");
+    let report = report(&groups, &methods, &cfg, &c.info(a.model.name()), tick)?;
     bar.finish_and_clear();
     Ok(report)
 }

@@ -51,8 +51,8 @@ pub struct Args {
     /// by the confidence score; by default the start is kept then ("status": "kept-start").
     #[arg(long)]
     no_keep_start: bool,
-    /// Align as a partial overlap (two scans from different viewpoints): generalized ICP in
-    /// two stages, from the PointNetLK result and from the identity, the best kept. `auto`
+    /// Align as a partial overlap (two scans from different viewpoints): generalized ICP,
+    /// coarse to fine, from the PointNetLK result and from the identity, the best kept. `auto`
     /// (default) does it when fewer than 90% of the source points land on the template after
     /// PointNetLK; `on` always; `off` never (JSON: "overlap").
     #[arg(long, default_value = "auto", value_parser = super::spelled::<OverlapMode>())]

@@ -21,7 +21,7 @@ pub enum Kind<'a> {
     /// PointNetLK with the partial-overlap stage where `pnlk register` runs it
     /// ([`pnlk::overlap`], `--overlap auto`).
     LkOverlap(&'a dyn FeatureExtractor, LkConfig),
-    /// The partial-overlap stage alone from ICP's start: two-stage generalized ICP.
+    /// The partial-overlap stage alone from ICP's start: generalized ICP, coarse to fine.
     Gicp,
 }
 
@@ -201,7 +201,7 @@ pub enum MethodSpec {
     /// PointNetLK with the partial-overlap stage where `pnlk register` runs it.
     #[strum(serialize = "lk+overlap")]
     LkOverlap,
-    /// Two-stage generalized ICP (the partial-overlap stage alone).
+    /// Generalized ICP, coarse to fine (the partial-overlap stage alone).
     #[strum(serialize = "gicp")]
     Gicp,
 }
@@ -239,7 +239,7 @@ pub fn methods<'a>(
                 MethodSpec::LkOverlap => {
                     (format!("{lk_name}, overlap auto"), Kind::LkOverlap(net, lk))
                 }
-                MethodSpec::Gicp => ("GICP (two-stage)".to_string(), Kind::Gicp),
+                MethodSpec::Gicp => ("GICP (coarse to fine)".to_string(), Kind::Gicp),
             };
             Method { name, kind }
         })

@@ -5,6 +5,8 @@
 //! - [`time`]: registration time against the number of points, with fitted log-log slopes.
 //! - [`cost`]: the feature residual and the ICP cost against a rotation about z.
 //! - [`scans`]: real scans with ground-truth poses.
+//! - [`partial`]: a partial view onto the whole shape (the paper's Section 4.3).
+//! - [`views`]: two partial views of one shape, scan to scan.
 
 pub mod angle;
 pub mod cost;
@@ -13,6 +15,7 @@ pub mod output;
 pub mod partial;
 pub mod scans;
 pub mod time;
+pub mod views;
 
 use nalgebra::Matrix3;
 use pnlk_geom::Se3;

@@ -99,6 +99,8 @@ impl PartialMethod<'_> {
                         ..lk
                     },
                     points: 0,
+                    // PointNetLK alone, as the paper's row (not the overlap stage).
+                    overlap: pnlk::overlap::OverlapMode::Off,
                     ..RegisterOptions::default()
                 };
                 register(net, scan, model, &o)?.transform

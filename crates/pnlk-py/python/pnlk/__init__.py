@@ -283,7 +283,7 @@ def register(
 
     ``overlap`` (``"auto"``, ``"on"``, ``"off"``) is ``--overlap``: with ``"auto"``, a pair
     that fewer than 90% of the source points land on after PointNetLK is aligned as a
-    partial overlap (two-stage generalized ICP from the PointNetLK result and from the
+    partial overlap (generalized ICP, coarse to fine, from the PointNetLK result and from the
     identity); the result's ``overlap`` then describes that stage.
 
     ``scan=True``: ``source`` is a partial scan in the sensor's frame (the sensor at

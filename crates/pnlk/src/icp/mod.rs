@@ -103,20 +103,40 @@ pub fn icp(
     init: &Se3,
     cfg: &IcpConfig,
 ) -> Result<IcpResult, GeomError> {
+    icp_stages(source, template, init, cfg, &[cfg.max_distance])
+}
+
+/// ICP in stages, each from the last one's result with its own maximum correspondence
+/// distance (`max_distances`, in order; `cfg.max_distance` is not used) and up to
+/// `cfg.max_iterations` iterations: a coarse-to-fine schedule. The trees, normals and
+/// covariances are computed once. The result's `iterations` counts every stage's; the rest
+/// is the last stage's.
+pub fn icp_stages(
+    source: &PointCloud,
+    template: &PointCloud,
+    init: &Se3,
+    cfg: &IcpConfig,
+    max_distances: &[Option<f64>],
+) -> Result<IcpResult, GeomError> {
     source.validate()?;
     template.validate()?;
+    if max_distances.is_empty() {
+        return Err(GeomError::InvalidParameter(
+            "ICP needs at least one stage".into(),
+        ));
+    }
     if !(0.0..=0.9).contains(&cfg.trim) {
         return Err(GeomError::InvalidParameter(format!(
             "trim fraction {} must be within [0, 0.9]",
             cfg.trim
         )));
     }
-    if let Some(d) = cfg.max_distance
-        && (d.is_nan() || d <= 0.0)
-    {
-        return Err(GeomError::InvalidParameter(format!(
-            "maximum correspondence distance {d} must be positive"
-        )));
+    for d in max_distances.iter().flatten() {
+        if d.is_nan() || *d <= 0.0 {
+            return Err(GeomError::InvalidParameter(format!(
+                "maximum correspondence distance {d} must be positive"
+            )));
+        }
     }
     let tree = if cfg.brute_force && cfg.method == IcpMethod::PointToPoint {
         None
@@ -155,40 +175,50 @@ pub fn icp(
         template.points(),
         if cfg.brute_force { None } else { tree.as_ref() },
     );
-    let max_d2 = cfg.max_distance.map_or(f64::INFINITY, |d| d * d);
     let mut g = *init;
     let mut converged = false;
     let mut iterations = 0;
+    let mut max_d2 = f64::INFINITY;
     let mut moved: Vec<[f32; 3]> = Vec::with_capacity(source.len());
-    for _ in 0..cfg.max_iterations {
-        moved.clear();
-        moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
-        let mut pairs = matcher.pairs(&moved, max_d2);
-        trim(&mut pairs, cfg.trim);
-        let step = match cfg.method {
-            IcpMethod::PointToPoint => step::point_to_point(&moved, template.points(), &pairs),
-            IcpMethod::PointToPlane => step::point_to_plane(
-                &moved,
-                template.points(),
-                normals.as_deref().unwrap_or(&[]),
-                &pairs,
-            ),
-            IcpMethod::Gicp => {
-                let (source_cov, template_cov) = covariances.as_ref().expect("computed above");
-                let r = g.rotation;
-                moved_cov.clear();
-                moved_cov.extend(source_cov.iter().map(|c| r * c * r.transpose()));
-                step::plane_to_plane(&moved, &moved_cov, template.points(), template_cov, &pairs)
+    for stage in max_distances {
+        max_d2 = stage.map_or(f64::INFINITY, |d| d * d);
+        converged = false;
+        for _ in 0..cfg.max_iterations {
+            moved.clear();
+            moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
+            let mut pairs = matcher.pairs(&moved, max_d2);
+            trim(&mut pairs, cfg.trim);
+            let step = match cfg.method {
+                IcpMethod::PointToPoint => step::point_to_point(&moved, template.points(), &pairs),
+                IcpMethod::PointToPlane => step::point_to_plane(
+                    &moved,
+                    template.points(),
+                    normals.as_deref().unwrap_or(&[]),
+                    &pairs,
+                ),
+                IcpMethod::Gicp => {
+                    let (source_cov, template_cov) = covariances.as_ref().expect("computed above");
+                    let r = g.rotation;
+                    moved_cov.clear();
+                    moved_cov.extend(source_cov.iter().map(|c| r * c * r.transpose()));
+                    step::plane_to_plane(
+                        &moved,
+                        &moved_cov,
+                        template.points(),
+                        template_cov,
+                        &pairs,
+                    )
+                }
+            };
+            let Some(step) = step else { break };
+            iterations += 1;
+            g = step.compose(&g);
+            if pnlk_geom::so3::angle(&step.rotation) < cfg.tolerance
+                && step.translation.norm() < cfg.tolerance
+            {
+                converged = true;
+                break;
             }
-        };
-        let Some(step) = step else { break };
-        iterations += 1;
-        g = step.compose(&g);
-        if pnlk_geom::so3::angle(&step.rotation) < cfg.tolerance
-            && step.translation.norm() < cfg.tolerance
-        {
-            converged = true;
-            break;
         }
     }
     moved.clear();
