@@ -43,14 +43,7 @@ fn registration_dict<'py>(
     fit_items(&d, &r.fit)?;
     if let Some(o) = &r.overlap {
         let od = PyDict::new(py);
-        od.set_item(
-            "from",
-            if o.start == 0 {
-                "pointnetlk"
-            } else {
-                "identity"
-            },
-        )?;
+        od.set_item("from", r.overlap_start())?;
         od.set_item("confidence", o.fit.confidence)?;
         od.set_item("iterations", o.icp.iterations)?;
         od.set_item("converged", o.icp.converged)?;

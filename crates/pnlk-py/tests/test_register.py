@@ -182,3 +182,36 @@ def test_registration_releases_the_gil(pair):
     done.set()
     t.join()
     assert during > 100, f"the other thread ran {during} times during the registration"
+
+
+def test_two_views_go_through_the_overlap_stage_as_on_the_cli(pnlk_bin, tmp_path):
+    # Two views of one chair from sensors 70° apart (each the half of its own sample nearer
+    # its sensor), the second turned 20° about its centroid: a partial overlap.
+    def view(seed, degrees):
+        pts = chair(2400, seed)
+        a = np.radians(degrees)
+        sensor = 2.0 * np.array([np.cos(a), np.sin(a), 0.3])
+        d = np.linalg.norm(pts - sensor, axis=1)
+        return pts[d < d.mean()]
+
+    template = view(11, 0.0)
+    seen = view(12, 70.0)
+    c = seen.mean(axis=0)
+    turn = rigid([0.3, 1.0, -0.2], 20.0, [0.0, 0.0, 0.0])
+    turn[:3, 3] = c - turn[:3, :3] @ c
+    source = apply(turn, seen)
+    truth = np.linalg.inv(turn)
+    r = pnlk.register(source, template)
+    assert r.overlap is not None and r.overlap["from"] in ("identity", "pointnetlk")
+    rot, tr = pose_error(r.transform, truth)
+    assert rot < 2.0 and tr < 0.01, (rot, tr)
+    off = pnlk.register(source, template, overlap="off")
+    assert off.overlap is None
+    with pytest.raises(ValueError, match="overlap"):
+        pnlk.register(source, template, overlap="sometimes")
+    s = save_xyz(tmp_path / "s.xyz", source)
+    t = save_xyz(tmp_path / "t.xyz", template)
+    cli = cli_json(pnlk_bin, "register", s, t)
+    mine = pnlk.register(s, t)
+    assert np.abs(mine.transform - np.array(cli["transform"])).max() < 1e-6
+    assert cli["overlap"]["from"] == mine.overlap["from"]

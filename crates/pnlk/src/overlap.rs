@@ -8,14 +8,15 @@
 //! score 0.95–1 and are left as they are.
 //!
 //! **Alignment.** Generalized ICP ([`crate::icp::IcpMethod::Gicp`]) in stages from each start
-//! given (the loop's result and the identity), each stage from the last one's result: the
+//! given (the identity and the loop's result), each stage from the last one's result: the
 //! maximum correspondence distance starts at [`CAPTURE_EXTENT`] of the template's extent (the
 //! basin) and halves down to [`TIGHT_SPACINGS`] template point spacings, so that in the end
 //! only the overlap counts and what the other scan never saw does not drag the estimate.
 //! (Two stages, capture then tight, left the LiDAR pair of the shared data 0.20 m off where
 //! the halving ends 0.04 m off; on the bunny scans the two did equally well.) The start whose
-//! result scores the highest confidence wins, and it replaces the start only where it scores
-//! [`OVERLAP_MARGIN`] higher.
+//! identity's result wins unless the loop's scores [`OVERLAP_MARGIN`] higher (on two views of
+//! unseen shapes the loop's start, preferred on equal terms, lost 20–30% of the pairs at
+//! 15°), and the winner replaces the start only where it scores that margin higher still.
 
 use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, IcpMethod, IcpResult, icp_stages};
@@ -98,7 +99,8 @@ pub struct OverlapAlignment {
 }
 
 /// Aligns the overlap of `source` and `template` from each of `starts` (at least one) and
-/// keeps the result with the highest confidence under `scorer` (built for these clouds).
+/// keeps the result with the highest confidence under `scorer` (built for these clouds): the
+/// first start's, unless a later one's scores [`OVERLAP_MARGIN`] higher.
 pub fn align_overlap(
     source: &PointCloud,
     template: &PointCloud,
@@ -133,7 +135,7 @@ pub fn align_overlap(
     for (i, g) in starts.iter().enumerate() {
         let second = icp_stages(&s, &t, g, &cfg, &distances)?;
         let fit = scorer.fit(&second.transform);
-        if best.is_none_or(|b| fit.confidence > b.fit.confidence) {
+        if best.is_none_or(|b| fit.confidence > b.fit.confidence + OVERLAP_MARGIN) {
             best = Some(OverlapAlignment {
                 transform: second.transform,
                 fit,

@@ -68,6 +68,20 @@ pub struct Registration {
     pub elapsed: Duration,
 }
 
+impl Registration {
+    /// Where the overlap stage's winning run started: `"identity"` or `"pointnetlk"` (the
+    /// loop's result); `None` where the stage did not run.
+    pub fn overlap_start(&self) -> Option<&'static str> {
+        self.overlap.map(|o| {
+            if o.start == 0 {
+                "identity"
+            } else {
+                "pointnetlk"
+            }
+        })
+    }
+}
+
 fn scaled_subsample(
     c: &PointCloud,
     scale: f64,
@@ -207,7 +221,9 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             let mut checked = scorer.check(&lk.transform, start.as_ref());
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {
-                let a = align_overlap(s, t, &[lk.transform, Se3::identity()], &scorer, opts.seed)?;
+                // The identity first: the loop's result must score a margin higher to win.
+                let starts = [Se3::identity(), lk.transform];
+                let a = align_overlap(s, t, &starts, &scorer, opts.seed)?;
                 checked = scorer.check_with_margin(&a.transform, start.as_ref(), OVERLAP_MARGIN);
                 overlap = Some(a);
             }

@@ -192,7 +192,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         });
         v["overlap"] = r.overlap.as_ref().map_or(serde_json::Value::Null, |o| {
             json!({
-                "from": if o.start == 0 { "pointnetlk" } else { "identity" },
+                "from": r.overlap_start(),
                 "confidence": o.fit.confidence,
                 "iterations": o.icp.iterations,
                 "converged": o.icp.converged,
@@ -258,9 +258,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             println!(
                 "Overlap:     partial; generalized ICP from {}, {} iterations, confidence {:.3}, {:.1} ms",
                 if o.start == 0 {
-                    "the PointNetLK result"
-                } else {
                     "the identity"
+                } else {
+                    "the PointNetLK result"
                 },
                 o.icp.iterations,
                 o.fit.confidence,

@@ -387,3 +387,22 @@ pub fn markdown_table(
     }
     s
 }
+
+/// One success table per group (`## group: success rate (median rotation error)`), rows by
+/// angle under the heading `row_label`.
+pub fn success_tables_by_group(cells: &[CellSummary], row_label: &str) -> String {
+    let mut tables = String::new();
+    for g in distinct(cells.iter().map(|x| x.group.clone())) {
+        let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
+        tables.push_str(&format!(
+            "## {g}: success rate (median rotation error)\n\n{}\n",
+            markdown_table(
+                &sub,
+                row_label,
+                |x| format!("{:.0}°", x.angle_deg),
+                success_cell
+            )
+        ));
+    }
+    tables
+}

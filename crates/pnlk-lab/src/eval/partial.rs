@@ -4,8 +4,8 @@
 //! U[0, 0.3]³, registered onto the whole shape. Methods register it as two clouds, or
 //! scan-to-model with visibility passes ([`pnlk::scan`]), told where the sensor was.
 
-use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
-use super::{CellSummary, Protocol, RunInfo, Trial};
+use super::output::{EvalReport, Grid, success_tables_by_group};
+use super::{Protocol, RunInfo, Trial};
 use crate::LabError;
 use crate::eval::angle::Group;
 use crate::eval::methods::centroid_alignment;
@@ -185,24 +185,7 @@ pub fn report(
     let grid = Grid::new(trials, info, "initial rotation angle (degrees)", |c| {
         c.angle_deg
     });
-    let mut tables = String::new();
-    for g in distinct(grid.cells.iter().map(|x| x.group.clone())) {
-        let sub: Vec<CellSummary> = grid
-            .cells
-            .iter()
-            .filter(|x| x.group == g)
-            .cloned()
-            .collect();
-        tables.push_str(&format!(
-            "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(
-                &sub,
-                "angle",
-                |x| format!("{:.0}°", x.angle_deg),
-                success_cell
-            )
-        ));
-    }
+    let tables = success_tables_by_group(&grid.cells, "angle");
     let text = format!(
         "Each trial: a template of {} points sampled from a shape in the unit box (the whole shape), and a scan: the part \
 of an independent {}-point sample that a sensor sees (visible = nearer than the mean depth; the sensor at distance 2√3 from \

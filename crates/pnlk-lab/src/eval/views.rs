@@ -6,8 +6,8 @@
 //! error about its centroid (a random axis). Every method registers it onto the first.
 
 use super::methods::{Budget, Method};
-use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
-use super::{CellSummary, Protocol, RunInfo, Trial};
+use super::output::{EvalReport, Grid, success_tables_by_group};
+use super::{Protocol, RunInfo, Trial};
 use crate::LabError;
 use crate::eval::angle::Group;
 use nalgebra::Vector3;
@@ -164,24 +164,7 @@ pub fn report(
     let grid = Grid::new(trials, info, "initial rotation error (degrees)", |c| {
         c.angle_deg
     });
-    let mut tables = String::new();
-    for g in distinct(grid.cells.iter().map(|x| x.group.clone())) {
-        let sub: Vec<CellSummary> = grid
-            .cells
-            .iter()
-            .filter(|x| x.group == g)
-            .cloned()
-            .collect();
-        tables.push_str(&format!(
-            "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(
-                &sub,
-                "initial error",
-                |x| format!("{:.0}°", x.angle_deg),
-                success_cell
-            )
-        ));
-    }
+    let tables = success_tables_by_group(&grid.cells, "initial error");
     let mean_overlap = overlaps.iter().sum::<f64>() / overlaps.len().max(1) as f64;
     let text = format!(
         "Two views: for each trial, what two sensors (random directions at distance 2√3 from the shape's centre, the paper's \
