@@ -59,8 +59,7 @@ pub fn two_views(
     cfg: &ViewsConfig,
     seed: u64,
 ) -> Result<(PointCloud, PointCloud, f64), LabError> {
-    let c = dense.centroid()?;
-    let centre = [c[0] as f64, c[1] as f64, c[2] as f64];
+    let centre = dense.centroid()?;
     // Twice the points, so that each view (about half of its sample) keeps `points`.
     let a = dense.resample(2 * cfg.points, &mut rng(seed))?;
     let b = dense.resample(2 * cfg.points, &mut rng(seed.wrapping_add(1)))?;
@@ -121,7 +120,7 @@ pub fn run(
                     two_views(&g.clouds[t % g.clouds.len()], cfg, seed)?;
                 overlaps.push(overlap);
                 let c = seen.centroid()?;
-                let c = Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64);
+                let c = Vector3::new(c[0], c[1], c[2]);
                 let r = TestPerturbation::sample(err, 0.0, &mut rng(seed.wrapping_add(5)))?
                     .transform()
                     .rotation;
