@@ -67,8 +67,10 @@ pub const OVERLAP_MARGIN: f64 = 0.05;
 /// Iterations of each stage at most.
 pub const STAGE_ITERATIONS: usize = 50;
 
-/// The points per cloud the stage uses at most (a seeded subsample of denser clouds).
-pub const OVERLAP_POINTS: usize = 20_000;
+/// The points per cloud the stage uses at most (a seeded subsample of denser clouds): on the
+/// 70 000-point LiDAR pair of the shared data 8000 cost a third of 20 000's time, and the
+/// result moved by 2 mm.
+pub const OVERLAP_POINTS: usize = 8_000;
 
 /// The maximum correspondence distances of the stages: from `capture` halving down to
 /// `tight` (the last), or `capture` alone when it is already tighter.
