@@ -65,6 +65,11 @@ pub struct Args {
     /// Start from this transform (JSON as `pnlk register --json` prints, or 4 rows of text).
     #[arg(long, value_name = "T.json")]
     init: Option<PathBuf>,
+    /// Return ICP's result even where the start (`--init`, or the identity) lays SOURCE on
+    /// TEMPLATE better by the confidence score; by default the start is kept then ("status":
+    /// "kept-start").
+    #[arg(long)]
+    no_keep_start: bool,
     /// Write the source, moved onto the template, here.
     #[arg(long, value_name = "ALIGNED")]
     out: Option<PathBuf>,
@@ -90,7 +95,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         // --max-iter counts ICP iterations per visibility pass here; partial overlap wants
         // --trim (0.2 works on the tests' scans).
         let model = ScanArgs::model(&a.load.load(&a.template)?, 0)?;
-        let opts = a.scan.options(a.points, 0, init)?;
+        let opts = pnlk::scan::ScanOptions {
+            keep_start: !a.no_keep_start,
+            ..a.scan.options(a.points, 0, init)?
+        };
         let cfg = a.icp.config(a.max_iter.min(5));
         let r = pnlk::scan::icp_scan(&source, &model, &cfg, &opts).map_err(|e| {
             anyhow::anyhow!(
@@ -122,8 +130,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.template.display()
         )
     })?;
-    let checked =
-        pnlk::fit::FitScorer::new(&source, &template, 0)?.check(&r.transform, Some(&init));
+    let checked = pnlk::fit::FitScorer::new(&source, &template, 0)?
+        .check(&r.transform, (!a.no_keep_start).then_some(&init));
     let elapsed_ms = start.elapsed().as_secs_f64() * 1e3;
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&checked.transform))?;
