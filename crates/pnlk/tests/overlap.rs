@@ -81,7 +81,7 @@ fn a_whole_shape_pointnetlk_aligns_is_left_to_it() {
 }
 
 #[test]
-fn disjoint_parts_give_a_finite_result_and_a_tiny_scan_a_clear_error() {
+fn disjoint_parts_and_other_units_give_finite_results_and_a_tiny_scan_a_clear_error() {
     let net = pnlk::builtin::network().unwrap();
     let shape = dense(7);
     // Two parts of one shape that share no surface, in their true poses: the stage runs
@@ -106,6 +106,18 @@ fn disjoint_parts_give_a_finite_result_and_a_tiny_scan_a_clear_error() {
         "{:?}",
         r.fit
     );
+    // A scan in millimetres onto one in metres: finite, and a confidence that says it failed.
+    let view_m = view(&shape, 0.0, 10);
+    let in_mm = PointCloud::new(
+        view(&shape, 40.0, 11)
+            .points()
+            .iter()
+            .map(|p| p.map(|v| v * 1000.0))
+            .collect(),
+    );
+    let r = register(net, &in_mm, &view_m, &RegisterOptions::default()).unwrap();
+    assert!(r.transform.to_matrix().iter().all(|v| v.is_finite()));
+    assert!(r.fit.confidence < 0.05, "{:?}", r.fit);
     // A scan of two points: a clear error, not a panic.
     let few = PointCloud::new(source.points()[..2].to_vec());
     let err = register(net, &few, &template, &RegisterOptions::default()).unwrap_err();
