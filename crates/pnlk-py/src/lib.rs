@@ -31,12 +31,7 @@ fn registration_dict<'py>(
     d.set_item("transform", r.transform.to_rows())?;
     d.set_item("iterations", r.lk.iterations)?;
     d.set_item("converged", r.lk.converged)?;
-    let status = if r.kept_start {
-        "kept-start"
-    } else {
-        r.lk.status.name()
-    };
-    d.set_item("status", status)?;
+    d.set_item("status", r.status())?;
     d.set_item("residual", r.lk.residual)?;
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
     d.set_item("scale", r.scale)?;
@@ -76,12 +71,7 @@ fn icp_dict<'py>(
     d.set_item("transform", checked.transform.to_rows())?;
     d.set_item("iterations", r.iterations)?;
     d.set_item("converged", r.converged)?;
-    let status = match (checked.kept_start, r.converged) {
-        (true, _) => "kept-start",
-        (false, true) => "converged",
-        (false, false) => "max-iterations",
-    };
-    d.set_item("status", status)?;
+    d.set_item("status", r.status(checked.kept_start))?;
     fit_items(&d, &checked.fit)?;
     d.set_item("residual", r.rmse)?;
     d.set_item("elapsed_ms", elapsed.as_secs_f64() * 1e3)?;
@@ -102,12 +92,7 @@ fn scan_dict<'py>(
     d.set_item("visible", r.visible)?;
     d.set_item("residual", r.residual)?;
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
-    let status = match (r.kept_start, r.converged) {
-        (true, _) => "kept-start",
-        (false, true) => "converged",
-        (false, false) => "max-passes",
-    };
-    d.set_item("status", status)?;
+    d.set_item("status", r.status())?;
     fit_items(&d, &r.fit)?;
     Ok(d)
 }
@@ -144,9 +129,9 @@ fn finish<'py>(
     let d = lk.copy()?;
     d.set_item("transform", refined.transform.to_rows())?;
     fit_items(&d, &refined.fit)?;
-    if refined.kept_start {
-        d.set_item("status", "kept-start")?;
-    }
+    // As the CLI: the final transform's status (the loop's reason where it was not the start).
+    let status = pnlk::fit::status(refined.kept_start, refined.coarse.lk.status.name());
+    d.set_item("status", status)?;
     let total = refined.coarse.elapsed + refined.refinement_elapsed;
     d.set_item("elapsed_ms", total.as_secs_f64() * 1e3)?;
     let stages = PyDict::new(py);

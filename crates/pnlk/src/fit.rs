@@ -134,6 +134,12 @@ pub fn fit(
     Ok(FitScorer::new(source, template, seed)?.fit(g))
 }
 
+/// The status word that a result kept or replaced by its start reports: `"kept-start"`
+/// where the start was kept, else `otherwise` (why the method stopped).
+pub fn status(kept_start: bool, otherwise: &'static str) -> &'static str {
+    if kept_start { "kept-start" } else { otherwise }
+}
+
 /// A result checked against its start: the better of the two by [`Fit::confidence`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Checked {

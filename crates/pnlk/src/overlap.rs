@@ -13,7 +13,7 @@
 //! basin) and halves down to [`TIGHT_SPACINGS`] template point spacings, so that in the end
 //! only the overlap counts and what the other scan never saw does not drag the estimate.
 //! (Two stages, capture then tight, left the LiDAR pair of the shared data 0.20 m off where
-//! the halving ends 0.04 m off; on the bunny scans the two did equally well.) The start whose
+//! the halving ends 0.04 m off; on the bunny scans the two did equally well.) The
 //! identity's result wins unless the loop's scores [`OVERLAP_MARGIN`] higher (on two views of
 //! unseen shapes the loop's start, preferred on equal terms, lost 20–30% of the pairs at
 //! 15°), and the winner replaces the start only where it scores that margin higher still.
@@ -94,7 +94,8 @@ pub struct OverlapAlignment {
     pub fit: Fit,
     /// The index of the start it came from.
     pub start: usize,
-    /// The second stage's figures from that start.
+    /// The GICP figures from that start (`iterations` over all stages, the rest the last
+    /// stage's).
     pub icp: IcpResult,
     /// Wall time of the whole stage (every start).
     pub elapsed: Duration,

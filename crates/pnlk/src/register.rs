@@ -69,6 +69,11 @@ pub struct Registration {
 }
 
 impl Registration {
+    /// `"kept-start"`, or why the loop stopped.
+    pub fn status(&self) -> &'static str {
+        crate::fit::status(self.kept_start, self.lk.status.name())
+    }
+
     /// Where the overlap stage's winning run started: `"identity"` or `"pointnetlk"` (the
     /// loop's result); `None` where the stage did not run.
     pub fn overlap_start(&self) -> Option<&'static str> {

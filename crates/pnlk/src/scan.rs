@@ -118,6 +118,18 @@ pub struct ScanRegistration {
     pub elapsed: Duration,
 }
 
+impl ScanRegistration {
+    /// `"kept-start"`, `"converged"` or `"max-passes"`.
+    pub fn status(&self) -> &'static str {
+        let stopped = if self.converged {
+            "converged"
+        } else {
+            "max-passes"
+        };
+        crate::fit::status(self.kept_start, stopped)
+    }
+}
+
 /// Registers `scan` onto `model` with PointNetLK, `updates` updates of the loop `lk` per
 /// visibility pass.
 pub fn register_scan<F: FeatureExtractor + ?Sized>(

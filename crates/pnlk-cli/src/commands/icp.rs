@@ -136,11 +136,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&checked.transform))?;
     }
-    let status = match (checked.kept_start, r.converged) {
-        (true, _) => "kept-start",
-        (false, true) => "converged",
-        (false, false) => "max-iterations",
-    };
+    let status = r.status(checked.kept_start);
     if a.json {
         print_json(&json!({
             "transform": to_json_rows(&checked.transform),

@@ -135,7 +135,7 @@ pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
         "visible": r.visible,
         "residual": r.residual,
         "elapsed_ms": r.elapsed.as_secs_f64() * 1e3,
-        "status": if r.kept_start { "kept-start" } else if r.converged { "converged" } else { "max-passes" },
+        "status": r.status(),
         "confidence": r.fit.confidence,
         "inlier_fraction": r.fit.inlier_fraction,
         "trimmed_distance": r.fit.trimmed_distance,

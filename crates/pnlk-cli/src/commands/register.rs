@@ -153,11 +153,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let (fit, kept_start) = refined
         .as_ref()
         .map_or((r.fit, r.kept_start), |f| (f.fit, f.kept_start));
-    let status = if kept_start {
-        "kept-start"
-    } else {
-        r.lk.status.name()
-    };
+    let status = pnlk::fit::status(kept_start, r.lk.status.name());
     if let Some(out) = &a.out {
         pnlk_io::save(out, &source.transformed(&final_transform))?;
     }
@@ -209,7 +205,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "transform": to_json_rows(&r.transform),
                     "iterations": r.lk.iterations,
                     "converged": r.lk.converged,
-                    "status": if r.kept_start { "kept-start" } else { r.lk.status.name() },
+                    "status": r.status(),
                     "confidence": r.fit.confidence,
                     "residual": r.lk.residual,
                     "elapsed_ms": lk_ms,

@@ -96,6 +96,18 @@ pub struct IcpResult {
 /// One 3×3 covariance per point.
 type Covariances = Vec<Matrix3<f64>>;
 
+impl IcpResult {
+    /// `"kept-start"` where the start was kept (`kept_start`), else whether ICP converged.
+    pub fn status(&self, kept_start: bool) -> &'static str {
+        let stopped = if self.converged {
+            "converged"
+        } else {
+            "max-iterations"
+        };
+        crate::fit::status(kept_start, stopped)
+    }
+}
+
 /// Registers `source` onto `template` from `init`.
 pub fn icp(
     source: &PointCloud,
