@@ -38,6 +38,26 @@ impl PoseError {
     }
 }
 
+/// ADD-S, the symmetry-aware alignment error (Hinterstoisser et al. 2012; PoseCNN): the mean
+/// distance from each source point moved by `estimate` to the nearest source point moved by
+/// `truth`. A shape's symmetries cost nothing: a cylinder turned about its axis scores the
+/// sampling gap, where the rotation error would say tens of degrees. In the clouds' units.
+pub fn add_s(source: &[[f32; 3]], estimate: &Se3, truth: &Se3) -> Result<f64, crate::GeomError> {
+    let truth_moved: Vec<[f32; 3]> = source.iter().map(|p| truth.apply_f32(*p)).collect();
+    let tree = crate::knn::NearestNeighbors::new(&truth_moved)?;
+    let sum: f64 = source
+        .iter()
+        .map(|p| (tree.nearest(&estimate.apply_f32(*p)).1 as f64).sqrt())
+        .sum();
+    Ok(sum / source.len() as f64)
+}
+
+/// The ADD-S below which a registration counts as solved, as a share of the template's
+/// largest extent (0.02 of the unit box): above the gap between neighbouring points of a
+/// 1000-point sample, where symmetric solutions land, and near the ADD-S of a 5° / 0.01
+/// error on an asymmetric shape.
+pub const ADD_S_SUCCESS: f64 = 0.02;
+
 /// The paper's success thresholds: rotation error below 5°, translation error below 0.01 (unit box).
 pub const PAPER_THRESHOLDS: (f64, f64) = (5.0, 0.01);
 

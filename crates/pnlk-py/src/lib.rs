@@ -45,6 +45,15 @@ fn registration_dict<'py>(
         od.set_item("elapsed_ms", o.elapsed.as_secs_f64() * 1e3)?;
         d.set_item("overlap", od)?;
     }
+    if let Some(s) = &r.search {
+        let sd = PyDict::new(py);
+        sd.set_item("won", s.won)?;
+        sd.set_item("hypotheses", s.outcome.hypotheses)?;
+        sd.set_item("hypothesis", s.outcome.hypothesis)?;
+        sd.set_item("confidence", s.outcome.fit.confidence)?;
+        sd.set_item("elapsed_ms", s.outcome.elapsed.as_secs_f64() * 1e3)?;
+        d.set_item("search", sd)?;
+    }
     if trajectory {
         let rows: Vec<_> = r.lk.trajectory.iter().map(|g| g.to_rows()).collect();
         d.set_item("trajectory", rows)?;

@@ -7,6 +7,7 @@ use pnlk::lk::{Directions, FeatureWeights, JacobianKind, LkConfig, StepRule};
 use pnlk::overlap::OverlapMode;
 use pnlk::register::{REFINE_POINTS, RegisterOptions};
 use pnlk::scan::ScanOptions;
+use pnlk::search::{SearchConfig, SearchMode};
 use pnlk_geom::Se3;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -30,6 +31,8 @@ pub struct RegisterArgs {
     pub seed: u64,
     pub keep_start: bool,
     pub overlap: String,
+    pub search: String,
+    pub search_grid: usize,
     pub max_iter: usize,
     pub xtol: f64,
     pub delta: f64,
@@ -72,7 +75,20 @@ impl RegisterArgs {
             seed: self.seed,
             keep_start: self.keep_start,
             overlap: spelled::<OverlapMode>("overlap", &self.overlap)?,
+            search: self.search_config()?,
         })
+    }
+
+    /// The orientation search (`--search`, `--search-grid`).
+    pub fn search_config(&self) -> PyResult<SearchConfig> {
+        let cfg = SearchConfig {
+            mode: spelled::<SearchMode>("search", &self.search)?,
+            grid: self.search_grid,
+            ..SearchConfig::default()
+        };
+        cfg.validate()
+            .map_err(|e| errors::setting("search_grid", e))?;
+        Ok(cfg)
     }
 
     /// The refinement's ICP method.
@@ -160,6 +176,8 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("points", r.points)?;
     d.set_item("seed", r.seed)?;
     d.set_item("overlap", r.overlap.to_string())?;
+    d.set_item("search", r.search.mode.to_string())?;
+    d.set_item("search_grid", r.search.grid)?;
     d.set_item("max_iter", r.lk.max_iterations)?;
     d.set_item("xtol", r.lk.xtol)?;
     d.set_item("delta", r.lk.delta)?;

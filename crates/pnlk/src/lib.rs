@@ -20,6 +20,7 @@ pub mod model;
 pub mod overlap;
 pub mod register;
 pub mod scan;
+pub mod search;
 
 pub use error::Error;
 pub use pnlk_geom as geom;

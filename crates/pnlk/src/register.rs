@@ -6,9 +6,12 @@
 //! to the full clouds in their own units.
 
 use crate::fit::{Fit, FitScorer};
-use crate::lk::{AGREE_DEG, Directions, LkConfig, LkResult, prepare_template, register_batch};
+use crate::lk::{
+    AGREE_DEG, Directions, LkConfig, LkResult, Template, prepare_template, register_batch,
+};
 use crate::model::FeatureExtractor;
 use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap};
+use crate::search::{SearchConfig, SearchOutcome, screen};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
 
@@ -31,6 +34,9 @@ pub struct RegisterOptions {
     pub keep_start: bool,
     /// When to align the pair as a partial overlap after the loop ([`crate::overlap`]).
     pub overlap: OverlapMode,
+    /// When and how to search over orientations for a start beyond the loop's basin
+    /// ([`crate::search`]).
+    pub search: SearchConfig,
 }
 
 impl Default for RegisterOptions {
@@ -41,6 +47,7 @@ impl Default for RegisterOptions {
             seed: 0,
             keep_start: true,
             overlap: OverlapMode::Auto,
+            search: SearchConfig::default(),
         }
     }
 }
@@ -56,6 +63,9 @@ pub struct Registration {
     /// Whether the start was kept because it scored better than the loop's result (which
     /// `lk.transform` still holds) and the overlap stage's.
     pub kept_start: bool,
+    /// The orientation search, where it ran ([`RegisterOptions::search`]): where it won, `lk`
+    /// is the loop run from its start.
+    pub search: Option<Search>,
     /// The partial-overlap stage, where it ran ([`RegisterOptions::overlap`]): `transform`
     /// is then its result (or the start's).
     pub overlap: Option<OverlapAlignment>,
@@ -87,6 +97,16 @@ impl Registration {
     }
 }
 
+/// What the orientation search of one pair found.
+#[derive(Debug, Clone, Copy)]
+pub struct Search {
+    /// The screening's winner.
+    pub outcome: SearchOutcome,
+    /// Whether the loop from its start laid the source better than the plain loop, and
+    /// replaced it.
+    pub won: bool,
+}
+
 fn scaled_subsample(
     c: &PointCloud,
     scale: f64,
@@ -108,6 +128,50 @@ fn scaled_subsample(
 
 fn unscale(g: &Se3, scale: f64) -> Se3 {
     Se3::new(g.rotation, g.translation * scale)
+}
+
+fn rescale(g: &Se3, scale: f64) -> Se3 {
+    Se3::new(g.rotation, g.translation / scale)
+}
+
+/// One pair's prepared loop (points divided by the scale), to run again from a start.
+struct LoopInputs<'a> {
+    template: &'a Template,
+    /// The source's own template, for [`Directions::Both`].
+    reversed: Option<&'a Template>,
+    source: &'a [[f32; 3]],
+    template_points: &'a [[f32; 3]],
+}
+
+impl LoopInputs<'_> {
+    /// The loop (both ways where `reversed` is given) with the source first moved by
+    /// `start`; the result maps the unmoved source onto the template.
+    fn run_from<F: FeatureExtractor + ?Sized>(
+        &self,
+        net: &F,
+        start: &Se3,
+        cfg: &LkConfig,
+    ) -> Result<LkResult, GeomError> {
+        let moved: Vec<[f32; 3]> = self.source.iter().map(|p| start.apply_f32(*p)).collect();
+        let mut forward = register_batch(net, &[(self.template, &moved)], cfg)?.remove(0);
+        forward.transform = forward.transform * *start;
+        forward.trajectory = forward.trajectory.iter().map(|g| *g * *start).collect();
+        let Some(reversed) = self.reversed else {
+            return Ok(forward);
+        };
+        // The template moved back by the start, onto the source: H·start⁻¹ maps the template
+        // onto the source.
+        let back = start.inverse();
+        let moved: Vec<[f32; 3]> = self
+            .template_points
+            .iter()
+            .map(|p| back.apply_f32(*p))
+            .collect();
+        let mut r = register_batch(net, &[(reversed, &moved)], cfg)?.remove(0);
+        r.transform = r.transform * back;
+        r.trajectory = r.trajectory.iter().map(|g| *g * back).collect();
+        Ok(combine(forward, r))
+    }
 }
 
 /// Registers `source` onto `template` with the built-in model and the default settings: the
@@ -196,13 +260,13 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .map(|(t, s)| (t, s.as_slice()))
         .collect();
     let mut results = register_batch(net, &batch, &opts.lk)?;
-    if opts.lk.directions == Directions::Both {
-        // The template onto the source, its template prepared on the source's points.
-        let reversed_templates = sources
+    // The template onto the source, its template prepared on the source's points.
+    let reversed_templates = if opts.lk.directions == Directions::Both {
+        let prepared = sources
             .iter()
             .map(|s| prepare_template(net, s, &opts.lk))
             .collect::<Result<Vec<_>, _>>()?;
-        let batch: Vec<(&_, &[[f32; 3]])> = reversed_templates
+        let batch: Vec<(&_, &[[f32; 3]])> = prepared
             .iter()
             .zip(&templates_points)
             .map(|(t, s)| (t, s.as_slice()))
@@ -213,17 +277,50 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             .zip(reversed)
             .map(|(forward, reversed)| combine(forward, reversed))
             .collect();
-    }
+        Some(prepared)
+    } else {
+        None
+    };
     let registrations = results
         .into_iter()
-        .zip(scales)
-        .zip(pairs)
-        .map(|((mut lk, scale), (s, t))| {
+        .enumerate()
+        .map(|(i, mut lk)| {
+            let ((s, t), scale) = (pairs[i], scales[i]);
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
             lk.transform = unscale(&lk.transform, scale);
             let scorer = FitScorer::new(s, t, opts.seed)?;
             let start = opts.keep_start.then_some(Se3::identity());
             let mut checked = scorer.check(&lk.transform, start.as_ref());
+            let mut search = None;
+            if opts.search.mode.applies(&checked.fit) {
+                let outcome = screen(
+                    net,
+                    &sources[i],
+                    &templates_points[i],
+                    scale,
+                    &scorer,
+                    &opts.search,
+                    opts.seed,
+                )?;
+                let loop_from_start = LoopInputs {
+                    template: &templates[i],
+                    reversed: reversed_templates.as_ref().map(|r| &r[i]),
+                    source: &sources[i],
+                    template_points: &templates_points[i],
+                }
+                .run_from(net, &rescale(&outcome.start, scale), &opts.lk)?;
+                let mut found = loop_from_start;
+                found.transform = unscale(&found.transform, scale);
+                found.trajectory = found.trajectory.iter().map(|g| unscale(g, scale)).collect();
+                // The searched loop replaces the plain one only where it lays the source better.
+                let won =
+                    scorer.fit(&found.transform).confidence > scorer.fit(&lk.transform).confidence;
+                if won {
+                    lk = found;
+                    checked = scorer.check(&lk.transform, start.as_ref());
+                }
+                search = Some(Search { outcome, won });
+            }
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {
                 // The identity first: the loop's result must score a margin higher to win.
@@ -236,6 +333,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 transform: checked.transform,
                 fit: checked.fit,
                 kept_start: checked.kept_start,
+                search,
                 overlap,
                 lk,
                 scale,

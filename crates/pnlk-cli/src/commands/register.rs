@@ -7,6 +7,7 @@ use pnlk::lk::{JacobianKind, LkConfig};
 use pnlk::model::FusedPointNet;
 use pnlk::overlap::OverlapMode;
 use pnlk::register::{RegisterOptions, register, register_refined};
+use pnlk::search::{SearchConfig, SearchMode};
 use pnlk_io::transform::to_json_rows;
 use serde_json::json;
 use std::path::PathBuf;
@@ -57,6 +58,19 @@ pub struct Args {
     /// PointNetLK; `on` always; `off` never (JSON: "overlap").
     #[arg(long, default_value = "auto", value_parser = super::spelled::<OverlapMode>())]
     overlap: OverlapMode,
+    /// Search over orientations for a start beyond the loop's basin (about 90°): the source
+    /// turned by each rotation of a uniform grid on SO(3) and by the principal-axis
+    /// alignments, a few LK updates each in one batch, the best few to convergence, the one
+    /// that lays the source best on the template by geometry then run as the full loop.
+    /// `auto` (default) searches only when fewer than 90% of the source points land on the
+    /// template after the plain loop; `full` always, keeping the better; `off` never
+    /// (JSON: "search").
+    #[arg(long, default_value = "auto", value_parser = super::spelled::<SearchMode>())]
+    search: SearchMode,
+    /// Rotations of the search's grid (1 to 4096; the four principal-axis alignments come on
+    /// top). More rotations cost more and miss fewer basins.
+    #[arg(long, default_value_t = SearchConfig::default().grid, value_name = "N")]
+    search_grid: usize,
     /// Write the source, moved onto the template, here (.ply, .xyz or .csv).
     #[arg(long, value_name = "ALIGNED")]
     out: Option<PathBuf>,
@@ -122,7 +136,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         seed: a.seed,
         keep_start: !a.no_keep_start,
         overlap: a.overlap,
+        search: SearchConfig {
+            mode: a.search,
+            grid: a.search_grid,
+            ..SearchConfig::default()
+        },
     };
+    opts.search.validate()?;
     let fail = |e: pnlk_geom::GeomError| {
         anyhow::anyhow!(
             "cannot register {} onto {}: {e}",
@@ -195,6 +215,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "elapsed_ms": o.elapsed.as_secs_f64() * 1e3,
             })
         });
+        v["search"] = r.search.as_ref().map_or(serde_json::Value::Null, |s| {
+            json!({
+                "won": s.won,
+                "hypotheses": s.outcome.hypotheses,
+                "hypothesis": s.outcome.hypothesis,
+                "confidence": s.outcome.fit.confidence,
+                "elapsed_ms": s.outcome.elapsed.as_secs_f64() * 1e3,
+            })
+        });
         if a.trajectory {
             v["trajectory"] = r.lk.trajectory.iter().map(to_json_rows).collect();
         }
@@ -250,6 +279,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             r.lk.status.name(),
             r.lk.residual
         );
+        if let Some(s) = &r.search {
+            println!(
+                "Search:      {} orientations screened in {:.1} ms; the loop from the best {}",
+                s.outcome.hypotheses,
+                s.outcome.elapsed.as_secs_f64() * 1e3,
+                if s.won {
+                    "replaced the plain loop's result"
+                } else {
+                    "did no better than the plain loop"
+                }
+            );
+        }
         if let Some(o) = &r.overlap {
             println!(
                 "Overlap:     partial; generalized ICP from {}, {} iterations, confidence {:.3}, {:.1} ms",

@@ -3,8 +3,8 @@
 //! known transform, registered by every method.
 
 use super::methods::{Budget, Kind, Method};
-use super::output::{EvalReport, Grid, distinct, markdown_table, success_cell};
-use super::{CellSummary, Protocol, RunInfo, Trial};
+use super::output::{EvalReport, Grid, add_s_cell, distinct, markdown_table, success_cell};
+use super::{CellSummary, Protocol, RunInfo, Trial, relative_add_s};
 use crate::LabError;
 use pnlk::icp::IcpMethod;
 use pnlk::model::FeatureExtractor;
@@ -266,6 +266,12 @@ pub fn run(
                         let estimates =
                             Method::run_all(methods, &pair.source, &template, &cfg.budget)?;
                         for (m, estimate) in methods.iter().zip(estimates) {
+                            let add_s = relative_add_s(
+                                &pair.source,
+                                &template,
+                                &estimate.transform,
+                                &pair.truth,
+                            )?;
                             trials.push(Trial {
                                 group: g.name.clone(),
                                 method: m.name.clone(),
@@ -277,6 +283,7 @@ pub fn run(
                                 truth: pair.truth,
                                 seconds: estimate.seconds,
                                 confidence: Some(estimate.confidence),
+                                add_s: Some(add_s),
                             });
                         }
                         done += 1;
@@ -341,6 +348,13 @@ pub fn report(
             "## {title}: success rate (median rotation error)\n\n{}\n",
             markdown_table(&sub, name, row, success_cell)
         ));
+        if sub.iter().any(|c| c.add_s_success_rate.is_some()) {
+            tables.push_str(&format!(
+                "### {title}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
+                pnlk_geom::metrics::ADD_S_SUCCESS,
+                markdown_table(&sub, name, row, add_s_cell)
+            ));
+        }
     }
     let text = match axis {
         Axis::Angle => format!(

@@ -6,6 +6,7 @@ use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
 use pnlk::overlap::{OverlapMode, align_overlap};
 use pnlk::register::{RegisterOptions, register};
+use pnlk::search::{SearchConfig, SearchMode};
 use pnlk_geom::{GeomError, PointCloud, Se3};
 use std::time::Instant;
 
@@ -23,6 +24,9 @@ pub enum Kind<'a> {
     LkOverlap(&'a dyn FeatureExtractor, LkConfig),
     /// The partial-overlap stage alone from ICP's start: generalized ICP, coarse to fine.
     Gicp,
+    /// PointNetLK with the orientation search where `pnlk register` runs it
+    /// ([`pnlk::search`], `--search auto`), then ICP from its estimate where a method is given.
+    LkSearch(&'a dyn FeatureExtractor, LkConfig, Option<IcpMethod>),
 }
 
 /// A named method.
@@ -94,35 +98,42 @@ impl Method<'_> {
         budget: &Budget,
     ) -> Result<Vec<Estimate>, GeomError> {
         let scorer = pnlk::fit::FitScorer::new(source, template, 0)?;
-        let mut coarse: Vec<(*const (), LkConfig, Estimate)> = Vec::new();
-        let mut lk_stage = |net: &dyn FeatureExtractor, lk: LkConfig, overlap: OverlapMode| {
-            let key = (net as *const dyn FeatureExtractor).cast::<()>();
-            if overlap == OverlapMode::Off
-                && let Some(&(_, _, e)) = coarse.iter().find(|c| c.0 == key && c.1 == lk)
-            {
-                return Ok::<_, GeomError>(e);
-            }
-            let start = Instant::now();
-            let options = RegisterOptions {
-                points: 0,
-                lk: LkConfig {
-                    max_iterations: budget.lk_iterations,
-                    ..lk
-                },
-                overlap,
-                ..RegisterOptions::default()
+        type Key = (*const (), LkConfig, OverlapMode, SearchMode);
+        let mut coarse: Vec<(Key, Estimate)> = Vec::new();
+        let mut lk_stage =
+            |net: &dyn FeatureExtractor, lk: LkConfig, overlap: OverlapMode, search: SearchMode| {
+                let key = (
+                    (net as *const dyn FeatureExtractor).cast::<()>(),
+                    lk,
+                    overlap,
+                    search,
+                );
+                if let Some(&(_, e)) = coarse.iter().find(|c| c.0 == key) {
+                    return Ok::<_, GeomError>(e);
+                }
+                let start = Instant::now();
+                let options = RegisterOptions {
+                    points: 0,
+                    lk: LkConfig {
+                        max_iterations: budget.lk_iterations,
+                        ..lk
+                    },
+                    overlap,
+                    search: SearchConfig {
+                        mode: search,
+                        ..SearchConfig::default()
+                    },
+                    ..RegisterOptions::default()
+                };
+                let r = register(net, source, template, &options)?;
+                let e = Estimate {
+                    transform: r.transform,
+                    seconds: start.elapsed().as_secs_f64(),
+                    confidence: r.fit.confidence,
+                };
+                coarse.push((key, e));
+                Ok(e)
             };
-            let r = register(net, source, template, &options)?;
-            let e = Estimate {
-                transform: r.transform,
-                seconds: start.elapsed().as_secs_f64(),
-                confidence: r.fit.confidence,
-            };
-            if overlap == OverlapMode::Off {
-                coarse.push((key, lk, e));
-            }
-            Ok(e)
-        };
         let icp_cfg = |method| IcpConfig {
             method,
             max_iterations: budget.icp_iterations,
@@ -136,12 +147,29 @@ impl Method<'_> {
                 Ok(Se3::identity())
             }
         };
+        let refined = |c: Estimate, method| -> Result<Estimate, GeomError> {
+            let start = Instant::now();
+            let transform = icp(source, template, &c.transform, &icp_cfg(method))?.transform;
+            Ok(Estimate {
+                transform,
+                seconds: c.seconds + start.elapsed().as_secs_f64(),
+                confidence: scorer.fit(&transform).confidence,
+            })
+        };
+        use {OverlapMode as O, SearchMode as S};
         methods
             .iter()
             .map(|m| {
                 Ok(match m.kind {
-                    Kind::Lk(net, lk) => lk_stage(net, lk, OverlapMode::Off)?,
-                    Kind::LkOverlap(net, lk) => lk_stage(net, lk, OverlapMode::Auto)?,
+                    Kind::Lk(net, lk) => lk_stage(net, lk, O::Off, S::Off)?,
+                    Kind::LkOverlap(net, lk) => lk_stage(net, lk, O::Auto, S::Off)?,
+                    Kind::LkSearch(net, lk, then) => {
+                        let c = lk_stage(net, lk, O::Off, S::Auto)?;
+                        match then {
+                            Some(method) => refined(c, method)?,
+                            None => c,
+                        }
+                    }
                     Kind::Gicp => {
                         let start = Instant::now();
                         let a = align_overlap(source, template, &[icp_start()?], &scorer, 0)?;
@@ -162,15 +190,7 @@ impl Method<'_> {
                         }
                     }
                     Kind::LkIcp(net, lk, method) => {
-                        let c = lk_stage(net, lk, OverlapMode::Off)?;
-                        let start = Instant::now();
-                        let transform =
-                            icp(source, template, &c.transform, &icp_cfg(method))?.transform;
-                        Estimate {
-                            transform,
-                            seconds: c.seconds + start.elapsed().as_secs_f64(),
-                            confidence: scorer.fit(&transform).confidence,
-                        }
+                        refined(lk_stage(net, lk, O::Off, S::Off)?, method)?
                     }
                 })
             })
@@ -204,6 +224,12 @@ pub enum MethodSpec {
     /// Generalized ICP, coarse to fine (the partial-overlap stage alone).
     #[strum(serialize = "gicp")]
     Gicp,
+    /// PointNetLK with the orientation search where `pnlk register` runs it.
+    #[strum(serialize = "lk+search")]
+    LkSearch,
+    /// The same, then point-to-plane ICP.
+    #[strum(serialize = "lk+search+icp-pl")]
+    LkSearchIcpPl,
 }
 
 /// The methods `specs` name, for a model named `model_name` whose PointNetLK runs the loop
@@ -240,6 +266,14 @@ pub fn methods<'a>(
                     (format!("{lk_name}, overlap auto"), Kind::LkOverlap(net, lk))
                 }
                 MethodSpec::Gicp => ("GICP (coarse to fine)".to_string(), Kind::Gicp),
+                MethodSpec::LkSearch => (
+                    format!("{lk_name}, search auto"),
+                    Kind::LkSearch(net, lk, None),
+                ),
+                MethodSpec::LkSearchIcpPl => (
+                    format!("{lk_name}, search auto + ICP point-to-plane"),
+                    Kind::LkSearch(net, lk, Some(IcpMethod::PointToPlane)),
+                ),
             };
             Method { name, kind }
         })

@@ -19,7 +19,7 @@ pub mod views;
 
 use nalgebra::Matrix3;
 use pnlk_geom::Se3;
-use pnlk_geom::metrics::{PoseError, Summary};
+use pnlk_geom::metrics::{ADD_S_SUCCESS, PoseError, Summary};
 use serde::Serialize;
 use strum::{Display, EnumString, VariantNames};
 
@@ -68,6 +68,9 @@ pub struct Trial {
     pub seconds: f64,
     /// The estimate's geometric confidence ([`pnlk::fit`]), where the experiment measures it.
     pub confidence: Option<f64>,
+    /// The symmetry-aware error ADD-S ([`pnlk_geom::metrics::add_s`]) as a share of the
+    /// template's largest extent, where the experiment measures it.
+    pub add_s: Option<f64>,
 }
 
 impl Trial {
@@ -75,6 +78,32 @@ impl Trial {
     pub fn error(&self) -> PoseError {
         PoseError::between(&self.estimate, &self.truth)
     }
+
+    /// Success by ADD-S (below [`ADD_S_SUCCESS`]), where it was measured.
+    pub fn add_s_success(&self) -> Option<bool> {
+        self.add_s.map(|v| v < ADD_S_SUCCESS)
+    }
+}
+
+/// ADD-S of `estimate` against `truth` over the `source` points, as a share of `template`'s
+/// largest extent.
+pub fn relative_add_s(
+    source: &pnlk_geom::PointCloud,
+    template: &pnlk_geom::PointCloud,
+    estimate: &Se3,
+    truth: &Se3,
+) -> Result<f64, pnlk_geom::GeomError> {
+    let extent = template
+        .bounding_box()
+        .map_or(0.0, |b| b.max_extent() as f64);
+    if extent <= 0.0 || !extent.is_finite() {
+        return Err(pnlk_geom::GeomError::ZeroExtent);
+    }
+    // Every k-th point (at most about 2000) keeps it cheap on dense clouds.
+    let pts = source.points();
+    let step = pts.len().div_ceil(2000).max(1);
+    let subset: Vec<[f32; 3]> = pts.iter().step_by(step).copied().collect();
+    Ok(pnlk_geom::metrics::add_s(&subset, estimate, truth)? / extent)
 }
 
 /// ZYX Euler angles (roll x, pitch y, yaw z) of a rotation, degrees.
@@ -121,6 +150,10 @@ pub struct CellSummary {
     pub translation_mae: f64,
     /// Mean registration time, seconds.
     pub mean_seconds: f64,
+    /// Success rate by ADD-S below [`ADD_S_SUCCESS`] of the template's extent, and the
+    /// median ADD-S (as that share), where measured.
+    pub add_s_success_rate: Option<f64>,
+    pub median_add_s: Option<f64>,
 }
 
 /// Summarises trials per (group, method, protocol, angle, noise), in first-seen order;
@@ -154,6 +187,7 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
             let errs: Vec<PoseError> = cell.iter().map(|t| t.error()).collect();
             let summary = Summary::of(&errs, thresholds);
             let n = cell.len().max(1) as f64;
+            let add_s: Option<Vec<f64>> = cell.iter().map(|t| t.add_s).collect();
             let (mut e2, mut e1, mut t2, mut t1) = (0.0, 0.0, 0.0, 0.0);
             for t in &cell {
                 let a = euler_deg(&t.estimate.rotation);
@@ -184,6 +218,10 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
                 translation_rmse: (t2 / (3.0 * n)).sqrt(),
                 translation_mae: t1 / (3.0 * n),
                 mean_seconds: cell.iter().map(|t| t.seconds).sum::<f64>() / n,
+                add_s_success_rate: add_s
+                    .as_ref()
+                    .map(|v| v.iter().filter(|&&x| x < ADD_S_SUCCESS).count() as f64 / n),
+                median_add_s: add_s.as_ref().map(|v| pnlk_geom::metrics::median(v)),
             }
         })
         .collect()
@@ -250,6 +288,7 @@ mod tests {
             truth,
             seconds: 0.5,
             confidence: None,
+            add_s: Some(deg / 100.0),
         };
         let s = summarise(
             &[mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)],
@@ -265,6 +304,9 @@ mod tests {
         assert!((c.euler_rmse_deg - (114.0f64 / 12.0).sqrt()).abs() < 1e-9);
         assert!((c.euler_mae_deg - 16.0 / 12.0).abs() < 1e-9);
         assert!((c.mean_seconds - 0.5).abs() < 1e-12);
+        // ADD-S 0.01, 0.03, 0.1, 0.02: one below 0.02; median 0.025.
+        assert!((c.add_s_success_rate.unwrap() - 0.25).abs() < 1e-12);
+        assert!((c.median_add_s.unwrap() - 0.025).abs() < 1e-12);
     }
 
     #[test]

@@ -96,6 +96,8 @@ struct TrialRow<'a> {
     success: u8,
     seconds: f64,
     confidence: Option<f64>,
+    add_s: Option<f64>,
+    add_s_success: Option<u8>,
 }
 
 /// The per-trial CSV.
@@ -116,6 +118,8 @@ pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> Result<Vec<u8>, L
                 success: u8::from(e.within(thresholds.0, thresholds.1)),
                 seconds: t.seconds,
                 confidence: t.confidence,
+                add_s: t.add_s,
+                add_s_success: t.add_s_success().map(u8::from),
             }
         }),
     )
@@ -163,10 +167,14 @@ impl Grid {
             "{protocol_text}\n\nSuccess: rotation error < {}° and translation error < {} (unit box). \
 Seed {seed}. pnlk {}.\n\nFiles: `trials.csv` (one row per registration), `trials_twist.csv` (the reference test's 12 \
 columns: log of the estimate, then log of igt), `summary.csv` / `summary.json` (per cell: success, mean and median \
-errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time).",
+errors, Euler-angle RMSE and MAE as in PointNetLK Revisited, time, and success by ADD-S with its median).\n\n\
+ADD-S, the symmetry-aware error: the mean distance from each source point moved by the estimate to the nearest \
+source point moved by the truth, as a share of the template's largest extent; success by ADD-S: below {} (a \
+bottle turned about its axis counts as solved).",
             thresholds.0,
             thresholds.1,
-            env!("CARGO_PKG_VERSION")
+            env!("CARGO_PKG_VERSION"),
+            pnlk_geom::metrics::ADD_S_SUCCESS
         );
         let results = match confidence_table(&self.trials, thresholds) {
             Some(c) => format!("{tables}\n{c}"),
@@ -256,7 +264,43 @@ pub fn success_charts(
         ch.y_range = Some((0.0, 100.0));
         (format!("success-{s}"), ch)
     })
+    .chain(add_s_charts(cells, x_label, x))
     .collect()
+}
+
+/// Success by ADD-S against `x`, one chart per group and protocol, where ADD-S was measured.
+fn add_s_charts(
+    cells: &[CellSummary],
+    x_label: &str,
+    x: impl Fn(&CellSummary) -> f64 + Copy,
+) -> Vec<(String, Chart)> {
+    let measured: Vec<CellSummary> = cells
+        .iter()
+        .filter(|c| c.add_s_success_rate.is_some())
+        .cloned()
+        .collect();
+    let title = format!(
+        "Success by ADD-S (< {} of the template's extent; symmetric solutions count)",
+        pnlk_geom::metrics::ADD_S_SUCCESS
+    );
+    charts_by_group(&measured, &title, x_label, "success rate (%)", x, |c| {
+        100.0 * c.add_s_success_rate.unwrap_or(0.0)
+    })
+    .into_iter()
+    .map(|(s, mut ch)| {
+        ch.y_range = Some((0.0, 100.0));
+        (format!("success-add-s-{s}"), ch)
+    })
+    .collect()
+}
+
+/// A table cell: the success rate by ADD-S and the median ADD-S (as a share of the
+/// template's extent).
+pub fn add_s_cell(x: &CellSummary) -> String {
+    match (x.add_s_success_rate, x.median_add_s) {
+        (Some(r), Some(m)) => format!("{:.0}% ({m:.4})", 100.0 * r),
+        _ => "–".into(),
+    }
 }
 
 /// A table cell: the success rate and the median rotation error.

@@ -5,7 +5,7 @@
 //! scan-to-model with visibility passes ([`pnlk::scan`]), told where the sensor was.
 
 use super::output::{EvalReport, Grid, success_tables_by_group};
-use super::{Protocol, RunInfo, Trial};
+use super::{Protocol, RunInfo, Trial, relative_add_s};
 use crate::LabError;
 use crate::eval::angle::Group;
 use crate::eval::methods::centroid_alignment;
@@ -101,6 +101,10 @@ impl PartialMethod<'_> {
                     points: 0,
                     // PointNetLK alone, as the paper's row (not the overlap stage).
                     overlap: pnlk::overlap::OverlapMode::Off,
+                    search: pnlk::search::SearchConfig {
+                        mode: pnlk::search::SearchMode::Off,
+                        ..Default::default()
+                    },
                     ..RegisterOptions::default()
                 };
                 register(net, scan, model, &o)?.transform
@@ -164,6 +168,8 @@ pub fn report(
                 for (name, m) in methods {
                     let start = Instant::now();
                     let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
+                    let seconds = start.elapsed().as_secs_f64();
+                    let add_s = relative_add_s(&scan, &model, &estimate, &igt.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
                         method: name.clone(),
@@ -173,8 +179,9 @@ pub fn report(
                         index: t,
                         estimate,
                         truth: igt.inverse(),
-                        seconds: start.elapsed().as_secs_f64(),
+                        seconds,
                         confidence: Some(scorer.fit(&estimate).confidence),
+                        add_s: Some(add_s),
                     });
                 }
                 done += 1;

@@ -4,7 +4,7 @@
 
 use super::methods::{Budget, Method};
 use super::output::{EvalReport, Grid, markdown_table, success_cell};
-use super::{Protocol, RunInfo, Trial, summarise};
+use super::{Protocol, RunInfo, Trial, relative_add_s, summarise};
 use crate::LabError;
 use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
@@ -151,6 +151,7 @@ pub fn run(
                 let truth = turn.inverse();
                 let estimates = Method::run_all(methods, &source, &template, &cfg.budget)?;
                 for (m, estimate) in methods.iter().zip(estimates) {
+                    let add_s = relative_add_s(&source, &template, &estimate.transform, &truth)?;
                     trials.push(Trial {
                         group: format!("{} → {}", b.name, a.name),
                         method: m.name.clone(),
@@ -162,6 +163,7 @@ pub fn run(
                         truth: scaled(&truth, scale),
                         seconds: estimate.seconds,
                         confidence: Some(estimate.confidence),
+                        add_s: Some(add_s),
                     });
                 }
                 done += 1;

@@ -7,7 +7,7 @@
 
 use super::methods::{Budget, Method};
 use super::output::{EvalReport, Grid, success_tables_by_group};
-use super::{Protocol, RunInfo, Trial};
+use super::{Protocol, RunInfo, Trial, relative_add_s};
 use crate::LabError;
 use crate::eval::angle::Group;
 use nalgebra::Vector3;
@@ -129,6 +129,7 @@ pub fn run(
                 let source = seen.transformed(&turn);
                 let estimates = Method::run_all(methods, &source, &template, &cfg.budget)?;
                 for (m, e) in methods.iter().zip(estimates) {
+                    let add_s = relative_add_s(&source, &template, &e.transform, &turn.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
                         method: m.name.clone(),
@@ -140,6 +141,7 @@ pub fn run(
                         truth: turn.inverse(),
                         seconds: e.seconds,
                         confidence: Some(e.confidence),
+                        add_s: Some(add_s),
                     });
                 }
                 done += 1;

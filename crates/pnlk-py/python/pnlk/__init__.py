@@ -71,7 +71,9 @@ class Registration:
     ``transform`` is ICP's and ``stages`` holds ``{"lk": Registration, "icp": IcpResult}``;
     ``elapsed_ms`` is then the two stages' total. ``overlap`` is ``None``, or where the pair
     was aligned as a partial overlap ``{"from", "confidence", "iterations", "converged",
-    "elapsed_ms"}``.
+    "elapsed_ms"}``. ``search`` is ``None``, or where the orientation search ran ``{"won",
+    "hypotheses", "hypothesis", "confidence", "elapsed_ms"}`` (``won``: the loop from the
+    search's best start replaced the plain loop's result).
     """
 
     transform: np.ndarray
@@ -87,6 +89,7 @@ class Registration:
     trajectory: Optional[List[np.ndarray]] = None
     stages: Optional[Dict[str, Any]] = None
     overlap: Optional[Dict[str, Any]] = None
+    search: Optional[Dict[str, Any]] = None
 
     @classmethod
     def _from(cls, d: Dict[str, Any]) -> "Registration":
@@ -226,7 +229,9 @@ def _model(model: ModelLike) -> Model:
 
 
 def _register_args(**kw: Any) -> Dict[str, Any]:
-    for name in ("points", "seed", "max_iter", "refine_max_iter", "refine_points", "passes"):
+    for name in (
+        "points", "seed", "max_iter", "refine_max_iter", "refine_points", "passes", "search_grid"
+    ):
         kw[name] = _count(name, kw[name])
     for name in ("xtol", "delta"):
         kw[name] = _number(name, kw[name])
@@ -253,6 +258,8 @@ def register(
     seed: int = _D["seed"],
     keep_start: bool = True,
     overlap: str = _D["overlap"],
+    search: str = _D["search"],
+    search_grid: int = _D["search_grid"],
     xtol: float = _D["xtol"],
     delta: float = _D["delta"],
     jacobian: str = _D["jacobian"],
@@ -285,6 +292,12 @@ def register(
     that fewer than 90% of the source points land on after PointNetLK is aligned as a
     partial overlap (generalized ICP, coarse to fine, from the PointNetLK result and from the
     identity); the result's ``overlap`` then describes that stage.
+
+    ``search`` (``"auto"``, ``"full"``, ``"off"``) is ``--search``: with ``"auto"``, a pair
+    that fewer than 90% of the source points land on after the plain loop is searched over
+    orientations (``search_grid`` rotations of a uniform grid on SO(3) and the four
+    principal-axis alignments, screened in batches); the loop from the best start replaces
+    the plain one where it lays the source better. The result's ``search`` describes it.
 
     ``scan=True``: ``source`` is a partial scan in the sensor's frame (the sensor at
     ``sensor``), ``template`` a model of the whole object (a mesh file is sampled densely);

@@ -1,0 +1,131 @@
+#!/usr/bin/env python3
+"""Whole shapes from any initial orientation: `pnlk register --search auto` (and with
+`--refine icp`) against Open3D's FPFH + RANSAC + point-to-plane ICP and Open3D's
+point-to-plane ICP alone, on the same 1000-point pairs, in one run.
+
+Needs a release build of pnlk (cargo build --release) and Open3D in a throwaway virtual
+environment (it is not a dependency of pnlk):
+
+    python3 -m venv /tmp/o3d && /tmp/o3d/bin/pip install open3d
+    /tmp/o3d/bin/python scripts/compare_global.py MESH [MESH ...]
+
+For each mesh, angle and trial: the template is 1000 points sampled from the surface, the
+source 1000 points of an independent 10 000-point sample, turned by the angle about a random
+axis and shifted by U[0, 0.3]³ × the template's extent (`pnlk perturb`). Success: rotation
+error < 5° and translation error < 0.01 of the template's extent. pnlk's time is the
+library's own (`elapsed_ms` of its JSON: no process start, no file reading); Open3D's is
+measured around its calls, normals and features included. Medians over all pairs.
+"""
+import argparse, json, os, statistics, subprocess, tempfile, time
+
+import numpy as np
+import open3d as o3d
+
+here = os.path.dirname(os.path.abspath(__file__))
+pnlk = os.path.join(here, "..", "target", "release", "pnlk")
+
+
+def run(*args):
+    return subprocess.run([pnlk, *args], check=True, capture_output=True, text=True).stdout
+
+
+def rotation_deg(a, b):
+    r = a[:3, :3].T @ b[:3, :3]
+    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))))
+
+
+def fpfh_ransac_icp(s, t, extent):
+    """Open3D's global registration pipeline (its tutorial's settings, scaled to the shape)."""
+    voxel = 0.03 * extent
+    start = time.perf_counter()
+    feats = []
+    for c in (s, t):
+        c.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+        feats.append(
+            o3d.pipelines.registration.compute_fpfh_feature(
+                c, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100)
+            )
+        )
+    dist = 1.5 * voxel
+    reg = o3d.pipelines.registration
+    g = reg.registration_ransac_based_on_feature_matching(
+        s, t, feats[0], feats[1], True, dist,
+        reg.TransformationEstimationPointToPoint(False), 3,
+        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(dist)],
+        reg.RANSACConvergenceCriteria(100000, 0.999),
+    )
+    r = reg.registration_icp(s, t, dist, g.transformation, reg.TransformationEstimationPointToPlane())
+    return r.transformation, time.perf_counter() - start
+
+
+def icp_plane(s, t, extent):
+    start = time.perf_counter()
+    s.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(20))
+    t.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(20))
+    init = np.eye(4)
+    init[:3, 3] = np.asarray(t.points).mean(0) - np.asarray(s.points).mean(0)
+    reg = o3d.pipelines.registration
+    r = reg.registration_icp(s, t, 0.1 * extent, init, reg.TransformationEstimationPointToPlane(),
+                             reg.ICPConvergenceCriteria(max_iteration=50))
+    return r.transformation, time.perf_counter() - start
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("meshes", nargs="+")
+    ap.add_argument("--angles", default="0,30,60,90,120,150,180")
+    ap.add_argument("--trials", type=int, default=4)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    tmp = tempfile.mkdtemp()
+    angles = [float(x) for x in a.angles.split(",")]
+    methods = ["pnlk --search auto", "pnlk --search auto --refine icp", "pnlk --search off",
+               "Open3D FPFH + RANSAC + ICP", "Open3D ICP point-to-plane"]
+    ok = {(m, ang): [] for m in methods for ang in angles}
+    secs = {m: [] for m in methods}
+    secs_near = {m: [] for m in methods}
+    for mi, mesh in enumerate(a.meshes):
+        tpl = os.path.join(tmp, f"t{mi}.ply")
+        dense = os.path.join(tmp, f"d{mi}.ply")
+        run("sample", mesh, "-n", "1000", "--out", tpl, "--seed", str(a.seed))
+        run("sample", mesh, "-n", "10000", "--out", dense, "--seed", str(a.seed + 1))
+        t_pts = np.asarray(o3d.io.read_point_cloud(tpl).points)
+        extent = float((t_pts.max(0) - t_pts.min(0)).max())
+        for ang in angles:
+            for k in range(a.trials):
+                src = os.path.join(tmp, "s.ply")
+                seed = a.seed * 1000 + mi * 100 + int(ang) * 7 + k
+                truth = json.loads(run("perturb", dense, "--angle", str(ang), "--seed", str(seed), "--out", src,
+                                       "--max-translation", str(0.3 * extent), "--resample", "1000"))
+                gt = np.array(truth["transform"])
+
+                def judge(m, g, seconds):
+                    good = rotation_deg(g, gt) < 5 and np.linalg.norm(g[:3, 3] - gt[:3, 3]) < 0.01 * extent
+                    ok[(m, ang)].append(good)
+                    secs[m].append(seconds)
+                    if ang <= 60:
+                        secs_near[m].append(seconds)
+
+                for m, extra in [("pnlk --search auto", []), ("pnlk --search auto --refine icp", ["--refine", "icp"]),
+                                 ("pnlk --search off", ["--search", "off"])]:
+                    r = json.loads(run("register", src, tpl, "--json", "--overlap", "off", *extra))
+                    judge(m, np.array(r["transform"]), r["elapsed_ms"] / 1e3)
+                s = o3d.io.read_point_cloud(src)
+                t = o3d.io.read_point_cloud(tpl)
+                g, sec = fpfh_ransac_icp(s, t, extent)
+                judge("Open3D FPFH + RANSAC + ICP", g, sec)
+                s = o3d.io.read_point_cloud(src)
+                t = o3d.io.read_point_cloud(tpl)
+                g, sec = icp_plane(s, t, extent)
+                judge("Open3D ICP point-to-plane", g, sec)
+    n = len(a.meshes) * a.trials
+    print(f"{len(a.meshes)} meshes × {a.trials} trials = {n} pairs per angle, 1000 points each; success = rotation < 5° and translation < 0.01 of the extent")
+    print("| method | " + " | ".join(f"{x:.0f}°" for x in angles) + " | median time | median time to 60° |")
+    print("|---" * (len(angles) + 3) + "|")
+    for m in methods:
+        cells = [f"{100 * sum(ok[(m, x)]) / len(ok[(m, x)]):.0f}%" for x in angles]
+        print(f"| {m} | " + " | ".join(cells) + f" | {1e3 * statistics.median(secs[m]):.0f} ms | {1e3 * statistics.median(secs_near[m]) if secs_near[m] else float('nan'):.0f} ms |")
+
+
+if __name__ == "__main__":
+    main()
