@@ -12,7 +12,8 @@ environment (it is not a dependency of pnlk):
 For each mesh, angle and trial: the template is 1000 points sampled from the surface, the
 source 1000 points of an independent 10 000-point sample, turned by the angle about a random
 axis and shifted by U[0, 0.3]³ × the template's extent (`pnlk perturb`). Success: rotation
-error < 5° and translation error < 0.01 of the template's extent. pnlk's time is the
+error < 5° and translation error < 0.01 of the template's extent; and, judging symmetric
+shapes fairly, ADD-S < 0.02 of the extent (as `pnlk eval`). pnlk's time is the
 library's own (`elapsed_ms` of its JSON: no process start, no file reading); Open3D's is
 measured around its calls, normals and features included. Medians over all pairs.
 """
@@ -32,6 +33,15 @@ def run(*args):
 def rotation_deg(a, b):
     r = a[:3, :3].T @ b[:3, :3]
     return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))))
+
+
+def add_s(source, g, gt):
+    """The mean distance from each source point moved by `g` to the nearest source point moved
+    by the truth `gt` (symmetric solutions cost nothing)."""
+    moved = source @ g[:3, :3].T + g[:3, 3]
+    truth = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(source @ gt[:3, :3].T + gt[:3, 3]))
+    tree = o3d.geometry.KDTreeFlann(truth)
+    return float(np.mean([np.sqrt(tree.search_knn_vector_3d(p, 1)[2][0]) for p in moved]))
 
 
 def fpfh_ransac_icp(s, t, extent):
@@ -82,6 +92,7 @@ def main():
     methods = ["pnlk --search auto", "pnlk --search auto --refine icp", "pnlk --search off",
                "Open3D FPFH + RANSAC + ICP", "Open3D ICP point-to-plane"]
     ok = {(m, ang): [] for m in methods for ang in angles}
+    ok_s = {(m, ang): [] for m in methods for ang in angles}
     secs = {m: [] for m in methods}
     secs_near = {m: [] for m in methods}
     for mi, mesh in enumerate(a.meshes):
@@ -98,10 +109,12 @@ def main():
                 truth = json.loads(run("perturb", dense, "--angle", str(ang), "--seed", str(seed), "--out", src,
                                        "--max-translation", str(0.3 * extent), "--resample", "1000"))
                 gt = np.array(truth["transform"])
+                src_pts = np.asarray(o3d.io.read_point_cloud(src).points)
 
                 def judge(m, g, seconds):
                     good = rotation_deg(g, gt) < 5 and np.linalg.norm(g[:3, 3] - gt[:3, 3]) < 0.01 * extent
                     ok[(m, ang)].append(good)
+                    ok_s[(m, ang)].append(add_s(src_pts, g, gt) < 0.02 * extent)
                     secs[m].append(seconds)
                     if ang <= 60:
                         secs_near[m].append(seconds)
@@ -125,6 +138,12 @@ def main():
     for m in methods:
         cells = [f"{100 * sum(ok[(m, x)]) / len(ok[(m, x)]):.0f}%" for x in angles]
         print(f"| {m} | " + " | ".join(cells) + f" | {1e3 * statistics.median(secs[m]):.0f} ms | {1e3 * statistics.median(secs_near[m]) if secs_near[m] else float('nan'):.0f} ms |")
+    print("\nSuccess by ADD-S < 0.02 of the extent (symmetric solutions count):")
+    print("| method | " + " | ".join(f"{x:.0f}°" for x in angles) + " |")
+    print("|---" * (len(angles) + 1) + "|")
+    for m in methods:
+        cells = [f"{100 * sum(ok_s[(m, x)]) / len(ok_s[(m, x)]):.0f}%" for x in angles]
+        print(f"| {m} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

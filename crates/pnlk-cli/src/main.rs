@@ -28,6 +28,8 @@ enum Command {
     Render(commands::render::Args),
     /// Register SOURCE onto TEMPLATE with ICP (point-to-point or point-to-plane).
     Icp(commands::icp::Args),
+    /// Register SOURCE onto TEMPLATE with Go-ICP: globally optimal, from any start (slow).
+    Goicp(commands::goicp::Args),
     /// Train a model (PointNetLK end to end) on the built-in procedural shapes.
     #[command(subcommand)]
     Train(commands::train::What),
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Register(a) => commands::register::run(a),
         Command::Icp(a) => commands::icp::run(a),
+        Command::Goicp(a) => commands::goicp::run(a),
         Command::Render(a) => commands::render::run(a),
         Command::Train(w) => commands::train::run(w),
         Command::Convert(a) => commands::convert::run(a),

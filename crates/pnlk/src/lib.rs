@@ -14,6 +14,7 @@ pub mod builtin;
 pub mod checkpoint;
 mod error;
 pub mod fit;
+pub mod goicp;
 pub mod icp;
 pub mod lk;
 pub mod model;

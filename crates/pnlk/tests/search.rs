@@ -117,3 +117,87 @@ fn collinear_and_identical_points_give_an_error_or_a_finite_result() {
         }
     }
 }
+
+mod goicp {
+    use super::*;
+    use pnlk::goicp::{GoIcpConfig, goicp};
+
+    fn small() -> GoIcpConfig {
+        GoIcpConfig {
+            points: 150,
+            grid: 48,
+            ..GoIcpConfig::default()
+        }
+    }
+
+    /// Points of `template` itself turned by `w` about their centroid and shifted: a pair
+    /// whose optimum has no residual, so the bounds close fast.
+    fn copy_moved(template: &PointCloud, w: [f64; 3], shift: [f64; 3]) -> (PointCloud, Se3) {
+        let m = template.centroid().unwrap();
+        let m = nalgebra::Vector3::new(m[0], m[1], m[2]);
+        let r = Se3::exp(&Twist::new(w[0], w[1], w[2], 0.0, 0.0, 0.0)).rotation;
+        let g = Se3::new(r, m - r * m + nalgebra::Vector3::from(shift));
+        (template.transformed(&g), g.inverse())
+    }
+
+    #[test]
+    fn go_icp_finds_a_pair_turned_by_170_degrees_where_icp_does_not() {
+        let shape = dense(11);
+        let template = shape.resample(800, &mut rng(12)).unwrap();
+        let axis = nalgebra::Vector3::new(-0.6, 0.2, 0.77).normalize() * 170f64.to_radians();
+        let (source, truth) = copy_moved(&template, [axis.x, axis.y, axis.z], [0.15, -0.1, 0.2]);
+        let local =
+            pnlk::icp::icp(&source, &template, &Se3::identity(), &Default::default()).unwrap();
+        assert!(PoseError::between(&local.transform, &truth).rotation_deg > 30.0);
+        let r = goicp(&source, &template, &small()).unwrap();
+        let e = PoseError::between(&r.transform, &truth);
+        assert!(r.converged);
+        assert!(e.within(1.0, 0.01), "{e:?}");
+        assert!(r.rmse.is_finite() && r.rmse < 0.01, "{}", r.rmse);
+    }
+
+    #[test]
+    fn go_icp_with_trimming_aligns_a_source_with_outliers() {
+        let shape = dense(14);
+        let template = shape.resample(800, &mut rng(15)).unwrap();
+        let (source, truth) = copy_moved(&template, [1.2, -0.9, 0.4], [0.0, 0.1, 0.0]);
+        // A fifth of the source replaced by points far off the shape.
+        let mut pts = source.points().to_vec();
+        for (i, p) in pts.iter_mut().enumerate().take(160) {
+            *p = [
+                1.5 + (i % 7) as f32 * 0.05,
+                -1.2,
+                0.9 + (i % 5) as f32 * 0.05,
+            ];
+        }
+        let cfg = GoIcpConfig {
+            trim: 0.25,
+            ..small()
+        };
+        let r = goicp(&PointCloud::new(pts), &template, &cfg).unwrap();
+        let e = PoseError::between(&r.transform, &truth);
+        assert!(e.within(2.0, 0.02), "{e:?}");
+    }
+
+    #[test]
+    fn go_icp_refuses_bad_settings_and_tiny_clouds() {
+        let shape = dense(17).resample(300, &mut rng(18)).unwrap();
+        for cfg in [
+            GoIcpConfig {
+                trim: 0.95,
+                ..small()
+            },
+            GoIcpConfig { grid: 2, ..small() },
+            GoIcpConfig {
+                mse_threshold: f64::NAN,
+                ..small()
+            },
+        ] {
+            let err = goicp(&shape, &shape, &cfg).unwrap_err();
+            assert!(err.to_string().contains("Go-ICP"), "{err}");
+        }
+        let few = PointCloud::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]);
+        let err = goicp(&few, &shape, &small()).unwrap_err();
+        assert!(err.to_string().contains("at least 20"), "{err}");
+    }
+}

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod convert;
 pub mod demo;
 pub mod eval;
+pub mod goicp;
 pub mod icp;
 pub mod info;
 pub mod model_args;

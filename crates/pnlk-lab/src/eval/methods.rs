@@ -27,6 +27,8 @@ pub enum Kind<'a> {
     /// PointNetLK with the orientation search where `pnlk register` runs it
     /// ([`pnlk::search`], `--search auto`), then ICP from its estimate where a method is given.
     LkSearch(&'a dyn FeatureExtractor, LkConfig, Option<IcpMethod>),
+    /// Go-ICP with its default settings: global, no start.
+    GoIcp,
 }
 
 /// A named method.
@@ -179,6 +181,14 @@ impl Method<'_> {
                             confidence: a.fit.confidence,
                         }
                     }
+                    Kind::GoIcp => {
+                        let r = pnlk::goicp::goicp(source, template, &Default::default())?;
+                        Estimate {
+                            transform: r.transform,
+                            seconds: r.elapsed.as_secs_f64(),
+                            confidence: scorer.fit(&r.transform).confidence,
+                        }
+                    }
                     Kind::Icp(method) => {
                         let start = Instant::now();
                         let init = icp_start()?;
@@ -230,6 +240,9 @@ pub enum MethodSpec {
     /// The same, then point-to-plane ICP.
     #[strum(serialize = "lk+search+icp-pl")]
     LkSearchIcpPl,
+    /// Go-ICP (globally optimal; seconds a pair).
+    #[strum(serialize = "goicp")]
+    GoIcp,
 }
 
 /// The methods `specs` name, for a model named `model_name` whose PointNetLK runs the loop
@@ -274,6 +287,7 @@ pub fn methods<'a>(
                     format!("{lk_name}, search auto + ICP point-to-plane"),
                     Kind::LkSearch(net, lk, Some(IcpMethod::PointToPlane)),
                 ),
+                MethodSpec::GoIcp => ("Go-ICP".to_string(), Kind::GoIcp),
             };
             Method { name, kind }
         })
