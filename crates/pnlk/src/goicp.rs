@@ -21,7 +21,8 @@
 //!   centre of each cell of a grid over the template's box (grown by a quarter of its extent),
 //!   looked up at the nearest cell; outside the grid, the distance to the grid is added. A
 //!   lookup is a few nanoseconds where a kd-tree query takes hundreds; the price is an error
-//!   of up to half a cell diagonal in each bound, as in the paper's implementation.
+//!   of up to about a cell diagonal in each bound, as in the paper's implementation. The
+//!   reported `rmse` is measured by exact nearest neighbours.
 
 use crate::icp::{IcpConfig, IcpMethod, icp};
 use nalgebra::{Matrix3, Vector3};
@@ -121,8 +122,15 @@ struct DistanceTransform {
 }
 
 impl DistanceTransform {
+    /// The grid over the template's box grown by a quarter of its extent, `n` cells per axis.
+    /// Each cell holding template points starts at its centre's exact squared distance to the
+    /// nearest of them; three passes of the exact 1-D squared-distance transform (Felzenszwalb
+    /// and Huttenlocher 2012) carry the values across the grid in O(cells), where a kd-tree
+    /// query per cell took 1.5 s for 100³ cells of the bunny.
     fn new(template: &[[f32; 3]], n: usize) -> Result<Self, GeomError> {
-        let tree = NearestNeighbors::new(template)?;
+        if template.is_empty() {
+            return Err(GeomError::EmptyCloud);
+        }
         let (mut lo, mut hi) = (
             Vector3::repeat(f64::INFINITY),
             Vector3::repeat(f64::NEG_INFINITY),
@@ -132,24 +140,43 @@ impl DistanceTransform {
             lo = lo.inf(&v);
             hi = hi.sup(&v);
         }
-        let extent = (hi - lo).max();
-        let margin = 0.25 * extent;
+        let margin = 0.25 * (hi - lo).max();
         let (lo, hi) = (lo.add_scalar(-margin), hi.add_scalar(margin));
         let cell = (hi - lo).max() / n as f64;
-        let mut values = vec![0f32; n * n * n];
-        values
-            .par_chunks_mut(n * n)
-            .enumerate()
-            .for_each(|(z, slab)| {
-                for y in 0..n {
-                    for x in 0..n {
-                        let c = lo
-                            + Vector3::new(x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5) * cell;
-                        let q = [c.x as f32, c.y as f32, c.z as f32];
-                        slab[y * n + x] = tree.nearest(&q).1.sqrt();
-                    }
+        if !(cell > 0.0 && cell.is_finite()) {
+            return Err(GeomError::ZeroExtent);
+        }
+        // Squared distances in cell units; FAR stands for "no point yet" (finite, so the
+        // envelope's arithmetic never meets ∞ − ∞).
+        const FAR: f64 = 1e12;
+        let mut sq = vec![FAR; n * n * n];
+        for p in template {
+            let f = (Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - lo) / cell;
+            let i = f.map(|v| (v.floor().max(0.0) as usize).min(n - 1));
+            let centre = i.map(|v| v as f64 + 0.5);
+            let d = (f - centre).norm_squared();
+            let at = (i.z * n + i.y) * n + i.x;
+            sq[at] = sq[at].min(d);
+        }
+        let mut line = vec![0.0; n];
+        let mut out = vec![0.0; n];
+        let (mut v, mut z) = (vec![0usize; n], vec![0.0; n + 1]);
+        for stride in [1, n, n * n] {
+            for start in 0..n * n * n {
+                // Each line along the axis once: its first cell has coordinate 0 on it.
+                if (start / stride) % n != 0 {
+                    continue;
                 }
-            });
+                for (k, l) in line.iter_mut().enumerate() {
+                    *l = sq[start + k * stride];
+                }
+                squared_distance_1d(&line, &mut out, &mut v, &mut z);
+                for (k, o) in out.iter().enumerate() {
+                    sq[start + k * stride] = *o;
+                }
+            }
+        }
+        let values = sq.iter().map(|d| (d.sqrt() * cell) as f32).collect();
         Ok(Self {
             lo,
             cell,
@@ -175,6 +202,40 @@ impl DistanceTransform {
         }
         let v = self.values[(idx[2] * self.n + idx[1]) * self.n + idx[0]] as f64;
         v + outside.sqrt()
+    }
+}
+
+/// `out[q] = min_p (q − p)² + f[p]`: the lower envelope of parabolas (Felzenszwalb and
+/// Huttenlocher, "Distance Transforms of Sampled Functions", 2012).
+fn squared_distance_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    let meet = |q: usize, p: usize| {
+        let (qf, pf) = (q as f64, p as f64);
+        ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * qf - 2.0 * pf)
+    };
+    for q in 1..n {
+        // z[0] = −∞ ends the loop at k = 0 at the latest.
+        let mut s = meet(q, v[k]);
+        while s <= z[k] {
+            k -= 1;
+            s = meet(q, v[k]);
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for (q, o) in out.iter_mut().enumerate() {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let d = q as f64 - v[k] as f64;
+        *o = d * d + f[v[k]];
     }
 }
 
