@@ -429,3 +429,94 @@ fn scan_to_model_registration_from_the_command_line() {
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("inside the model"));
 }
+
+#[test]
+fn goicp_and_the_search_find_a_pair_turned_by_160_degrees() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = pnlk_geom::shapes::asymmetric_assembly();
+    let cloud = mesh
+        .sample_surface(3000, &mut pnlk_geom::rng(2))
+        .unwrap()
+        .without_normals();
+    let template = dir.path().join("t.ply");
+    pnlk_io::write_ply(&template, &cloud, &[], pnlk_io::PlyEncoding::Binary).unwrap();
+    let moved = dir.path().join("m.ply");
+    // A subset of the template's own points, turned by 160°.
+    let truth = transform(&ok(&[
+        "perturb",
+        s(&template),
+        "--angle",
+        "160",
+        "--seed",
+        "7",
+        "--out",
+        s(&moved),
+        "--resample",
+        "300",
+        "--max-translation",
+        "0.1",
+    ]));
+    let out = ok(&[
+        "goicp",
+        s(&moved),
+        s(&template),
+        "--points",
+        "150",
+        "--grid",
+        "48",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    for key in [
+        "transform",
+        "iterations",
+        "converged",
+        "status",
+        "rmse",
+        "confidence",
+        "icp_runs",
+    ] {
+        assert!(v.get(key).is_some(), "goicp --json lacks {key}");
+    }
+    assert_eq!(v["method"], "go-icp");
+    let e = PoseError::between(&transform(&out), &truth);
+    assert!(e.within(1.0, 0.01), "Go-ICP: {e:?}");
+    // The same pair through register: the search says it ran, and the result is the truth's.
+    let out = ok(&[
+        "register",
+        s(&moved),
+        s(&template),
+        "--json",
+        "--overlap",
+        "off",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["search"]["won"], true, "{out}");
+    let e = PoseError::between(&transform(&out), &truth);
+    assert!(e.within(5.0, 0.02), "register --search auto: {e:?}");
+    let out = ok(&[
+        "register",
+        s(&moved),
+        s(&template),
+        "--json",
+        "--search",
+        "off",
+    ]);
+    assert!(serde_json::from_str::<serde_json::Value>(&out).unwrap()["search"].is_null());
+    // Settings out of range are one clear line each.
+    for (args, says) in [
+        (
+            vec!["goicp", s(&moved), s(&template), "--trim", "0.95"],
+            "trim",
+        ),
+        (
+            vec!["register", s(&moved), s(&template), "--search-grid", "0"],
+            "search grid",
+        ),
+    ] {
+        let o = pnlk(&args);
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says), "{err}");
+    }
+}

@@ -43,7 +43,22 @@ impl PoseError {
 /// `truth`. A shape's symmetries cost nothing: a cylinder turned about its axis scores the
 /// sampling gap, where the rotation error would say tens of degrees. In the clouds' units.
 pub fn add_s(source: &[[f32; 3]], estimate: &Se3, truth: &Se3) -> Result<f64, crate::GeomError> {
-    let truth_moved: Vec<[f32; 3]> = source.iter().map(|p| truth.apply_f32(*p)).collect();
+    add_s_to(source, source, estimate, truth)
+}
+
+/// ADD-S against a denser `reference` sample of the source's surface (in the source's
+/// frame): the nearest point is then sought among the reference's points moved by `truth`,
+/// so that a symmetric solution scores the reference's sampling gap, not the source's.
+pub fn add_s_to(
+    source: &[[f32; 3]],
+    reference: &[[f32; 3]],
+    estimate: &Se3,
+    truth: &Se3,
+) -> Result<f64, crate::GeomError> {
+    if source.is_empty() {
+        return Err(crate::GeomError::EmptyCloud);
+    }
+    let truth_moved: Vec<[f32; 3]> = reference.iter().map(|p| truth.apply_f32(*p)).collect();
     let tree = crate::knn::NearestNeighbors::new(&truth_moved)?;
     let sum: f64 = source
         .iter()
@@ -54,8 +69,8 @@ pub fn add_s(source: &[[f32; 3]], estimate: &Se3, truth: &Se3) -> Result<f64, cr
 
 /// The ADD-S below which a registration counts as solved, as a share of the template's
 /// largest extent (0.02 of the unit box): above the gap between neighbouring points of a
-/// 1000-point sample, where symmetric solutions land, and near the ADD-S of a 5° / 0.01
-/// error on an asymmetric shape.
+/// 10 000-point reference sample of a unit-size shape (0.005–0.01), where symmetric
+/// solutions land, and near the ADD-S of a 5° / 0.01 error on an asymmetric shape.
 pub const ADD_S_SUCCESS: f64 = 0.02;
 
 /// The paper's success thresholds: rotation error below 5°, translation error below 0.01 (unit box).

@@ -215,3 +215,33 @@ def test_two_views_go_through_the_overlap_stage_as_on_the_cli(pnlk_bin, tmp_path
     mine = pnlk.register(s, t)
     assert np.abs(mine.transform - np.array(cli["transform"])).max() < 1e-6
     assert cli["overlap"]["from"] == mine.overlap["from"]
+
+
+def test_a_pair_turned_by_150_degrees_is_found_by_the_search_as_on_the_cli(pnlk_bin, tmp_path):
+    # An independent sample of the chair, turned 150° about an oblique axis through its
+    # centroid: beyond PointNetLK's basin.
+    template = chair(1000, 21)
+    seen = chair(1000, 22)
+    c = seen.mean(axis=0)
+    turn = rigid([0.4, -0.7, 0.6], 150.0, [0.0, 0.0, 0.0])
+    turn[:3, 3] = c - turn[:3, :3] @ c + np.array([0.1, 0.0, 0.05])
+    source = apply(turn, seen)
+    truth = np.linalg.inv(turn)
+    off = pnlk.register(source, template, search="off", overlap="off")
+    assert off.search is None
+    assert pose_error(off.transform, truth)[0] > 30.0
+    r = pnlk.register(source, template, overlap="off")
+    assert r.search is not None and r.search["won"], r.search
+    assert r.search["hypotheses"] == pnlk._pnlk.defaults()["search_grid"] + 4
+    rot, tr = pose_error(r.transform, truth)
+    assert rot < 5.0 and tr < 0.02, (rot, tr)
+    with pytest.raises(ValueError, match="search"):
+        pnlk.register(source, template, search="everywhere")
+    with pytest.raises(ValueError, match="search grid"):
+        pnlk.register(source, template, search="full", search_grid=0)
+    s = save_xyz(tmp_path / "s.xyz", source)
+    t = save_xyz(tmp_path / "t.xyz", template)
+    cli = cli_json(pnlk_bin, "register", s, t, "--overlap", "off")
+    mine = pnlk.register(s, t, overlap="off")
+    assert np.abs(mine.transform - np.array(cli["transform"])).max() < 1e-6
+    assert cli["search"]["won"] == mine.search["won"]

@@ -15,8 +15,11 @@
 //! - **Search.** The outer search pops the rotation cube of lowest bound and splits it in
 //!   eight; for each part an inner search over translations gives its upper bound (γ_r = 0)
 //!   and its lower bound. A better upper bound starts ICP from that pose. The search ends when
-//!   the best error is within `mse_threshold · N` of the lowest open bound (ε-optimal), or
-//!   after `max_nodes` rotation cubes (then `converged` is false).
+//!   the best error is within `ε · N` of the lowest open bound (ε-optimal), or after
+//!   `max_nodes` rotation cubes (then `converged` is false). ε is `mse_threshold` plus the
+//!   square of half the template's median point spacing: two independent samples of one
+//!   surface stay about that far apart at the answer, so without it the bounds could never
+//!   close on a sparse template (1000 points of a unit-size shape: spacing about 0.03).
 //! - **Distances** come from a distance transform: the closest-template-point distance at the
 //!   centre of each cell of a grid over the template's box (grown by a quarter of its extent),
 //!   looked up at the nearest cell; outside the grid, the distance to the grid is added. A
@@ -62,7 +65,7 @@ impl Default for GoIcpConfig {
             mse_threshold: 2.5e-4,
             points: 500,
             grid: 100,
-            max_nodes: 100_000,
+            max_nodes: 20_000,
             seed: 0,
         }
     }
@@ -353,6 +356,20 @@ impl Problem {
     }
 }
 
+/// The median distance from a template point to its nearest other one (500 probes at most).
+fn median_spacing(points: &[Vector3<f64>]) -> Result<f64, GeomError> {
+    let c = cloud(points);
+    let tree = NearestNeighbors::new(c.points())?;
+    let step = points.len().div_ceil(500).max(1);
+    let d: Vec<f32> = c
+        .points()
+        .iter()
+        .step_by(step)
+        .filter_map(|p| tree.k_nearest(p, 2).get(1).map(|n| n.1.sqrt()))
+        .collect();
+    Ok(pnlk_geom::knn::median(&d).unwrap_or(0.0) as f64)
+}
+
 /// A seeded subsample of at most `n` points, as f64 vectors about `centre` divided by `scale`.
 fn normalised(
     points: &[[f32; 3]],
@@ -413,6 +430,10 @@ pub fn goicp(
     let t_points = normalised(template.points(), &ct, scale, usize::MAX, 0);
     let data = normalised(source.points(), &cs, scale, cfg.points, cfg.seed);
     let norms: Vec<f64> = data.iter().map(|x| x.norm()).collect();
+    // Independent samples of one surface cannot meet closer than about half the template's
+    // point spacing: below that floor no bound can ever close, so it is added to ε.
+    let spacing = median_spacing(&t_points)?;
+    let floor = (0.5 * spacing).powi(2);
     let kept = (((1.0 - cfg.trim) * data.len() as f64).ceil() as usize).clamp(1, data.len());
     let t_cloud = cloud(&t_points);
     let problem = Problem {
@@ -420,7 +441,7 @@ pub fn goicp(
         data,
         norms,
         kept,
-        sse_threshold: cfg.mse_threshold * kept as f64,
+        sse_threshold: (cfg.mse_threshold + floor) * kept as f64,
     };
     let d_cloud = cloud(&problem.data);
     let icp_cfg = IcpConfig {

@@ -1,9 +1,8 @@
 //! `pnlk goicp`.
 
-use super::{LoadArgs, print_json};
+use super::{IcpJson, LoadArgs, print_json};
 use pnlk::goicp::{GoIcpConfig, goicp};
 use pnlk_geom::Se3;
-use pnlk_io::transform::to_json_rows;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -80,21 +79,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "max-nodes"
     };
     if a.json {
-        print_json(&json!({
-            "transform": to_json_rows(&r.transform),
-            "iterations": r.rotation_nodes,
-            "converged": r.converged,
-            "status": status,
-            "residual": r.rmse,
-            "elapsed_ms": elapsed_ms,
-            "confidence": checked.fit.confidence,
-            "inlier_fraction": checked.fit.inlier_fraction,
-            "trimmed_distance": checked.fit.trimmed_distance,
-            "rmse": r.rmse,
-            "fitness": 1.0 - cfg.trim,
-            "method": "go-icp",
-            "icp_runs": r.icp_runs,
-        }));
+        let mut v = IcpJson {
+            transform: &r.transform,
+            iterations: r.rotation_nodes,
+            converged: r.converged,
+            status,
+            rmse: r.rmse,
+            fitness: 1.0 - cfg.trim,
+            elapsed_ms,
+            fit: &checked.fit,
+            method: "go-icp",
+        }
+        .value();
+        v["icp_runs"] = json!(r.icp_runs);
+        print_json(&v);
     } else {
         super::print_transform("source → template", &r.transform);
         println!("rotation:    {:.3}°", r.transform.angle_deg());

@@ -1,9 +1,9 @@
 //! `pnlk icp`.
 
-use super::{LoadArgs, ScanArgs, print_json, print_scan, scan_json};
+use super::{IcpJson, LoadArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk_geom::Se3;
-use pnlk_io::transform::{read_transform, to_json_rows};
+use pnlk_io::transform::read_transform;
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -138,20 +138,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let status = r.status(checked.kept_start);
     if a.json {
-        print_json(&json!({
-            "transform": to_json_rows(&checked.transform),
-            "iterations": r.iterations,
-            "converged": r.converged,
-            "status": status,
-            "residual": r.rmse,
-            "elapsed_ms": elapsed_ms,
-            "confidence": checked.fit.confidence,
-            "inlier_fraction": checked.fit.inlier_fraction,
-            "trimmed_distance": checked.fit.trimmed_distance,
-            "rmse": r.rmse,
-            "fitness": r.fitness,
-            "method": a.icp.method.to_string(),
-        }));
+        print_json(
+            &IcpJson {
+                transform: &checked.transform,
+                iterations: r.iterations,
+                converged: r.converged,
+                status,
+                rmse: r.rmse,
+                fitness: r.fitness,
+                elapsed_ms,
+                fit: &checked.fit,
+                method: &a.icp.method.to_string(),
+            }
+            .value(),
+        );
     } else {
         super::print_transform("source → template", &checked.transform);
         if checked.kept_start {

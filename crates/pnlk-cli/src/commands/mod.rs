@@ -189,6 +189,39 @@ where
 }
 
 /// Prints a JSON value on one line.
+/// What `pnlk icp --json` (and `pnlk goicp --json`) prints of a result.
+pub struct IcpJson<'a> {
+    pub transform: &'a pnlk_geom::Se3,
+    pub iterations: usize,
+    pub converged: bool,
+    pub status: &'a str,
+    pub rmse: f64,
+    pub fitness: f64,
+    pub elapsed_ms: f64,
+    pub fit: &'a pnlk::fit::Fit,
+    pub method: &'a str,
+}
+
+impl IcpJson<'_> {
+    /// The JSON object.
+    pub fn value(&self) -> serde_json::Value {
+        serde_json::json!({
+            "transform": pnlk_io::transform::to_json_rows(self.transform),
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "status": self.status,
+            "residual": self.rmse,
+            "elapsed_ms": self.elapsed_ms,
+            "confidence": self.fit.confidence,
+            "inlier_fraction": self.fit.inlier_fraction,
+            "trimmed_distance": self.fit.trimmed_distance,
+            "rmse": self.rmse,
+            "fitness": self.fitness,
+            "method": self.method,
+        })
+    }
+}
+
 pub fn print_json(v: &serde_json::Value) {
     println!("{}", serde_json::to_string(v).unwrap_or_default());
 }

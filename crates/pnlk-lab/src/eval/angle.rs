@@ -263,11 +263,13 @@ pub fn run(
                             dense
                         };
                         let pair = make_pair(from, &spec)?;
+                        // The dense surface in the source's frame: ADD-S's reference.
+                        let reference = dense.transformed(&pair.truth.inverse());
                         let estimates =
                             Method::run_all(methods, &pair.source, &template, &cfg.budget)?;
                         for (m, estimate) in methods.iter().zip(estimates) {
                             let add_s = relative_add_s(
-                                &pair.source,
+                                (&pair.source, Some(&reference)),
                                 &template,
                                 &estimate.transform,
                                 &pair.truth,

@@ -86,9 +86,10 @@ impl Trial {
 }
 
 /// ADD-S of `estimate` against `truth` over the `source` points, as a share of `template`'s
-/// largest extent.
+/// largest extent: against `reference` (a denser sample of the source's surface, in the
+/// source's frame) where given, else against the source's own points.
 pub fn relative_add_s(
-    source: &pnlk_geom::PointCloud,
+    (source, reference): (&pnlk_geom::PointCloud, Option<&pnlk_geom::PointCloud>),
     template: &pnlk_geom::PointCloud,
     estimate: &Se3,
     truth: &Se3,
@@ -103,7 +104,8 @@ pub fn relative_add_s(
     let pts = source.points();
     let step = pts.len().div_ceil(2000).max(1);
     let subset: Vec<[f32; 3]> = pts.iter().step_by(step).copied().collect();
-    Ok(pnlk_geom::metrics::add_s(&subset, estimate, truth)? / extent)
+    let reference = reference.map_or(pts, |r| r.points());
+    Ok(pnlk_geom::metrics::add_s_to(&subset, reference, estimate, truth)? / extent)
 }
 
 /// ZYX Euler angles (roll x, pitch y, yaw z) of a rotation, degrees.

@@ -169,7 +169,7 @@ pub fn report(
                     let start = Instant::now();
                     let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
                     let seconds = start.elapsed().as_secs_f64();
-                    let add_s = relative_add_s(&scan, &model, &estimate, &igt.inverse())?;
+                    let add_s = relative_add_s((&scan, None), &model, &estimate, &igt.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
                         method: name.clone(),

@@ -151,7 +151,8 @@ pub fn run(
                 let truth = turn.inverse();
                 let estimates = Method::run_all(methods, &source, &template, &cfg.budget)?;
                 for (m, estimate) in methods.iter().zip(estimates) {
-                    let add_s = relative_add_s(&source, &template, &estimate.transform, &truth)?;
+                    let add_s =
+                        relative_add_s((&source, None), &template, &estimate.transform, &truth)?;
                     trials.push(Trial {
                         group: format!("{} → {}", b.name, a.name),
                         method: m.name.clone(),

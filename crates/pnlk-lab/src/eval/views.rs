@@ -129,7 +129,8 @@ pub fn run(
                 let source = seen.transformed(&turn);
                 let estimates = Method::run_all(methods, &source, &template, &cfg.budget)?;
                 for (m, e) in methods.iter().zip(estimates) {
-                    let add_s = relative_add_s(&source, &template, &e.transform, &turn.inverse())?;
+                    let add_s =
+                        relative_add_s((&source, None), &template, &e.transform, &turn.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
                         method: m.name.clone(),
