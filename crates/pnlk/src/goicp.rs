@@ -16,10 +16,13 @@
 //!   eight; for each part an inner search over translations gives its upper bound (γ_r = 0)
 //!   and its lower bound. A better upper bound starts ICP from that pose. The search ends when
 //!   the best error is within `ε · N` of the lowest open bound (ε-optimal), or after
-//!   `max_nodes` rotation cubes (then `converged` is false). ε is `mse_threshold` plus the
-//!   square of half the template's median point spacing: two independent samples of one
-//!   surface stay about that far apart at the answer, so without it the bounds could never
-//!   close on a sparse template (1000 points of a unit-size shape: spacing about 0.03).
+//!   `max_nodes` rotation cubes (then `converged` is false). ε is `mse_threshold` plus a
+//!   quarter of the square of the template's median point spacing: an independent sample of
+//!   the same surface stays some way from the template's points at the answer, and without
+//!   it the bounds could not close on a sparse template (1000 points of a unit-size shape:
+//!   spacing about 0.025). A shape with a continuous symmetry (a pot, a bottle) has a whole
+//!   circle of best rotations, which the bounds must cut finely all along: such pairs run
+//!   into `max_nodes`.
 //! - **Distances** come from a distance transform: the closest-template-point distance at the
 //!   centre of each cell of a grid over the template's box (grown by a quarter of its extent),
 //!   looked up at the nearest cell; outside the grid, the distance to the grid is added. A
@@ -65,7 +68,7 @@ impl Default for GoIcpConfig {
             mse_threshold: 2.5e-4,
             points: 500,
             grid: 100,
-            max_nodes: 20_000,
+            max_nodes: 1_000,
             seed: 0,
         }
     }
@@ -430,10 +433,12 @@ pub fn goicp(
     let t_points = normalised(template.points(), &ct, scale, usize::MAX, 0);
     let data = normalised(source.points(), &cs, scale, cfg.points, cfg.seed);
     let norms: Vec<f64> = data.iter().map(|x| x.norm()).collect();
-    // Independent samples of one surface cannot meet closer than about half the template's
-    // point spacing: below that floor no bound can ever close, so it is added to ε.
+    // An independent sample of the same surface stays some way from the template's points
+    // even at the answer; a quarter of the squared spacing added to ε lets the bounds close
+    // on sparse templates (twice the squared spacing accepted an airplane 4.6° off: the
+    // bound then stops at the first pose below it, not at the best).
     let spacing = median_spacing(&t_points)?;
-    let floor = (0.5 * spacing).powi(2);
+    let floor = 0.25 * spacing * spacing;
     let kept = (((1.0 - cfg.trim) * data.len() as f64).ceil() as usize).clamp(1, data.len());
     let t_cloud = cloud(&t_points);
     let problem = Problem {

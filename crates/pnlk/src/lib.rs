@@ -2,9 +2,10 @@
 //!
 //! The data path, one module a stage: files ([`pnlk_io`]) → clouds ([`pnlk_geom`]) →
 //! features ([`model`]) → Lucas–Kanade ([`lk`]) → transform ([`register`]). [`icp`] is the
-//! classical baseline and refinement, [`fit`] the geometric confidence of a result (and the
-//! check that keeps the start when a result is worse), [`overlap`] the stage for pairs that
-//! overlap in part, [`checkpoint`] reads and writes model files, [`builtin`]
+//! classical baseline and refinement, [`goicp`] the globally optimal one, [`fit`] the
+//! geometric confidence of a result (and the check that keeps the start when a result is
+//! worse), [`search`] the global start for orientations beyond the loop's basin, [`overlap`]
+//! the stage for pairs that overlap in part, [`checkpoint`] reads and writes model files, [`builtin`]
 //! is the model pnlk ships. [`align`] is the one call for the common case.
 //!
 //! The experiments (evaluations, demo, plots, reports) live in `pnlk-lab`, the data sets in
