@@ -373,6 +373,17 @@ fn median_spacing(points: &[Vector3<f64>]) -> Result<f64, GeomError> {
     Ok(pnlk_geom::knn::median(&d).unwrap_or(0.0) as f64)
 }
 
+/// A rotation cube with its bounds: the upper one at its centre rotation (and the
+/// translation that gave it, where it beat the best so far) and the lower one.
+struct Bounded {
+    centre: Vector3<f64>,
+    half: f64,
+    rotation: Matrix3<f64>,
+    upper: f64,
+    at: Option<Vector3<f64>>,
+    lower: f64,
+}
+
 /// A seeded subsample of at most `n` points, as f64 vectors about `centre` divided by `scale`.
 fn normalised(
     points: &[[f32; 3]],
@@ -487,14 +498,7 @@ pub fn goicp(
             .collect();
         let bound = best;
         // Each part's upper bound (the best translation at its centre rotation) and lower bound.
-        let evaluated: Vec<(
-            Vector3<f64>,
-            f64,
-            Matrix3<f64>,
-            f64,
-            Option<Vector3<f64>>,
-            f64,
-        )> = parts
+        let evaluated: Vec<Bounded> = parts
             .par_iter()
             .map(|&(c, h)| {
                 let r = Se3::exp(&pnlk_geom::Twist::new(c.x, c.y, c.z, 0.0, 0.0, 0.0)).rotation;
@@ -506,10 +510,25 @@ pub fn goicp(
                         .sin();
                 let unc: Vec<f64> = problem.norms.iter().map(|n| g * n).collect();
                 let (lower, _) = problem.translations(&rotated, Some(&unc), upper.min(bound));
-                (c, h, r, upper, at, lower)
+                Bounded {
+                    centre: c,
+                    half: h,
+                    rotation: r,
+                    upper,
+                    at,
+                    lower,
+                }
             })
             .collect();
-        for (c, h, r, upper, at, lower) in evaluated {
+        for Bounded {
+            centre: c,
+            half: h,
+            rotation: r,
+            upper,
+            at,
+            lower,
+        } in evaluated
+        {
             if let Some(t) = at.filter(|_| upper < best) {
                 best = upper;
                 pose = Se3::new(r, t);
