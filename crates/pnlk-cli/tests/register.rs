@@ -188,16 +188,21 @@ fn bench_json_has_the_documented_keys() {
     }
 }
 
+/// 3000 points of the asymmetric assembly (seeded) written to `dir/t.ply`.
+fn assembly_file(dir: &Path, seed: u64) -> PathBuf {
+    let cloud = pnlk_geom::shapes::asymmetric_assembly()
+        .sample_surface(3000, &mut pnlk_geom::rng(seed))
+        .unwrap()
+        .without_normals();
+    let template = dir.join("t.ply");
+    pnlk_io::write_ply(&template, &cloud, &[], pnlk_io::PlyEncoding::Binary).unwrap();
+    template
+}
+
 #[test]
 fn icp_command_and_lk_refinement() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = pnlk_geom::shapes::asymmetric_assembly();
-    let cloud = mesh
-        .sample_surface(3000, &mut pnlk_geom::rng(1))
-        .unwrap()
-        .without_normals();
-    let template = dir.path().join("t.ply");
-    pnlk_io::write_ply(&template, &cloud, &[], pnlk_io::PlyEncoding::Binary).unwrap();
+    let template = assembly_file(dir.path(), 1);
     let moved = dir.path().join("m.ply");
     let truth = transform(&ok(&[
         "perturb",
@@ -433,13 +438,7 @@ fn scan_to_model_registration_from_the_command_line() {
 #[test]
 fn goicp_and_the_search_find_a_pair_turned_by_160_degrees() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = pnlk_geom::shapes::asymmetric_assembly();
-    let cloud = mesh
-        .sample_surface(3000, &mut pnlk_geom::rng(2))
-        .unwrap()
-        .without_normals();
-    let template = dir.path().join("t.ply");
-    pnlk_io::write_ply(&template, &cloud, &[], pnlk_io::PlyEncoding::Binary).unwrap();
+    let template = assembly_file(dir.path(), 2);
     let moved = dir.path().join("m.ply");
     // A subset of the template's own points, turned by 160°.
     let truth = transform(&ok(&[

@@ -520,18 +520,10 @@ pub fn goicp(
                 }
             })
             .collect();
-        for Bounded {
-            centre: c,
-            half: h,
-            rotation: r,
-            upper,
-            at,
-            lower,
-        } in evaluated
-        {
-            if let Some(t) = at.filter(|_| upper < best) {
-                best = upper;
-                pose = Se3::new(r, t);
+        for b in evaluated {
+            if let Some(t) = b.at.filter(|_| b.upper < best) {
+                best = b.upper;
+                pose = Se3::new(b.rotation, t);
                 let (e, g) = refine(pose)?;
                 icp_runs += 1;
                 if e < best {
@@ -539,11 +531,11 @@ pub fn goicp(
                     pose = g;
                 }
             }
-            if lower < best {
+            if b.lower < best {
                 heap.push(Node {
-                    centre: c,
-                    half: h,
-                    lower,
+                    centre: b.centre,
+                    half: b.half,
+                    lower: b.lower,
                 });
             }
         }
