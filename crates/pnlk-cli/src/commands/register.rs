@@ -62,7 +62,7 @@ pub struct Args {
     /// turned by each rotation of a uniform grid on SO(3) and by the principal-axis
     /// alignments, a few LK updates each in one batch, the best few to convergence, the one
     /// that lays the source best on the template by geometry then run as the full loop.
-    /// `auto` (default) searches only when fewer than 90% of the source points land on the
+    /// `auto` (default) searches only when fewer than 98% of the source points land on the
     /// template after the plain loop; `full` always, keeping the better; `off` never
     /// (JSON: "search").
     #[arg(long, default_value = "auto", value_parser = super::spelled::<SearchMode>())]
