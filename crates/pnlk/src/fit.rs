@@ -27,6 +27,26 @@ pub const FIT_POINTS: usize = 1000;
 /// Template points whose neighbour spacing is measured.
 const SPACING_SAMPLES: usize = 500;
 
+/// The median distance from a point of `points` (up to [`SPACING_SAMPLES`] of them, drawn by
+/// `r`) to its nearest other one; `tree` holds `points`. 0 for coincident points.
+pub fn median_spacing(
+    tree: &NearestNeighbors,
+    points: &[[f32; 3]],
+    r: &mut pnlk_geom::SeededRng,
+) -> f64 {
+    let probes: Vec<usize> = if points.len() > SPACING_SAMPLES {
+        sample(r, points.len(), SPACING_SAMPLES).into_vec()
+    } else {
+        (0..points.len()).collect()
+    };
+    // The nearest *other* point: the second of the two nearest (the first is itself).
+    let spacing: Vec<f32> = probes
+        .iter()
+        .filter_map(|&i| tree.k_nearest(&points[i], 2).get(1).map(|n| n.1.sqrt()))
+        .collect();
+    median(&spacing).unwrap_or(0.0) as f64
+}
+
 /// The geometric score of one transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Fit {
@@ -56,17 +76,7 @@ impl FitScorer {
         let t = template.points();
         let tree = NearestNeighbors::new(t)?;
         let mut r = rng(seed ^ 0xF17);
-        let probes: Vec<usize> = if t.len() > SPACING_SAMPLES {
-            sample(&mut r, t.len(), SPACING_SAMPLES).into_vec()
-        } else {
-            (0..t.len()).collect()
-        };
-        // The nearest *other* point: the second of the two nearest (the first is itself).
-        let spacing: Vec<f32> = probes
-            .iter()
-            .filter_map(|&i| tree.k_nearest(&t[i], 2).get(1).map(|n| n.1.sqrt()))
-            .collect();
-        let spacing = median(&spacing).unwrap_or(0.0) as f64;
+        let spacing = median_spacing(&tree, t, &mut r);
         let extent = template
             .bounding_box()
             .map_or(0.0, |b| b.max_extent() as f64);

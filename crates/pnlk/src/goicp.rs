@@ -359,20 +359,6 @@ impl Problem {
     }
 }
 
-/// The median distance from a template point to its nearest other one (500 probes at most).
-fn median_spacing(points: &[Vector3<f64>]) -> Result<f64, GeomError> {
-    let c = cloud(points);
-    let tree = NearestNeighbors::new(c.points())?;
-    let step = points.len().div_ceil(500).max(1);
-    let d: Vec<f32> = c
-        .points()
-        .iter()
-        .step_by(step)
-        .filter_map(|p| tree.k_nearest(p, 2).get(1).map(|n| n.1.sqrt()))
-        .collect();
-    Ok(pnlk_geom::knn::median(&d).unwrap_or(0.0) as f64)
-}
-
 /// A rotation cube with its bounds: the upper one at its centre rotation (and the
 /// translation that gave it, where it beat the best so far) and the lower one.
 struct Bounded {
@@ -448,10 +434,11 @@ pub fn goicp(
     // even at the answer; a quarter of the squared spacing added to ε lets the bounds close
     // on sparse templates (twice the squared spacing accepted an airplane 4.6° off: the
     // bound then stops at the first pose below it, not at the best).
-    let spacing = median_spacing(&t_points)?;
+    let t_cloud = cloud(&t_points);
+    let tree = NearestNeighbors::new(t_cloud.points())?;
+    let spacing = crate::fit::median_spacing(&tree, t_cloud.points(), &mut rng(0));
     let floor = 0.25 * spacing * spacing;
     let kept = (((1.0 - cfg.trim) * data.len() as f64).ceil() as usize).clamp(1, data.len());
-    let t_cloud = cloud(&t_points);
     let problem = Problem {
         dt: DistanceTransform::new(t_cloud.points(), cfg.grid)?,
         data,
@@ -541,7 +528,6 @@ pub fn goicp(
         }
     }
     // The final error by exact neighbours (the search's came from the grid).
-    let tree = NearestNeighbors::new(t_cloud.points())?;
     let mut sq: Vec<f64> = problem
         .data
         .iter()

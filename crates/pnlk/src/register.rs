@@ -312,9 +312,11 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 let mut found = loop_from_start;
                 found.transform = unscale(&found.transform, scale);
                 found.trajectory = found.trajectory.iter().map(|g| unscale(g, scale)).collect();
-                // The searched loop replaces the plain one only where it lays the source better.
-                let won =
-                    scorer.fit(&found.transform).confidence > scorer.fit(&lk.transform).confidence;
+                // The searched loop replaces the plain one only where it lays the source better
+                // (`check` keeps its second transform only where that scores higher).
+                let won = scorer
+                    .check(&lk.transform, Some(&found.transform))
+                    .kept_start;
                 if won {
                     lk = found;
                     checked = scorer.check(&lk.transform, start.as_ref());
