@@ -26,8 +26,8 @@ here = os.path.dirname(os.path.abspath(__file__))
 pnlk = os.path.join(here, "..", "target", "release", "pnlk")
 
 
-def run(*args):
-    return subprocess.run([pnlk, *args], check=True, capture_output=True, text=True).stdout
+def run(*args, binary=None):
+    return subprocess.run([binary or pnlk, *args], check=True, capture_output=True, text=True).stdout
 
 
 def rotation_deg(a, b):
@@ -86,11 +86,16 @@ def main():
     ap.add_argument("--angles", default="0,30,60,90,120,150,180")
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--baseline", metavar="PNLK", help="another pnlk binary (say an older build): its "
+                    "--search auto and --search off rows too, on the same pairs")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp()
     angles = [float(x) for x in a.angles.split(",")]
-    methods = ["pnlk --search auto", "pnlk --search auto --refine icp", "pnlk --search off",
-               "Open3D FPFH + RANSAC + ICP", "Open3D ICP point-to-plane"]
+    runs = [("pnlk --search auto", None, []), ("pnlk --search auto --refine icp", None, ["--refine", "icp"]),
+            ("pnlk --search off", None, ["--search", "off"])]
+    if a.baseline:
+        runs += [("baseline --search auto", a.baseline, []), ("baseline --search off", a.baseline, ["--search", "off"])]
+    methods = [m for m, _, _ in runs] + ["Open3D FPFH + RANSAC + ICP", "Open3D ICP point-to-plane"]
     ok = {(m, ang): [] for m in methods for ang in angles}
     ok_s = {(m, ang): [] for m in methods for ang in angles}
     secs = {m: [] for m in methods}
@@ -119,9 +124,8 @@ def main():
                     if ang <= 60:
                         secs_near[m].append(seconds)
 
-                for m, extra in [("pnlk --search auto", []), ("pnlk --search auto --refine icp", ["--refine", "icp"]),
-                                 ("pnlk --search off", ["--search", "off"])]:
-                    r = json.loads(run("register", src, tpl, "--json", "--overlap", "off", *extra))
+                for m, binary, extra in runs:
+                    r = json.loads(run("register", src, tpl, "--json", "--overlap", "off", *extra, binary=binary))
                     judge(m, np.array(r["transform"]), r["elapsed_ms"] / 1e3)
                 s = o3d.io.read_point_cloud(src)
                 t = o3d.io.read_point_cloud(tpl)

@@ -177,7 +177,15 @@ fn bench_json_has_the_documented_keys() {
     let out = ok(&["bench", "--quick", "--json", "--repeats", "1"]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(v["register_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert!(v["register_default_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert!(v["cold_register_ms"].as_f64().unwrap() > 0.0);
+    if cfg!(target_os = "linux") {
+        // A first registration touches fresh memory.
+        assert!(v["cold_register_minor_faults"].as_u64().unwrap() > 0);
+    }
     assert!(v["forward_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["forward_ms_fp32"], v["forward_ms"]);
+    assert_eq!(v["model"], "built-in");
     assert!(v["batch32_pairs_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["threads"].as_u64().unwrap() >= 1);
     for key in ["kdtree/point-to-point/10", "brute_force/point-to-plane/50"] {

@@ -1,10 +1,17 @@
 //! The workloads of `pnlk bench` and the criterion benches: registration at several sizes,
-//! batch throughput, the φ forward and ICP, timed as medians over repeats into one
-//! [`BenchResult`], printed as text or JSON.
+//! the default loop, batch throughput, the φ forward and ICP, timed as medians over repeats
+//! into one [`BenchResult`], printed as text or JSON.
+//!
+//! Every row is warmed up before it is timed (at least [`WARM_UP`] of runs), so a figure
+//! does not depend on what ran before it: thread pools, scratch buffers and first-touched
+//! pages are paid for outside the timed region. What a one-shot command pays for them is
+//! measured apart, first thing: the first default registration in the process, with its
+//! minor page faults.
 
 use pnlk::icp::IcpMethod;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
 use pnlk::model::{FeatureExtractor, FusedPointNet};
+use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
 use std::time::Instant;
 
@@ -25,9 +32,18 @@ pub fn bench_pair(n: usize, seed: u64) -> (PointCloud, PointCloud) {
     (t.transformed(&g), t)
 }
 
-/// The median of `repeats` timings of `f`, in milliseconds (after one warm-up run).
+/// The least time each measurement is warmed up for (and at least two runs).
+pub const WARM_UP: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// The median of `repeats` timings of `f`, in milliseconds, after [`WARM_UP`] of untimed
+/// runs (at least two).
 pub fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
-    f();
+    let start = Instant::now();
+    let mut runs = 0;
+    while runs < 2 || start.elapsed() < WARM_UP {
+        f();
+        runs += 1;
+    }
     let mut t: Vec<f64> = (0..repeats.max(1))
         .map(|_| {
             let s = Instant::now();
@@ -55,6 +71,24 @@ pub fn register_once(net: &FusedPointNet, source: &PointCloud, template: &PointC
     let t = prepare_template(net, template.points(), &cfg).expect("valid template");
     let r = register_batch(net, &[(&t, source.points())], &cfg).expect("valid source");
     std::hint::black_box(r);
+}
+
+/// One registration as `pnlk register` makes it: the default loop, options and points.
+pub fn register_default_once(net: &FusedPointNet, source: &PointCloud, template: &PointCloud) {
+    let r = register(net, source, template, &RegisterOptions::default()).expect("valid clouds");
+    std::hint::black_box(r);
+}
+
+/// The process's minor page faults so far (Linux; `None` elsewhere).
+pub fn minor_faults() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Field 10, counted after the command name's closing parenthesis (it may hold spaces).
+    s.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(7)?
+        .parse()
+        .ok()
 }
 
 /// Registers `pairs` together as one batch.
@@ -134,7 +168,7 @@ impl BenchConfig {
         } else {
             0
         };
-        self.sizes.len() + 1 + icp
+        self.sizes.len() + 3 + icp
     }
 }
 
@@ -164,9 +198,24 @@ pub struct TrainStepTime {
     pub peak_rss_mb: Option<f64>,
 }
 
+/// The first registration of a process, before anything is warm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ColdStart {
+    /// Its wall time, ms.
+    pub ms: f64,
+    /// The minor page faults it took (first-touched memory), where the OS says.
+    pub minor_faults: Option<u64>,
+}
+
 /// Everything `pnlk bench` measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchResult {
+    /// The first default registration of the 1000-point pair in this process (what a one-shot
+    /// `pnlk register` pays for its first touch of memory and threads).
+    pub cold_register: ColdStart,
+    /// (points, median ms) of one registration as `pnlk register` makes it (the default loop,
+    /// options and feature points) of a pair 30° apart.
+    pub register_default_ms: Vec<(usize, f64)>,
     /// (points, median ms) of one registration: the 6-forward Jacobian plus 10 updates.
     pub register_ms: Vec<(usize, f64)>,
     /// The effective GFLOP/s of each registration row (17 forwards).
@@ -182,20 +231,35 @@ pub struct BenchResult {
     pub train: Vec<TrainStepTime>,
     /// rayon's threads.
     pub threads: usize,
-    /// Whether the model was loaded (otherwise random weights of the default size).
-    pub loaded_model: bool,
+    /// The model: `"built-in"` or the file given.
+    pub model: String,
 }
 
 /// The largest cloud brute-force ICP is timed on: it is O(N²) per iteration.
 pub const MAX_BRUTE_FORCE: usize = 10_000;
 
-/// Times registration, the forward, a batch and (with `cfg.icp`) ICP; `tick` after each row.
+/// Times the default registration (cold, then warm), the reference loop at each size, the
+/// forward, a batch and (with `cfg.icp`) ICP; `tick` after each row. `model` names `net`.
 pub fn run(
     net: &FusedPointNet,
     cfg: &BenchConfig,
-    loaded_model: bool,
+    model: &str,
     mut tick: impl FnMut(),
 ) -> BenchResult {
+    let (s, t) = bench_pair(1000, 1);
+    let faults = minor_faults();
+    let start = Instant::now();
+    register_default_once(net, &s, &t);
+    let cold_register = ColdStart {
+        ms: start.elapsed().as_secs_f64() * 1e3,
+        minor_faults: faults.zip(minor_faults()).map(|(a, b)| b - a),
+    };
+    tick();
+    let register_default_ms = vec![(
+        1000,
+        median_ms(cfg.repeats, || register_default_once(net, &s, &t)),
+    )];
+    tick();
     let mut register_ms = Vec::new();
     let mut register_gflops = Vec::new();
     for &n in &cfg.sizes {
@@ -246,6 +310,8 @@ pub fn run(
         }
     }
     BenchResult {
+        cold_register,
+        register_default_ms,
         register_ms,
         register_gflops,
         forward_ms,
@@ -254,7 +320,7 @@ pub fn run(
         icp,
         train: Vec::new(),
         threads: rayon::current_num_threads(),
-        loaded_model,
+        model: model.to_string(),
     }
 }
 
@@ -277,8 +343,22 @@ impl BenchResult {
     /// One line per measurement.
     pub fn text(&self) -> String {
         let mut s = String::new();
+        for &(n, ms) in &self.register_default_ms {
+            s += &format!(
+                "register N={n:>7}: {ms:9.2} ms  (the default loop, as `pnlk register`)\n"
+            );
+        }
+        s += &format!(
+            "first registration in the process: {:.2} ms{}\n",
+            self.cold_register.ms,
+            self.cold_register
+                .minor_faults
+                .map_or(String::new(), |f| format!(", {f} minor page faults"))
+        );
         for (&(n, ms), g) in self.register_ms.iter().zip(&self.register_gflops) {
-            s += &format!("register N={n:>7}: {ms:9.2} ms  ({g:.1} GFLOP/s effective)\n");
+            s += &format!(
+                "register N={n:>7}: {ms:9.2} ms  (the reference loop, 10 updates; {g:.1} GFLOP/s effective)\n"
+            );
         }
         for r in &self.icp {
             s += &format!(
@@ -338,13 +418,17 @@ impl BenchResult {
             "train_step": train,
             "icp_ms": icp,
             "register_ms": by_size(&mut self.register_ms.iter().copied()),
+            "register_default_ms": by_size(&mut self.register_default_ms.iter().copied()),
+            "cold_register_ms": self.cold_register.ms,
+            "cold_register_minor_faults": self.cold_register.minor_faults,
             "forward_ms": { "1000": self.forward_ms },
+            "forward_ms_fp32": { "1000": self.forward_ms },
             "forward_gflops": { "1000": self.forward_gflops },
             "batch32_ms": self.batch32_ms,
             "batch32_pairs_per_s": self.batch32_pairs_per_s(),
             "threads": self.threads,
             "iterations": 10,
-            "model": if self.loaded_model { "loaded" } else { "random" },
+            "model": self.model,
         })
     }
 }

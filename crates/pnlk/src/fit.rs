@@ -24,6 +24,11 @@ pub const SPACING_FACTOR: f64 = 3.0;
 /// The most source points scored (a seeded subsample of larger clouds).
 pub const FIT_POINTS: usize = 1000;
 
+/// The inlier fraction from which a whole-shape pair counts as solved ([`Fit::solved`]):
+/// whole shapes that the loop aligned scored 0.986–1 in a side run on ModelNet and procedural
+/// pairs; a partial overlap never reaches it.
+pub const SOLVED_INLIER_FRACTION: f64 = 0.98;
+
 /// Template points whose neighbour spacing is measured.
 const SPACING_SAMPLES: usize = 500;
 
@@ -58,6 +63,14 @@ pub struct Fit {
     pub trimmed_distance: f64,
     /// τ: [`SPACING_FACTOR`] × the template's median neighbour spacing (the clouds' units).
     pub inlier_distance: f64,
+}
+
+impl Fit {
+    /// Whether at least [`SOLVED_INLIER_FRACTION`] of the source points land on the template:
+    /// what a whole-shape registration that found its answer scores.
+    pub fn solved(&self) -> bool {
+        self.inlier_fraction >= SOLVED_INLIER_FRACTION
+    }
 }
 
 /// Scores transforms of one source against one template (the template's tree and spacing

@@ -11,13 +11,15 @@
 //!    not applied), else `g ← exp(s·Δξ)·g`.
 //! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
 //!
-//! pnlk departs from the references in three ways by default ([`LkConfig::reference`] turns
+//! pnlk departs from the references in four ways by default ([`LkConfig::reference`] turns
 //! them off):
+//! - The Jacobian ([`JacobianKind`]): analytic (PointNetLK Revisited) where the model
+//!   max-pools: one forward and the tangents of the arg-max points instead of six forwards.
 //! - The step length s ([`StepRule`]): the references take s = 1; pnlk tries s = 1, 2 and 4 in
 //!   one batched forward and keeps the one with the smallest feature residual. From large
 //!   angles the Gauss–Newton step of features linearised at the template falls short. Once the
-//!   updates are small, a step is taken only if it lowers the residual, and the loop stops when
-//!   none does ([`LkStatus::Settled`]): near the answer, sampling noise otherwise lets the
+//!   updates are small, only s = 1 is tried and kept only if it lowers the residual, and the
+//!   loop stops when it does not ([`LkStatus::Settled`]): near the answer, sampling noise otherwise lets the
 //!   updates creep (on nearly symmetric shapes, about their axis, by degrees).
 //! - The channel weights ([`FeatureWeights`]): the references solve with `P = (JᵀJ)⁻¹Jᵀ`; once
 //!   the updates are small, pnlk switches to `P = (JᵀWJ)⁻¹JᵀW` with W the inverse of each
@@ -25,7 +27,8 @@
 //!   channels whose max-pooled value jumps with the sampling weigh less. Independently sampled
 //!   clouds register more precisely; far from the answer the equal weights keep their basin.
 //! - The directions ([`Directions`], carried out by [`crate::register::register`]): the
-//!   template is registered onto the source too, and the two estimates combined.
+//!   template is registered onto the source too, and the two estimates combined; where the
+//!   first way's result is solved, the second way starts from it.
 
 use crate::model::FeatureExtractor;
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
@@ -36,12 +39,16 @@ use strum::{Display, EnumString, VariantNames};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "lowercase")]
 pub enum JacobianKind {
-    /// Backward finite differences on the template, six extra forwards (the original).
+    /// [`JacobianKind::Analytic`] where the model has it (max pooling), otherwise
+    /// [`JacobianKind::FiniteDifference`].
     #[default]
+    Auto,
+    /// Backward finite differences on the template, six extra forwards (the original).
     #[strum(to_string = "fd", serialize = "finite-difference")]
     FiniteDifference,
     /// PointNetLK Revisited's analytic Jacobian: each max-pooled channel differentiated at its
-    /// arg-max point.
+    /// arg-max point (one forward, and the tangents of the arg-max points: about a third of
+    /// the finite differences' cost).
     Analytic,
 }
 
@@ -51,8 +58,9 @@ pub enum JacobianKind {
 pub enum StepRule {
     /// Try `Δξ`, `2·Δξ` and `4·Δξ` (one batched forward) and keep the one with the smallest
     /// feature residual; three forwards per update instead of one. Once an update is smaller
-    /// than [`REFINE_BELOW`], keep one only if it lowers the residual (weighted as the solve
-    /// is), and stop when none does.
+    /// than [`REFINE_BELOW`], take `Δξ` alone (one forward), keep it only if it lowers the
+    /// residual (weighted as the solve is), and stop when it does not: near the answer the
+    /// longer steps hardly ever won.
     #[default]
     Search,
     /// `Δξ` as it is (the references).
@@ -63,10 +71,11 @@ pub enum StepRule {
 const SEARCH_LENGTHS: [f64; 3] = [1.0, 2.0, 4.0];
 
 impl StepRule {
-    fn lengths(self) -> &'static [f64] {
+    /// The lengths an update tries, `refining` or not.
+    fn lengths(self, refining: bool) -> &'static [f64] {
         match self {
-            StepRule::Search => &SEARCH_LENGTHS,
-            StepRule::Plain => &SEARCH_LENGTHS[..1],
+            StepRule::Search if !refining => &SEARCH_LENGTHS,
+            _ => &SEARCH_LENGTHS[..1],
         }
     }
 }
@@ -77,7 +86,7 @@ impl StepRule {
 pub enum FeatureWeights {
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
     /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over
-    /// [`NOISE_SUBSETS`] random halves of the template: 8 extra forwards' worth of points, once
+    /// [`NOISE_SUBSETS`] random halves of the template: 4 extra forwards' worth of points, once
     /// per template.
     #[default]
     #[strum(serialize = "noise")]
@@ -90,15 +99,21 @@ pub enum FeatureWeights {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "lowercase")]
 pub enum Directions {
-    /// Source onto template, and template onto source (its template prepared on the source):
-    /// where the two estimates agree within [`AGREE_DEG`] their midpoint, otherwise the one
-    /// with the smaller feature residual. About twice the cost; the two solves' sampling noise
-    /// partly cancels, and from large angles one of them often finds the basin the other
-    /// misses.
-    #[default]
+    /// Source onto template, and template onto source (its template prepared on the source),
+    /// both from the start: where the two estimates agree within [`AGREE_DEG`] their
+    /// midpoint, otherwise the one with the smaller feature residual. About twice the cost;
+    /// the two solves' sampling noise partly cancels, and from large angles one of them often
+    /// finds the basin the other misses.
     Both,
     /// Source onto template only (the references).
     One,
+    /// As [`Directions::Both`], except that where the first way's result lays at least
+    /// [`crate::fit::SOLVED_INLIER_FRACTION`] of the source points on the template, the
+    /// second way starts from it instead of from the start: it then settles in a few updates,
+    /// and still halves the sampling noise. Pairs the first way misses get the second way's
+    /// chance from the start.
+    #[default]
+    Auto,
 }
 
 /// The rotation between the two ways' estimates below which [`Directions::Both`] takes their
@@ -114,7 +129,8 @@ pub const REFINE_BELOW: f64 = 0.02;
 
 /// The random halves of the template on which [`FeatureWeights::SamplingNoise`] measures
 /// each channel's variance.
-pub const NOISE_SUBSETS: usize = 16;
+/// (16 halves gave no better registrations than 8 in a side run, at twice the cost.)
+pub const NOISE_SUBSETS: usize = 8;
 
 /// The variance added to every channel's, as a fraction of the mean channel variance, so that
 /// no channel's weight rests on a variance estimated near zero.
@@ -148,20 +164,21 @@ impl Default for LkConfig {
             max_iterations: 20,
             xtol: 1e-7,
             delta: 0.01,
-            jacobian: JacobianKind::FiniteDifference,
+            jacobian: JacobianKind::Auto,
             steps: StepRule::Search,
             weights: FeatureWeights::SamplingNoise,
-            directions: Directions::Both,
+            directions: Directions::Auto,
             record_trajectory: false,
         }
     }
 }
 
 impl LkConfig {
-    /// The references' loop: plain steps, every channel alike, one way (otherwise the
-    /// defaults).
+    /// The references' loop: finite differences, plain steps, every channel alike, one way
+    /// (otherwise the defaults).
     pub fn reference() -> Self {
         Self {
+            jacobian: JacobianKind::FiniteDifference,
             steps: StepRule::Plain,
             weights: FeatureWeights::Equal,
             directions: Directions::One,
@@ -169,12 +186,12 @@ impl LkConfig {
         }
     }
 
-    /// `steps: search, channel weights: noise, directions: both`: the departures from the
-    /// references, for reports.
+    /// `jacobian: auto, steps: search, channel weights: noise, directions: auto`: the
+    /// departures from the references, for reports.
     pub fn describe(&self) -> String {
         format!(
-            "steps: {}, channel weights: {}, directions: {}",
-            self.steps, self.weights, self.directions
+            "jacobian: {}, steps: {}, channel weights: {}, directions: {}",
+            self.jacobian, self.steps, self.weights, self.directions
         )
     }
 }
@@ -317,34 +334,15 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
     }
     let (mean, q0) = centred(template)?;
     let k = net.dim();
+    let analytic = || net.analytic_jacobian(&q0);
     let (features, jacobian) = match cfg.jacobian {
-        JacobianKind::Analytic => net.analytic_jacobian(&q0).ok_or_else(|| {
+        JacobianKind::Analytic => analytic().ok_or_else(|| {
             GeomError::InvalidParameter(
                 "this model has no analytic Jacobian (it needs max pooling)".into(),
             )
         })?,
-        JacobianKind::FiniteDifference => {
-            // φ(q0), then φ(exp(−δ·e_i)·q0) for the six twist coordinates.
-            let f = features_of(net, q0.len(), 7, |i| {
-                if i == 0 {
-                    return q0.clone();
-                }
-                let mut e = Twist::zeros();
-                e[i - 1] = -cfg.delta;
-                let mut out = Vec::with_capacity(q0.len());
-                transformed(&q0, &Se3::exp(&e), &mut out);
-                out
-            });
-            let f0 = f[..k].to_vec();
-            let mut j = vec![0.0; k * 6];
-            for i in 0..6 {
-                let fi = &f[(i + 1) * k..(i + 2) * k];
-                for c in 0..k {
-                    j[c * 6 + i] = (f0[c] as f64 - fi[c] as f64) / cfg.delta;
-                }
-            }
-            (f0, j)
-        }
+        JacobianKind::Auto => analytic().unwrap_or_else(|| finite_differences(net, &q0, cfg.delta)),
+        JacobianKind::FiniteDifference => finite_differences(net, &q0, cfg.delta),
     };
     let pinv = pseudo_inverse(&jacobian, k);
     let noise = match cfg.weights {
@@ -363,6 +361,35 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
         pinv,
         pinv_weighted,
     })
+}
+
+/// f0 = φ(q0) and J by backward differences: `J_k = (f0 − φ(exp(−δ·e_k)·q0)) / δ`.
+fn finite_differences<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    q0: &[[f32; 3]],
+    delta: f64,
+) -> (Vec<f32>, Vec<f64>) {
+    let k = net.dim();
+    // φ(q0), then φ(exp(−δ·e_i)·q0) for the six twist coordinates.
+    let f = features_of(net, q0.len(), 7, |i| {
+        if i == 0 {
+            return q0.to_vec();
+        }
+        let mut e = Twist::zeros();
+        e[i - 1] = -delta;
+        let mut out = Vec::with_capacity(q0.len());
+        transformed(q0, &Se3::exp(&e), &mut out);
+        out
+    });
+    let f0 = f[..k].to_vec();
+    let mut j = vec![0.0; k * 6];
+    for i in 0..6 {
+        let fi = &f[(i + 1) * k..(i + 2) * k];
+        for c in 0..k {
+            j[c * 6 + i] = (f0[c] as f64 - fi[c] as f64) / delta;
+        }
+    }
+    (f0, j)
 }
 
 /// The features of the `count` clouds that `make(i)` builds from a template of `points`
@@ -537,7 +564,6 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             a.trajectory.push(a.raw(&Se3::identity()));
         }
     }
-    let lengths = cfg.steps.lengths();
     for _ in 0..cfg.max_iterations {
         // The step of every pair still running.
         let mut steps: Vec<(usize, Twist)> = Vec::new();
@@ -561,11 +587,12 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             break;
         }
         // Every candidate length of every step, in one forward.
+        let lengths_of = |a: &Active| cfg.steps.lengths(a.refining);
         let candidates: Vec<(Se3, Vec<[f32; 3]>)> = steps
             .iter()
             .flat_map(|(i, dx)| {
                 let a = &state[*i];
-                lengths.iter().map(move |s| {
+                lengths_of(a).iter().map(move |s| {
                     let g = Se3::exp(&(dx * *s)) * a.g;
                     let mut moved = Vec::with_capacity(a.q1.len());
                     transformed(&a.q1, &g, &mut moved);
@@ -576,17 +603,19 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
         let clouds: Vec<&[[f32; 3]]> = candidates.iter().map(|c| c.1.as_slice()).collect();
         let f = net.features(&clouds);
         let mut candidates = candidates.into_iter();
-        for (n, (i, _)) in steps.iter().enumerate() {
+        let mut at = 0;
+        for (i, _) in &steps {
+            let tried = lengths_of(&state[*i]).len();
             let a = &mut state[*i];
             // Refining with searched steps, staying put is a candidate too.
             let descent_only = a.refining && cfg.steps == StepRule::Search;
             let mut current = a.norm(&a.r);
             // The first length wins ties; a non-finite residual never beats a finite one.
             let mut best: Option<(Se3, Vec<[f32; 3]>)> = None;
-            for c in 0..lengths.len() {
+            for _ in 0..tried {
                 let candidate = candidates.next().expect("one per length");
-                let at = (n * lengths.len() + c) * k;
                 let (r, norm) = residual(&f[at..at + k], a.template);
+                at += k;
                 let measured = a.norm(&r);
                 let better = (best.is_none() && !descent_only)
                     || measured < current

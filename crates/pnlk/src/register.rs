@@ -137,7 +137,7 @@ fn rescale(g: &Se3, scale: f64) -> Se3 {
 /// One pair's prepared loop (points divided by the scale), to run again from a start.
 struct LoopInputs<'a> {
     template: &'a Template,
-    /// The source's own template, for [`Directions::Both`].
+    /// The source's own template, for the second way (absent with [`Directions::One`]).
     reversed: Option<&'a Template>,
     source: &'a [[f32; 3]],
     template_points: &'a [[f32; 3]],
@@ -145,23 +145,25 @@ struct LoopInputs<'a> {
 
 impl LoopInputs<'_> {
     /// The loop (both ways where `reversed` is given) with the source first moved by
-    /// `start`; the result maps the unmoved source onto the template.
+    /// `start`; the result maps the unmoved source onto the template. `solved` tells
+    /// [`Directions::Auto`] whether the first way's result (scaled units) is solved.
     fn run_from<F: FeatureExtractor + ?Sized>(
         &self,
         net: &F,
         start: &Se3,
         cfg: &LkConfig,
+        solved: impl FnOnce(&Se3) -> bool,
     ) -> Result<LkResult, GeomError> {
         let moved: Vec<[f32; 3]> = self.source.iter().map(|p| start.apply_f32(*p)).collect();
         let mut forward = register_batch(net, &[(self.template, &moved)], cfg)?.remove(0);
         forward.transform = forward.transform * *start;
         forward.trajectory = forward.trajectory.iter().map(|g| *g * *start).collect();
-        let Some(reversed) = self.reversed else {
+        let (Some(reversed), Some(back)) = (
+            self.reversed,
+            second_way_start(cfg.directions, &forward.transform, start, solved),
+        ) else {
             return Ok(forward);
         };
-        // The template moved back by the start, onto the source: H·start⁻¹ maps the template
-        // onto the source.
-        let back = start.inverse();
         let moved: Vec<[f32; 3]> = self
             .template_points
             .iter()
@@ -171,6 +173,22 @@ impl LoopInputs<'_> {
         r.transform = r.transform * back;
         r.trajectory = r.trajectory.iter().map(|g| *g * back).collect();
         Ok(combine(forward, r))
+    }
+}
+
+/// Where the second way (the template onto the source) starts: the template moved back by
+/// the first way's `start`, or ([`Directions::Auto`], where `solved(forward)`) by the first
+/// way's result `forward`; `None` for [`Directions::One`].
+fn second_way_start(
+    directions: Directions,
+    forward: &Se3,
+    start: &Se3,
+    solved: impl FnOnce(&Se3) -> bool,
+) -> Option<Se3> {
+    match directions {
+        Directions::One => None,
+        Directions::Auto if solved(forward) => Some(forward.inverse()),
+        Directions::Auto | Directions::Both => Some(start.inverse()),
     }
 }
 
@@ -254,33 +272,60 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         )?);
         scales.push(scale);
     }
+    let scorers = pairs
+        .iter()
+        .map(|(s, t)| FitScorer::new(s, t, opts.seed))
+        .collect::<Result<Vec<_>, _>>()?;
     let batch: Vec<(&_, &[[f32; 3]])> = templates
         .iter()
         .zip(&sources)
         .map(|(t, s)| (t, s.as_slice()))
         .collect();
     let mut results = register_batch(net, &batch, &opts.lk)?;
-    // The template onto the source, its template prepared on the source's points.
-    let reversed_templates = if opts.lk.directions == Directions::Both {
-        let prepared = sources
-            .iter()
-            .map(|s| prepare_template(net, s, &opts.lk))
-            .collect::<Result<Vec<_>, _>>()?;
-        let batch: Vec<(&_, &[[f32; 3]])> = prepared
-            .iter()
-            .zip(&templates_points)
-            .map(|(t, s)| (t, s.as_slice()))
-            .collect();
-        let reversed = register_batch(net, &batch, &opts.lk)?;
-        results = results
-            .into_iter()
-            .zip(reversed)
-            .map(|(forward, reversed)| combine(forward, reversed))
-            .collect();
-        Some(prepared)
-    } else {
-        None
-    };
+    // The template onto the source, its template prepared on the source's points. With
+    // [`Directions::Auto`] it starts from the first way's result where that is solved, and
+    // settles in a few updates; elsewhere from the start.
+    let reversed_ways: Vec<(usize, Se3)> = (0..pairs.len())
+        .filter_map(|i| {
+            let solved = |g: &Se3| scorers[i].fit(&unscale(g, scales[i])).solved();
+            second_way_start(
+                opts.lk.directions,
+                &results[i].transform,
+                &Se3::identity(),
+                solved,
+            )
+            .map(|back| (i, back))
+        })
+        .collect();
+    let prepared = reversed_ways
+        .iter()
+        .map(|&(i, _)| prepare_template(net, &sources[i], &opts.lk))
+        .collect::<Result<Vec<_>, _>>()?;
+    let moved: Vec<Vec<[f32; 3]>> = reversed_ways
+        .iter()
+        .map(|(i, start)| {
+            templates_points[*i]
+                .iter()
+                .map(|p| start.apply_f32(*p))
+                .collect()
+        })
+        .collect();
+    let batch: Vec<(&_, &[[f32; 3]])> = prepared
+        .iter()
+        .zip(&moved)
+        .map(|(t, m)| (t, m.as_slice()))
+        .collect();
+    let mut reversed_templates: Vec<Option<Template>> = vec![None; pairs.len()];
+    for ((mut reversed, template), &(i, start)) in register_batch(net, &batch, &opts.lk)?
+        .into_iter()
+        .zip(prepared)
+        .zip(&reversed_ways)
+    {
+        reversed.transform = reversed.transform * start;
+        reversed.trajectory = reversed.trajectory.iter().map(|g| *g * start).collect();
+        results[i] = combine(results[i].clone(), reversed);
+        reversed_templates[i] = Some(template);
+    }
     let registrations = results
         .into_iter()
         .enumerate()
@@ -288,7 +333,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             let ((s, t), scale) = (pairs[i], scales[i]);
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
             lk.transform = unscale(&lk.transform, scale);
-            let scorer = FitScorer::new(s, t, opts.seed)?;
+            let scorer = &scorers[i];
             let start = opts.keep_start.then_some(Se3::identity());
             let mut checked = scorer.check(&lk.transform, start.as_ref());
             let mut search = None;
@@ -298,17 +343,19 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     &sources[i],
                     &templates_points[i],
                     scale,
-                    &scorer,
+                    scorer,
                     &opts.search,
                     opts.seed,
                 )?;
                 let loop_from_start = LoopInputs {
                     template: &templates[i],
-                    reversed: reversed_templates.as_ref().map(|r| &r[i]),
+                    reversed: reversed_templates[i].as_ref(),
                     source: &sources[i],
                     template_points: &templates_points[i],
                 }
-                .run_from(net, &rescale(&outcome.start, scale), &opts.lk)?;
+                .run_from(net, &rescale(&outcome.start, scale), &opts.lk, |g| {
+                    scorer.fit(&unscale(g, scale)).solved()
+                })?;
                 let mut found = loop_from_start;
                 found.transform = unscale(&found.transform, scale);
                 found.trajectory = found.trajectory.iter().map(|g| unscale(g, scale)).collect();
@@ -327,7 +374,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             if opts.overlap.applies(&checked.fit) {
                 // The identity first: the loop's result must score a margin higher to win.
                 let starts = [Se3::identity(), lk.transform];
-                let a = align_overlap(s, t, &starts, &scorer, opts.seed)?;
+                let a = align_overlap(s, t, &starts, scorer, opts.seed)?;
                 checked = scorer.check_with_margin(&a.transform, start.as_ref(), OVERLAP_MARGIN);
                 overlap = Some(a);
             }

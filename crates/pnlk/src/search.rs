@@ -13,10 +13,12 @@
 //! [`crate::register::register`] runs its full loop once more.
 //!
 //! **When** ([`SearchMode`]): `auto` searches only where the plain loop's result (or the start)
-//! leaves fewer than [`FAILED_INLIER_FRACTION`] of the source points on the template, so
+//! leaves fewer than [`SOLVED_INLIER_FRACTION`] of the source points on the template, so
 //! pairs that the loop solves cost nothing more; `full` always searches and keeps the better
 //! of the two; `off` never does.
 
+#[cfg(doc)]
+use crate::fit::SOLVED_INLIER_FRACTION;
 use crate::fit::{Fit, FitScorer};
 use crate::lk::{Directions, FeatureWeights, LkConfig, StepRule, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
@@ -30,7 +32,7 @@ use strum::{Display, EnumString, VariantNames};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "kebab-case")]
 pub enum SearchMode {
-    /// Only when the plain loop's best fit has fewer inliers than [`FAILED_INLIER_FRACTION`].
+    /// Only when the plain loop's best fit has fewer inliers than [`SOLVED_INLIER_FRACTION`].
     #[default]
     Auto,
     /// Always; the better of the search's and the plain loop's results is kept.
@@ -43,16 +45,12 @@ impl SearchMode {
     /// Whether a pair whose best fit so far is `fit` is searched.
     pub fn applies(self, fit: &Fit) -> bool {
         match self {
-            Self::Auto => fit.inlier_fraction < FAILED_INLIER_FRACTION,
+            Self::Auto => !fit.solved(),
             Self::Full => true,
             Self::Off => false,
         }
     }
 }
-
-/// Below this inlier fraction the plain loop is taken to have missed (whole shapes that it
-/// aligned scored 0.986–1 in a side run on ModelNet and procedural pairs).
-pub const FAILED_INLIER_FRACTION: f64 = 0.98;
 
 /// The most rotations [`grid`] makes.
 pub const MAX_GRID: usize = 4096;

@@ -3,16 +3,18 @@
 use super::model_args::ModelArgs;
 use super::print_json;
 use crate::progress;
-use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights};
+use pnlk::model::FusedPointNet;
 use pnlk_lab::bench::{BenchConfig, TrainStepTime, median_ms, peak_rss_mb};
 use pnlk_train::settings::EngineKind;
 
 #[derive(clap::Args)]
 #[command(
-    after_help = "Timings are medians over --repeats runs after a warm-up, on this machine as it is \
-(other load counts). Registration: template preparation (6-forward Jacobian) plus 10 updates with early stop \
-off, 17 forwards in all, N points per cloud. Without --model a random PointNet of the default size is timed \
-(the cost does not depend on the weights)."
+    after_help = "Timings are medians over --repeats runs, each measurement after at least 0.2 s of \
+untimed warm-up runs, on this machine as it is (other load counts). The first registration of the process \
+is reported apart, with its page faults: what a one-shot `pnlk register` pays on top. `register (the default \
+loop)`: `pnlk register`'s loop, options and feature points on a 1000-point pair 30° apart. `register (the \
+reference loop)`: template preparation (6-forward Jacobian) plus 10 updates with early stop off, 17 forwards \
+in all, N points per cloud. Without --model the built-in model is timed."
 )]
 pub struct Args {
     /// Print one JSON object.
@@ -58,11 +60,12 @@ fn train_step(engine: EngineKind, repeats: usize) -> anyhow::Result<TrainStepTim
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let weights = match &a.model.model {
-        Some(_) => a.model.load()?.weights,
-        None => PointNetWeights::random(PointNetConfig::default(), 1),
-    };
-    let net = FusedPointNet::new(&weights)?;
+    let net = FusedPointNet::new(&a.model.load()?.weights)?;
+    let name = a
+        .model
+        .model
+        .as_ref()
+        .map_or("built-in".to_string(), |p| p.display().to_string());
     let cfg = BenchConfig {
         repeats: a.repeats as usize,
         sizes: if a.quick {
@@ -73,7 +76,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         icp: !a.no_icp,
     };
     let bar = progress::bar(cfg.row_count(), "measurements");
-    let mut result = pnlk_lab::bench::run(&net, &cfg, a.model.model.is_some(), || bar.inc(1));
+    let mut result = pnlk_lab::bench::run(&net, &cfg, &name, || bar.inc(1));
     bar.finish_and_clear();
     if a.train {
         result

@@ -14,7 +14,7 @@ pub mod render;
 pub mod sample;
 pub mod train;
 
-use pnlk::lk::{Directions, FeatureWeights, LkConfig, StepRule};
+use pnlk::lk::{Directions, FeatureWeights, JacobianKind, LkConfig, StepRule};
 use pnlk_io::{LoadOptions, Loaded};
 use std::path::Path;
 
@@ -43,10 +43,15 @@ impl LoadArgs {
 /// and `eval`.
 #[derive(clap::Args, Debug, Clone, Copy)]
 pub struct LoopArgs {
+    /// The Jacobian: `analytic` (PointNetLK Revisited: each max-pooled channel differentiated
+    /// at its arg-max point, about a third of the cost), `fd` (finite differences, the
+    /// original), or `auto`: analytic where the model has max pooling, else fd.
+    #[arg(long, default_value = "auto", value_parser = spelled::<JacobianKind>())]
+    pub jacobian: JacobianKind,
     /// PointNetLK's step length: `search` tries 1, 2 and 4 times the Gauss–Newton step and
     /// keeps the smallest feature residual (three forwards per update), and once the updates
-    /// are small takes a step only if it lowers the residual (the loop stops, `settled`, when
-    /// none does); `plain` takes it as it is (the references).
+    /// are small takes the step only if it lowers the residual (the loop stops, `settled`, when
+    /// it does not); `plain` takes it as it is (the references).
     #[arg(long, default_value = "search", value_parser = spelled::<StepRule>())]
     pub lk_steps: StepRule,
     /// PointNetLK's channel weights: `noise` weighs each feature channel, once the updates are
@@ -54,11 +59,13 @@ pub struct LoopArgs {
     /// all alike (the references).
     #[arg(long, default_value = "noise", value_parser = spelled::<FeatureWeights>())]
     pub lk_weights: FeatureWeights,
-    /// PointNetLK's directions: `both` also registers the template onto the source and takes
-    /// the midpoint of the two estimates where they agree within 5°, otherwise the one with
-    /// the smaller feature residual (twice the cost); `one` registers the source onto the
-    /// template only (the references).
-    #[arg(long, default_value = "both", value_parser = spelled::<Directions>())]
+    /// PointNetLK's directions: `both` also registers the template onto the source, from the
+    /// start, and takes the midpoint of the two estimates where they agree within 5°,
+    /// otherwise the one with the smaller feature residual (twice the cost); `auto` does the
+    /// same but starts the second way from the first's result where that lays 98% of the
+    /// source on the template (it then settles in a few updates); `one` registers the source
+    /// onto the template only (the references).
+    #[arg(long, default_value = "auto", value_parser = spelled::<Directions>())]
     pub lk_directions: Directions,
 }
 
@@ -66,6 +73,7 @@ impl LoopArgs {
     /// The loop these flags ask for (the other settings at their defaults).
     pub fn lk(&self) -> LkConfig {
         LkConfig {
+            jacobian: self.jacobian,
             steps: self.lk_steps,
             weights: self.lk_weights,
             directions: self.lk_directions,

@@ -3,7 +3,7 @@
 use super::model_args::ModelArgs;
 use super::{LoadArgs, LoopArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
-use pnlk::lk::{JacobianKind, LkConfig};
+use pnlk::lk::LkConfig;
 use pnlk::model::FusedPointNet;
 use pnlk::overlap::OverlapMode;
 use pnlk::register::{RegisterOptions, register, register_refined};
@@ -33,12 +33,10 @@ pub struct Args {
     /// also stops, `settled`, once no small step lowers the residual).
     #[arg(long, default_value_t = 1e-7)]
     xtol: f64,
-    /// The finite-difference step of the Jacobian (twist units).
+    /// The finite-difference step of the Jacobian (twist units; with `--jacobian fd`, or `auto`
+    /// on an average-pooling model).
     #[arg(long, default_value_t = 0.01)]
     delta: f64,
-    /// The Jacobian: finite differences (the original) or analytic (Revisited; max pooling).
-    #[arg(long, default_value = "fd", value_parser = super::spelled::<JacobianKind>())]
-    jacobian: JacobianKind,
     #[command(flatten)]
     lk: LoopArgs,
     /// Points per cloud for the features (0: all). More points, less sampling noise in the
@@ -128,7 +126,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             max_iterations: a.max_iter,
             xtol: a.xtol,
             delta: a.delta,
-            jacobian: a.jacobian,
             record_trajectory: a.trajectory,
             ..a.lk.lk()
         },
@@ -332,7 +329,6 @@ fn scan(a: Args) -> anyhow::Result<()> {
     let lk = LkConfig {
         xtol: a.xtol,
         delta: a.delta,
-        jacobian: a.jacobian,
         ..a.lk.lk()
     };
     let fail = |e: pnlk_geom::GeomError| {

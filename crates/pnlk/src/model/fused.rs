@@ -269,38 +269,64 @@ impl FusedPointNet {
 }
 
 impl FusedPointNet {
-    /// The pre-activations and ReLU masks of one point through every layer, with the tangents
-    /// of the last layer's outputs with respect to the point (forward-mode differentiation):
-    /// returns `∂y/∂p`, `K × 3` row-major, and the outputs `y`.
-    fn point_tangents(&self, p: [f32; 3]) -> (Vec<f64>, Vec<f64>) {
-        let mut h: Vec<f64> = p.iter().map(|&v| v as f64).collect();
-        // t[i*3 + d] = ∂h_i/∂p_d
-        let mut t: Vec<f64> = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
-        for l in &self.layers {
-            let mut z = vec![0f64; l.cout];
-            let mut tz = vec![0f64; l.cout * 3];
-            for k in 0..l.cin {
-                let row = &l.wt[k * l.cout..(k + 1) * l.cout];
-                let (hk, tk) = (h[k], [t[k * 3], t[k * 3 + 1], t[k * 3 + 2]]);
-                for (o, &w) in row.iter().enumerate() {
-                    let w = w as f64;
-                    z[o] += w * hk;
-                    tz[o * 3] += w * tk[0];
-                    tz[o * 3 + 1] += w * tk[1];
-                    tz[o * 3 + 2] += w * tk[2];
-                }
+    /// The tangents of the outputs of `pts` (forward-mode differentiation): `∂y/∂p`,
+    /// `3·pts.len() × K`, row `3i + d` the derivative of point i's outputs along axis d. The tangents go through the
+    /// same GEMMs as the values, masked by the ReLUs the values switch on: three rows per point
+    /// where finite differences would need six forwards of the whole cloud.
+    fn tangents(&self, pts: &[[f32; 3]]) -> Vec<f32> {
+        let m = pts.len();
+        let mut h: Vec<f32> = pts.iter().flatten().copied().collect();
+        let mut t = vec![0f32; 3 * m * 3];
+        for i in 0..m {
+            for d in 0..3 {
+                t[(3 * i + d) * 3 + d] = 1.0;
             }
-            for o in 0..l.cout {
-                z[o] += l.bias[o] as f64;
-                if z[o] <= 0.0 {
-                    z[o] = 0.0;
-                    tz[o * 3..o * 3 + 3].iter_mut().for_each(|v| *v = 0.0);
+        }
+        for l in &self.layers {
+            let mut z: Vec<f32> = (0..m).flat_map(|_| l.bias.iter().copied()).collect();
+            let mut tz = vec![0f32; 3 * m * l.cout];
+            // SAFETY: z is m × cout, h m × cin, tz 3m × cout, t 3m × cin, wt cin × cout,
+            // all row-major and densely packed.
+            unsafe {
+                gemm_rows(
+                    m,
+                    l.cout,
+                    l.cin,
+                    z.as_mut_ptr(),
+                    l.cout,
+                    h.as_ptr(),
+                    l.cin,
+                    l.wt.as_ptr(),
+                    l.cout,
+                    true,
+                );
+                gemm_rows(
+                    3 * m,
+                    l.cout,
+                    l.cin,
+                    tz.as_mut_ptr(),
+                    l.cout,
+                    t.as_ptr(),
+                    l.cin,
+                    l.wt.as_ptr(),
+                    l.cout,
+                    false,
+                );
+            }
+            for i in 0..m {
+                for o in 0..l.cout {
+                    if z[i * l.cout + o] <= 0.0 {
+                        z[i * l.cout + o] = 0.0;
+                        for d in 0..3 {
+                            tz[(3 * i + d) * l.cout + o] = 0.0;
+                        }
+                    }
                 }
             }
             h = z;
             t = tz;
         }
-        (t, h)
+        t
     }
 
     /// Max-pooled features of many clouds and, per cloud and channel, the index of the point
@@ -360,7 +386,9 @@ impl FeatureExtractor for FusedPointNet {
         }
         let k = self.config.dim();
         // A channel that is 0 everywhere has a zero tangent at any point: use point 0.
-        let (_, arg) = self.forward_argmax(&[points]);
+        // f0 from the forward itself, so the loop's residuals are measured against the same
+        // values its own forwards give.
+        let (f0, arg) = self.forward_argmax(&[points]);
         let arg: Vec<usize> = arg
             .iter()
             .map(|&a| if a == u32::MAX { 0 } else { a as usize })
@@ -368,17 +396,18 @@ impl FeatureExtractor for FusedPointNet {
         let mut unique: Vec<usize> = arg.clone();
         unique.sort_unstable();
         unique.dedup();
-        let tangents: Vec<(Vec<f64>, Vec<f64>)> = unique
-            .par_iter()
-            .map(|&i| self.point_tangents(points[i]))
+        // The arg-max points in parallel groups of `GROUP`, each group's tangents in GEMMs.
+        const GROUP: usize = 32;
+        let groups: Vec<Vec<f32>> = unique
+            .par_chunks(GROUP)
+            .map(|g| self.tangents(&g.iter().map(|&i| points[i]).collect::<Vec<_>>()))
             .collect();
-        let mut f0 = vec![0f32; k];
         let mut j = vec![0f64; k * 6];
         for c in 0..k {
             let u = unique.binary_search(&arg[c]).unwrap_or(0);
-            let (t, y) = &tangents[u];
-            f0[c] = y[c] as f32;
-            let g = [t[c * 3], t[c * 3 + 1], t[c * 3 + 2]];
+            let t = &groups[u / GROUP];
+            let r = u % GROUP;
+            let g = [0, 1, 2].map(|d| t[(3 * r + d) * k + c] as f64);
             let p = points[arg[c]].map(|v| v as f64);
             // g · (−[p]×): the row vector g × p... written out: −(g · hat(p)) = p × g.
             j[c * 6] = p[1] * g[2] - p[2] * g[1];

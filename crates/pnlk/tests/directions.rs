@@ -1,0 +1,161 @@
+//! The default loop's cheaper parts: `Directions::Auto` (the second way from the first's
+//! result where that is solved, from the start where it is in doubt) and `JacobianKind::Auto`
+//! (analytic on max pooling, finite differences otherwise).
+
+use pnlk::geom::metrics::PoseError;
+use pnlk::geom::{PointCloud, Se3, Twist, rng, shapes};
+use pnlk::lk::{Directions, JacobianKind, LkConfig, prepare_template};
+use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk::overlap::OverlapMode;
+use pnlk::register::{RegisterOptions, register};
+use pnlk::search::{SearchConfig, SearchMode};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The built-in network, counting the points it is asked to embed.
+struct Counting {
+    net: &'static FusedPointNet,
+    points: AtomicUsize,
+}
+
+impl FeatureExtractor for Counting {
+    fn dim(&self) -> usize {
+        self.net.dim()
+    }
+    fn features(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
+        let n: usize = clouds.iter().map(|c| c.len()).sum();
+        self.points.fetch_add(n, Ordering::Relaxed);
+        self.net.features(clouds)
+    }
+    fn analytic_jacobian(&self, points: &[[f32; 3]]) -> Option<(Vec<f32>, Vec<f64>)> {
+        self.points.fetch_add(points.len(), Ordering::Relaxed);
+        self.net.analytic_jacobian(points)
+    }
+}
+
+fn counting() -> Counting {
+    Counting {
+        net: pnlk::builtin::network().unwrap(),
+        points: AtomicUsize::new(0),
+    }
+}
+
+/// `n` points of one dense sample of an asymmetric shape in the unit box (`seed`: which).
+fn assembly(n: usize, seed: u64) -> PointCloud {
+    let mut dense = shapes::asymmetric_assembly()
+        .sample_surface(10_000, &mut rng(0))
+        .unwrap()
+        .without_normals();
+    dense.normalize_unit_box().unwrap();
+    dense.resample(n, &mut rng(seed)).unwrap()
+}
+
+/// The plain loop alone, with these directions.
+fn options(directions: Directions) -> RegisterOptions {
+    RegisterOptions {
+        lk: LkConfig {
+            directions,
+            ..LkConfig::default()
+        },
+        overlap: OverlapMode::Off,
+        search: SearchConfig {
+            mode: SearchMode::Off,
+            ..SearchConfig::default()
+        },
+        ..RegisterOptions::default()
+    }
+}
+
+#[test]
+fn a_solved_pair_gets_its_second_way_from_the_first_and_costs_less() {
+    // Independent samples, 30° and a shift apart: every way finds the pose.
+    let truth = Se3::exp(&Twist::new(0.3, -0.3, 0.2, 0.05, 0.02, -0.03));
+    let template = assembly(1000, 1);
+    let source = assembly(1000, 2).transformed(&truth.inverse());
+    let mut embedded = Vec::new();
+    for directions in [Directions::Both, Directions::Auto] {
+        let net = counting();
+        let r = register(&net, &source, &template, &options(directions)).unwrap();
+        let e = PoseError::between(&r.transform, &truth);
+        assert!(
+            e.within(2.0, 0.01),
+            "{directions}: {:.2}°, {:.4}",
+            e.rotation_deg,
+            e.translation
+        );
+        assert!(r.fit.solved(), "{directions}: {:?}", r.fit);
+        embedded.push(net.points.load(Ordering::Relaxed));
+    }
+    println!(
+        "points embedded: both {}, auto {}",
+        embedded[0], embedded[1]
+    );
+    // The second way from the first's answer settles in a few updates instead of redoing
+    // the approach from 30°.
+    assert!(
+        embedded[1] * 4 < embedded[0] * 3,
+        "points embedded: both {}, auto {}",
+        embedded[0],
+        embedded[1]
+    );
+}
+
+#[test]
+fn a_pair_in_doubt_gets_both_ways_from_the_start() {
+    // The template is half the shape, the source all of it: at best half the source lands on
+    // the template, so the first way is never solved and auto runs exactly what both runs.
+    let whole = assembly(2000, 3);
+    let template = PointCloud::new(
+        whole
+            .points()
+            .iter()
+            .copied()
+            .filter(|p| p[0] < 0.0)
+            .collect(),
+    );
+    let truth = Se3::exp(&Twist::new(0.1, 0.2, -0.1, 0.02, 0.0, 0.01));
+    let source = assembly(1000, 4).transformed(&truth.inverse());
+    let net = pnlk::builtin::network().unwrap();
+    let both = register(net, &source, &template, &options(Directions::Both)).unwrap();
+    let auto = register(net, &source, &template, &options(Directions::Auto)).unwrap();
+    assert!(!auto.fit.solved(), "{:?}", auto.fit);
+    assert_eq!(both.lk.transform.to_rows(), auto.lk.transform.to_rows());
+    assert_eq!(both.lk.iterations, auto.lk.iterations);
+}
+
+#[test]
+fn the_jacobian_is_analytic_on_max_pooling_and_finite_differences_otherwise() {
+    let q = {
+        let mut c = assembly(400, 5);
+        c.centre().unwrap();
+        c
+    };
+    let prepared = |net: &FusedPointNet, jacobian| {
+        let cfg = LkConfig {
+            jacobian,
+            ..LkConfig::default()
+        };
+        prepare_template(net, q.points(), &cfg)
+    };
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let w = PointNetWeights::random(
+            PointNetConfig {
+                widths: vec![3, 16, 32, 64],
+                pooling,
+                bn_eps: 1e-5,
+            },
+            7,
+        );
+        let net = FusedPointNet::new(&w).unwrap();
+        let auto = prepared(&net, JacobianKind::Auto).unwrap();
+        let expected = match pooling {
+            Pooling::Max => prepared(&net, JacobianKind::Analytic).unwrap(),
+            Pooling::Avg => {
+                // No analytic Jacobian for average pooling: asked for by name, an error.
+                assert!(prepared(&net, JacobianKind::Analytic).is_err());
+                prepared(&net, JacobianKind::FiniteDifference).unwrap()
+            }
+        };
+        assert_eq!(auto.jacobian, expected.jacobian, "{pooling:?}");
+        assert_eq!(auto.features, expected.features, "{pooling:?}");
+    }
+}
