@@ -238,12 +238,16 @@ fn both_ways_find_more_basins_from_large_angles() {
     use pnlk::lk::{Directions, LkConfig};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
     let set = pnlk_lab::demo::unseen_set(4, 1).unwrap();
-    let (mut one, mut both, mut n) = (0, 0, 0);
+    let (mut one, mut both, mut auto, mut n) = (0, 0, 0, 0);
     for (i, cloud) in set.clouds.iter().enumerate() {
         for angle in [70.0, 90.0] {
             let seed = 500 + 10 * i as u64 + angle as u64;
             let (pair, template) = resampled_pair(cloud, angle, seed, seed + 7);
-            for (directions, out) in [(Directions::One, &mut one), (Directions::Both, &mut both)] {
+            for (directions, out) in [
+                (Directions::One, &mut one),
+                (Directions::Both, &mut both),
+                (Directions::Auto, &mut auto),
+            ] {
                 let opts = RegisterOptions {
                     points: 0,
                     lk: LkConfig {
@@ -259,9 +263,13 @@ fn both_ways_find_more_basins_from_large_angles() {
             n += 1;
         }
     }
-    println!("from 70° and 90°, within 5° and 0.01: one way {one}, both ways {both} of {n}");
+    println!(
+        "from 70° and 90°, within 5° and 0.01: one way {one}, both ways {both}, auto {auto} of {n}"
+    );
     assert!(
         both >= one + n / 20,
         "both ways {both}, one way {one} of {n}"
     );
+    // Auto gives the pairs the first way misses the same second chance.
+    assert!(auto >= one + n / 20, "auto {auto}, one way {one} of {n}");
 }

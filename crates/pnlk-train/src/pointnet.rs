@@ -246,6 +246,10 @@ pub struct BurnFeatures {
 }
 
 impl FeatureExtractor for BurnFeatures {
+    fn pooling(&self) -> Pooling {
+        self.model.pooling
+    }
+
     fn dim(&self) -> usize {
         self.model
             .layers

@@ -30,7 +30,7 @@
 //!   template is registered onto the source too, and the two estimates combined; where the
 //!   first way's result is solved, the second way starts from it.
 
-use crate::model::FeatureExtractor;
+use crate::model::{FeatureExtractor, Pooling};
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
 use pnlk_geom::{GeomError, Se3, Twist};
 use strum::{Display, EnumString, VariantNames};
@@ -85,9 +85,9 @@ impl StepRule {
 #[strum(serialize_all = "lowercase")]
 pub enum FeatureWeights {
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
-    /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over
-    /// [`NOISE_SUBSETS`] random halves of the template: 4 extra forwards' worth of points, once
-    /// per template.
+    /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over random halves
+    /// of the template (the unions of half of its [`NOISE_PARTS`] random parts): one extra
+    /// forward, once per template.
     #[default]
     #[strum(serialize = "noise")]
     SamplingNoise,
@@ -127,10 +127,10 @@ pub const AGREE_DEG: f64 = 5.0;
 /// falls.
 pub const REFINE_BELOW: f64 = 0.02;
 
-/// The random halves of the template on which [`FeatureWeights::SamplingNoise`] measures
-/// each channel's variance.
-/// (16 halves gave no better registrations than 8 in a side run, at twice the cost.)
-pub const NOISE_SUBSETS: usize = 8;
+/// The seeded random parts (eighths) of the template whose unions by half are the halves on
+/// which [`FeatureWeights::SamplingNoise`] measures each channel's variance: the 70 halves of
+/// 8 parts cost one forward of the template (16 random halves, each its own forward, cost 8).
+pub const NOISE_PARTS: usize = 8;
 
 /// The variance added to every channel's, as a fraction of the mean channel variance, so that
 /// no channel's weight rests on a variance estimated near zero.
@@ -414,37 +414,68 @@ fn features_of<F: FeatureExtractor + ?Sized>(
     }
 }
 
-/// `1 / (σ²_c + NOISE_FLOOR·mean σ²)` per channel, σ²_c over [`NOISE_SUBSETS`] seeded random
-/// halves of the (centred) template; `None` for a template too small to halve or with no variance.
+/// `1 / (σ²_c + NOISE_FLOOR·mean σ²)` per channel, σ²_c over the random halves of the
+/// (centred) template that unite [`NOISE_PARTS`] / 2 of its seeded random eighths (every such
+/// union): pooling is a max or a mean, so a half's feature follows from its eighths', and all
+/// the halves cost one forward of the template. `None` for a template too small to halve or
+/// with no variance.
 fn sampling_noise_weights<F: FeatureExtractor + ?Sized>(
     net: &F,
     q0: &[[f32; 3]],
 ) -> Option<Vec<f64>> {
     use rand::seq::SliceRandom;
     let k = net.dim();
-    let half = q0.len() / 2;
-    if half < 8 {
+    let n = q0.len();
+    if n / 2 < 8 {
         return None;
     }
-    let mut r = pnlk_geom::rng(0x5EED_4A1F);
-    let mut order: Vec<usize> = (0..q0.len()).collect();
-    let mut subset = |r: &mut pnlk_geom::SeededRng| -> Vec<[f32; 3]> {
-        order.shuffle(r);
-        order[..half].iter().map(|&i| q0[i]).collect()
-    };
-    let feats = features_of(net, q0.len(), NOISE_SUBSETS, |_| subset(&mut r));
-    let n = NOISE_SUBSETS as f64;
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(&mut pnlk_geom::rng(0x5EED_4A1F));
+    let bounds: Vec<usize> = (0..=NOISE_PARTS).map(|p| p * n / NOISE_PARTS).collect();
+    let parts = features_of(net, n, NOISE_PARTS, |p| {
+        order[bounds[p]..bounds[p + 1]]
+            .iter()
+            .map(|&i| q0[i])
+            .collect()
+    });
+    let sizes: Vec<f64> = bounds.windows(2).map(|w| (w[1] - w[0]) as f64).collect();
+    // Every half: a set of NOISE_PARTS / 2 eighths, as a bit mask.
+    let halves: Vec<u32> = (0u32..1 << NOISE_PARTS)
+        .filter(|m| m.count_ones() as usize == NOISE_PARTS / 2)
+        .collect();
+    let pooling = net.pooling();
+    let mut sum = vec![0f64; k];
+    let mut sum_sq = vec![0f64; k];
+    let mut feature = vec![0f64; k];
+    for &m in &halves {
+        let chosen = (0..NOISE_PARTS).filter(|p| m & (1 << p) != 0);
+        feature.fill(match pooling {
+            Pooling::Max => f64::NEG_INFINITY,
+            Pooling::Avg => 0.0,
+        });
+        let mut size = 0.0;
+        for p in chosen {
+            let f = &parts[p * k..(p + 1) * k];
+            for (v, &x) in feature.iter_mut().zip(f) {
+                match pooling {
+                    Pooling::Max => *v = v.max(x as f64),
+                    Pooling::Avg => *v += x as f64 * sizes[p],
+                }
+            }
+            size += sizes[p];
+        }
+        for c in 0..k {
+            let v = match pooling {
+                Pooling::Max => feature[c],
+                Pooling::Avg => feature[c] / size,
+            };
+            sum[c] += v;
+            sum_sq[c] += v * v;
+        }
+    }
+    let h = halves.len() as f64;
     let var: Vec<f64> = (0..k)
-        .map(|c| {
-            let mean = (0..NOISE_SUBSETS)
-                .map(|s| feats[s * k + c] as f64)
-                .sum::<f64>()
-                / n;
-            (0..NOISE_SUBSETS)
-                .map(|s| (feats[s * k + c] as f64 - mean).powi(2))
-                .sum::<f64>()
-                / (n - 1.0)
-        })
+        .map(|c| ((sum_sq[c] - sum[c] * sum[c] / h) / (h - 1.0)).max(0.0))
         .collect();
     let floor = NOISE_FLOOR * var.iter().sum::<f64>() / k as f64;
     (floor > 0.0 && floor.is_finite()).then(|| var.iter().map(|v| 1.0 / (v + floor)).collect())

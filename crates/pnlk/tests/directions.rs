@@ -21,6 +21,9 @@ impl FeatureExtractor for Counting {
     fn dim(&self) -> usize {
         self.net.dim()
     }
+    fn pooling(&self) -> Pooling {
+        self.net.pooling()
+    }
     fn features(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
         let n: usize = clouds.iter().map(|c| c.len()).sum();
         self.points.fetch_add(n, Ordering::Relaxed);

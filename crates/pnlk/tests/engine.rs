@@ -302,7 +302,11 @@ fn large_templates_take_the_sequential_jacobian_path_with_the_same_result() {
     // the same cloud split into two halves evaluated... simply: equal to per-column forwards.
     let net = FusedPointNet::new(&weights(Pooling::Max, 13)).unwrap();
     let c = cloud(20_000, 14);
-    let t = prepare_template(&net, c.points(), &LkConfig::default()).unwrap();
+    let fd = LkConfig {
+        jacobian: JacobianKind::FiniteDifference,
+        ..LkConfig::default()
+    };
+    let t = prepare_template(&net, c.points(), &fd).unwrap();
     let mut q = c.clone();
     q.centre().unwrap();
     let f0 = net.features(&[q.points()]);

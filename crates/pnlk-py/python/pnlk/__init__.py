@@ -285,8 +285,9 @@ def register(
 
     ``refine="icp"`` runs ICP (``refine_method``, at most ``refine_max_iter`` iterations,
     pairs within ``refine_max_distance``, ``refine_points`` points per cloud) from the
-    PointNetLK result. ``jacobian`` is ``"fd"`` or ``"analytic"``; ``lk_steps``,
-    ``lk_weights`` and ``lk_directions`` are ``pnlk register``'s ``--lk-*`` flags.
+    PointNetLK result. ``jacobian`` is ``"auto"`` (analytic on max pooling), ``"fd"`` or
+    ``"analytic"``; ``lk_steps``, ``lk_weights`` and ``lk_directions`` are ``pnlk register``'s
+    ``--lk-*`` flags.
 
     ``overlap`` (``"auto"``, ``"on"``, ``"off"``) is ``--overlap``: with ``"auto"``, a pair
     that fewer than 90% of the source points land on after PointNetLK is aligned as a

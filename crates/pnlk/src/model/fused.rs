@@ -373,6 +373,10 @@ impl FeatureExtractor for FusedPointNet {
         self.config.dim()
     }
 
+    fn pooling(&self) -> Pooling {
+        self.config.pooling
+    }
+
     fn features(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
         self.forward(clouds)
     }
@@ -396,17 +400,18 @@ impl FeatureExtractor for FusedPointNet {
         let mut unique: Vec<usize> = arg.clone();
         unique.sort_unstable();
         unique.dedup();
-        // The arg-max points in parallel groups of `GROUP`, each group's tangents in GEMMs.
-        const GROUP: usize = 32;
+        // The arg-max points in one group per thread (of at least 32, so each group's GEMMs
+        // are worth their start-up), each group's tangents in GEMMs.
+        let group = unique.len().div_ceil(rayon::current_num_threads()).max(32);
         let groups: Vec<Vec<f32>> = unique
-            .par_chunks(GROUP)
+            .par_chunks(group)
             .map(|g| self.tangents(&g.iter().map(|&i| points[i]).collect::<Vec<_>>()))
             .collect();
         let mut j = vec![0f64; k * 6];
         for c in 0..k {
             let u = unique.binary_search(&arg[c]).unwrap_or(0);
-            let t = &groups[u / GROUP];
-            let r = u % GROUP;
+            let t = &groups[u / group];
+            let r = u % group;
             let g = [0, 1, 2].map(|d| t[(3 * r + d) * k + c] as f64);
             let p = points[arg[c]].map(|v| v as f64);
             // g · (−[p]×): the row vector g × p... written out: −(g · hat(p)) = p × g.

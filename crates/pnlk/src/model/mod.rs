@@ -21,6 +21,10 @@ pub trait FeatureExtractor: Sync {
     /// The length K of a feature vector.
     fn dim(&self) -> usize;
 
+    /// How each channel is pooled over the points: the feature of a union of clouds is the
+    /// max (or the size-weighted mean) of theirs.
+    fn pooling(&self) -> Pooling;
+
     /// The features of each cloud, `clouds.len() × dim()` values, row by row.
     ///
     /// # Panics
