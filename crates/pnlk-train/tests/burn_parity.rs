@@ -4,7 +4,7 @@
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use pnlk::lk::{LkConfig, register_points};
+use pnlk::lk::{JacobianKind, LkConfig, register_points};
 use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
 use pnlk_geom::{Se3, Twist, rng, shapes};
 use pnlk_train::{BurnFeatures, PointNet, PointNetModelConfig};
@@ -45,13 +45,15 @@ fn check(w: &PointNetWeights, what: &str) {
         e < 1e-5,
         "{what}: burn and fused φ differ by {e:e} (relative)"
     );
-    // The LK loop gives the same transform on either.
+    // The LK loop gives the same transform on either (with finite differences: burn's model
+    // has no analytic Jacobian, so `auto` would take different Jacobians on the two).
     let src: Vec<[f32; 3]> = pts
         .iter()
         .map(|p| Se3::exp(&Twist::new(0.1, -0.05, 0.08, 0.02, 0.01, 0.0)).apply_f32(*p))
         .collect();
     let cfg = LkConfig {
         max_iterations: 5,
+        jacobian: JacobianKind::FiniteDifference,
         ..LkConfig::default()
     };
     let a = register_points(&burn, &src, &pts, &cfg).unwrap();
