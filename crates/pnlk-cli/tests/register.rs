@@ -185,6 +185,11 @@ fn bench_json_has_the_documented_keys() {
     }
     assert!(v["forward_ms"]["1000"].as_f64().unwrap() > 0.0);
     assert_eq!(v["forward_ms_fp32"], v["forward_ms"]);
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        assert!(v["fma_peak_gflops"].as_f64().unwrap() > 0.0);
+        assert!(v["register_floor_ratio"]["1000"].as_f64().unwrap() > 0.0);
+    }
     assert_eq!(v["model"], "built-in");
     assert!(v["batch32_pairs_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["threads"].as_u64().unwrap() >= 1);

@@ -138,6 +138,75 @@ pub fn forward_flops(net: &FusedPointNet, n: usize) -> f64 {
     2.0 * net.config().macs_per_point() as f64 * n as f64
 }
 
+/// This CPU's fp32 multiply-add rate on every thread, GFLOP/s: independent FMA chains held in
+/// vector registers (16 of AVX-512's, or 12 of AVX2's, per thread), the most the forward's
+/// GEMMs could reach. `None` without AVX2 + FMA (or off x86-64).
+pub fn fma_peak_gflops() -> Option<f64> {
+    const ITERATIONS: usize = 4_000_000;
+    let (kernel, flops) = fma_kernel()?;
+    let threads = rayon::current_num_threads();
+    let ms = median_ms(3, || {
+        use rayon::prelude::*;
+        let sum: f32 = (0..threads)
+            .into_par_iter()
+            .map(|_| kernel(ITERATIONS))
+            .sum();
+        std::hint::black_box(sum);
+    });
+    Some(flops * ITERATIONS as f64 * threads as f64 / ms / 1e6)
+}
+
+/// An FMA kernel (`iterations` → a sum that keeps the work alive) and its FLOPs per iteration.
+type FmaKernel = (fn(usize) -> f32, f64);
+
+/// The widest FMA kernel this CPU runs.
+#[cfg(target_arch = "x86_64")]
+fn fma_kernel() -> Option<FmaKernel> {
+    use std::arch::x86_64::*;
+    #[target_feature(enable = "avx512f")]
+    fn avx512(iterations: usize) -> f32 {
+        let (m, a) = (_mm512_set1_ps(0.999_9), _mm512_set1_ps(1e-7));
+        let mut acc = [_mm512_set1_ps(1.0); 16];
+        for _ in 0..iterations {
+            for v in acc.iter_mut() {
+                *v = _mm512_fmadd_ps(*v, m, a);
+            }
+        }
+        acc.iter().map(|v| _mm512_reduce_add_ps(*v)).sum()
+    }
+    #[target_feature(enable = "avx2,fma")]
+    fn avx2(iterations: usize) -> f32 {
+        let (m, a) = (_mm256_set1_ps(0.999_9), _mm256_set1_ps(1e-7));
+        let mut acc = [_mm256_set1_ps(1.0); 12];
+        for _ in 0..iterations {
+            for v in acc.iter_mut() {
+                *v = _mm256_fmadd_ps(*v, m, a);
+            }
+        }
+        let mut lanes = [0f32; 8];
+        let s = acc
+            .iter()
+            .fold(_mm256_setzero_ps(), |s, v| _mm256_add_ps(s, *v));
+        // SAFETY: `lanes` holds the 8 floats stored.
+        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), s) };
+        lanes.iter().sum()
+    }
+    if is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked above).
+        Some((|n| unsafe { avx512(n) }, 16.0 * 16.0 * 2.0))
+    } else if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU has AVX2 and FMA (checked above).
+        Some((|n| unsafe { avx2(n) }, 12.0 * 8.0 * 2.0))
+    } else {
+        None
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn fma_kernel() -> Option<FmaKernel> {
+    None
+}
+
 /// What `pnlk bench` times.
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
@@ -168,7 +237,7 @@ impl BenchConfig {
         } else {
             0
         };
-        self.sizes.len() + 3 + icp
+        self.sizes.len() + 4 + icp
     }
 }
 
@@ -223,6 +292,8 @@ pub struct BenchResult {
     /// One forward of 1000 points, ms, and its GFLOP/s.
     pub forward_ms: f64,
     pub forward_gflops: f64,
+    /// The CPU's measured fp32 FMA rate on every thread ([`fma_peak_gflops`]).
+    pub fma_peak_gflops: Option<f64>,
     /// 32 pairs of 1000 points registered as one batch, ms.
     pub batch32_ms: f64,
     /// ICP rows (empty when ICP was not timed).
@@ -276,6 +347,8 @@ pub fn run(
     }
     let cloud = bench_cloud(1000, 2);
     let forward_ms = median_ms(cfg.repeats * 3, || forward_once(net, &cloud));
+    let fma_peak_gflops = fma_peak_gflops();
+    tick();
     let pairs: Vec<_> = (0..32).map(|i| bench_pair(1000, 10 + i)).collect();
     let batch32_ms = median_ms(cfg.repeats.min(5), || register_batch_once(net, &pairs));
     tick();
@@ -316,6 +389,7 @@ pub fn run(
         register_gflops,
         forward_ms,
         forward_gflops: forward_flops(net, 1000) / forward_ms / 1e6,
+        fma_peak_gflops,
         batch32_ms,
         icp,
         train: Vec::new(),
@@ -335,6 +409,13 @@ impl IcpTime {
 }
 
 impl BenchResult {
+    /// The reference loop's 1000-point time over its FLOP floor (its 17 forwards at the
+    /// measured FMA peak).
+    pub fn register_floor_ratio(&self) -> Option<f64> {
+        let i = self.register_ms.iter().position(|(n, _)| *n == 1000)?;
+        Some(self.fma_peak_gflops? / self.register_gflops[i])
+    }
+
     /// Pairs per second of the batch row.
     pub fn batch32_pairs_per_s(&self) -> f64 {
         32.0 / (self.batch32_ms / 1e3)
@@ -383,6 +464,12 @@ impl BenchResult {
             "forward  N=   1000: {:9.3} ms  ({:.1} GFLOP/s)\n",
             self.forward_ms, self.forward_gflops
         );
+        if let Some(peak) = self.fma_peak_gflops {
+            s += &format!("fp32 FMA peak (all threads): {peak:.1} GFLOP/s\n");
+        }
+        if let Some(r) = self.register_floor_ratio() {
+            s += &format!("reference loop N=1000: {r:.2}× its FLOP floor at that peak\n");
+        }
         s += &format!(
             "batch of 32 pairs of 1000: {:.1} ms ({:.1} pairs/s)\n",
             self.batch32_ms,
@@ -424,6 +511,8 @@ impl BenchResult {
             "forward_ms": { "1000": self.forward_ms },
             "forward_ms_fp32": { "1000": self.forward_ms },
             "forward_gflops": { "1000": self.forward_gflops },
+            "fma_peak_gflops": self.fma_peak_gflops,
+            "register_floor_ratio": { "1000": self.register_floor_ratio() },
             "batch32_ms": self.batch32_ms,
             "batch32_pairs_per_s": self.batch32_pairs_per_s(),
             "threads": self.threads,

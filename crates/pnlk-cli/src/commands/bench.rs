@@ -14,7 +14,8 @@ untimed warm-up runs, on this machine as it is (other load counts). The first re
 is reported apart, with its page faults: what a one-shot `pnlk register` pays on top. `register (the default \
 loop)`: `pnlk register`'s loop, options and feature points on a 1000-point pair 30° apart. `register (the \
 reference loop)`: template preparation (6-forward Jacobian) plus 10 updates with early stop off, 17 forwards \
-in all, N points per cloud. Without --model the built-in model is timed."
+in all, N points per cloud, and its time over its FLOP floor at the measured fp32 FMA peak (independent \
+FMA chains in AVX-512 or AVX2 registers on every thread). Without --model the built-in model is timed."
 )]
 pub struct Args {
     /// Print one JSON object.
