@@ -32,15 +32,16 @@ pub fn bench_pair(n: usize, seed: u64) -> (PointCloud, PointCloud) {
     (t.transformed(&g), t)
 }
 
-/// The least time each measurement is warmed up for (and at least two runs).
+/// The least time each measurement is warmed up for (and at least one run: a run longer than
+/// this is its own warm-up).
 pub const WARM_UP: std::time::Duration = std::time::Duration::from_millis(200);
 
 /// The median of `repeats` timings of `f`, in milliseconds, after [`WARM_UP`] of untimed
-/// runs (at least two).
+/// runs (at least one).
 pub fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     let start = Instant::now();
     let mut runs = 0;
-    while runs < 2 || start.elapsed() < WARM_UP {
+    while runs < 1 || start.elapsed() < WARM_UP {
         f();
         runs += 1;
     }

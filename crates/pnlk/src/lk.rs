@@ -618,12 +618,11 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             break;
         }
         // Every candidate length of every step, in one forward.
-        let lengths_of = |a: &Active| cfg.steps.lengths(a.refining);
         let candidates: Vec<(Se3, Vec<[f32; 3]>)> = steps
             .iter()
             .flat_map(|(i, dx)| {
                 let a = &state[*i];
-                lengths_of(a).iter().map(move |s| {
+                cfg.steps.lengths(a.refining).iter().map(move |s| {
                     let g = Se3::exp(&(dx * *s)) * a.g;
                     let mut moved = Vec::with_capacity(a.q1.len());
                     transformed(&a.q1, &g, &mut moved);
@@ -636,7 +635,7 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
         let mut candidates = candidates.into_iter();
         let mut at = 0;
         for (i, _) in &steps {
-            let tried = lengths_of(&state[*i]).len();
+            let tried = cfg.steps.lengths(state[*i].refining).len();
             let a = &mut state[*i];
             // Refining with searched steps, staying put is a candidate too.
             let descent_only = a.refining && cfg.steps == StepRule::Search;

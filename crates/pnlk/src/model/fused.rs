@@ -270,9 +270,10 @@ impl FusedPointNet {
 
 impl FusedPointNet {
     /// The tangents of the outputs of `pts` (forward-mode differentiation): `∂y/∂p`,
-    /// `3·pts.len() × K`, row `3i + d` the derivative of point i's outputs along axis d. The tangents go through the
-    /// same GEMMs as the values, masked by the ReLUs the values switch on: three rows per point
-    /// where finite differences would need six forwards of the whole cloud.
+    /// `3·pts.len() × K`, row `3i + d` the derivative of point i's outputs along axis d. The
+    /// tangents go through the same GEMMs as the values, masked by the ReLUs the values switch
+    /// on: three rows per point where finite differences would need six forwards of the whole
+    /// cloud.
     fn tangents(&self, pts: &[[f32; 3]]) -> Vec<f32> {
         let m = pts.len();
         let mut h: Vec<f32> = pts.iter().flatten().copied().collect();
