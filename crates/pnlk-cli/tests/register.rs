@@ -433,6 +433,33 @@ fn scan_to_model_registration_from_the_command_line() {
         v["stages"]["icp"]["residual"].as_f64().unwrap().is_finite(),
         "{out}"
     );
+    // With --scan the default model is the built-in partial-view one.
+    let e = PoseError::between(&transform(&out), &truth);
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "register --scan --refine icp: {e:?}: {out}"
+    );
+    // The whole-shape model by name; a name that is neither a file nor a built-in model.
+    let out = ok(&[
+        "register",
+        s(&scan),
+        s(&model),
+        "--scan",
+        "--model",
+        "built-in",
+        "--json",
+    ]);
+    assert!(transform(&out).translation.iter().all(|v| v.is_finite()));
+    let o = pnlk(&[
+        "register",
+        s(&scan),
+        s(&model),
+        "--scan",
+        "--model",
+        "no-such-model",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-model"));
 
     // A sensor given wrong, or inside the object, is named.
     let o = pnlk(&["register", s(&scan), s(&model), "--scan", "--sensor", "1,2"]);

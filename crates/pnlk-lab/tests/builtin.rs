@@ -248,6 +248,7 @@ fn both_ways_find_more_basins_from_large_angles() {
                 (Directions::Both, &mut both),
                 (Directions::Auto, &mut auto),
             ] {
+                // The loop's directions alone: no orientation search, no overlap stage.
                 let opts = RegisterOptions {
                     points: 0,
                     lk: LkConfig {
@@ -255,6 +256,11 @@ fn both_ways_find_more_basins_from_large_angles() {
                         directions,
                         ..LkConfig::default()
                     },
+                    search: pnlk::search::SearchConfig {
+                        mode: pnlk::search::SearchMode::Off,
+                        ..Default::default()
+                    },
+                    overlap: pnlk::overlap::OverlapMode::Off,
                     ..RegisterOptions::default()
                 };
                 let r = register(&net, &pair.source, &template, &opts).unwrap();

@@ -102,6 +102,7 @@ fn scan_dict<'py>(
     d.set_item("residual", r.residual)?;
     d.set_item("elapsed_ms", r.elapsed.as_secs_f64() * 1e3)?;
     d.set_item("status", r.status())?;
+    d.set_item("searched", r.searched)?;
     fit_items(&d, &r.fit)?;
     Ok(d)
 }
@@ -160,7 +161,7 @@ fn register_scan<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let lk = a.lk_config()?;
     let points = pnlk::scan::points_per_pass(a.points);
-    let opts = a.scan_options(points, None)?;
+    let opts = a.scan_options(points)?;
     let coarse = py
         .detach(|| pnlk::scan::register_scan(net, scan, model, (&lk, 1), &opts))
         .map_err(errors::geom)?;
@@ -168,9 +169,8 @@ fn register_scan<'py>(
         return scan_dict(py, &coarse);
     }
     let cfg = pnlk::scan::refine_config(a.refine_method()?, a.refine_max_distance);
-    let opts = a.scan_options(points, Some(coarse.transform))?;
     let refined = py
-        .detach(|| pnlk::scan::icp_scan(scan, model, &cfg, &opts))
+        .detach(|| pnlk::scan::refine_scan(scan, model, &coarse, &cfg, &opts))
         .map_err(errors::geom)?;
     let d = scan_dict(py, &refined)?;
     let stages = PyDict::new(py);

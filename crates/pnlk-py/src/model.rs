@@ -33,11 +33,24 @@ impl Model {
 
 #[pymethods]
 impl Model {
-    /// The model built into pnlk (trained by `pnlk train lk` on procedural shapes).
+    /// A model built into pnlk: `"built-in"` (trained by `pnlk train lk` on procedural
+    /// shapes) or `"partial"` (that one fine-tuned on partial views, for `scan=True`).
     #[staticmethod]
-    fn builtin() -> PyResult<Self> {
-        let loaded = pnlk::builtin::model().map_err(errors::checkpoint)?;
-        Self::new(loaded, "built-in".into())
+    #[pyo3(signature = (name = "built-in"))]
+    fn builtin(name: &str) -> PyResult<Self> {
+        let loaded = pnlk::builtin::by_name(name)
+            .ok_or_else(|| {
+                errors::setting(
+                    "name",
+                    format!(
+                        "{name:?} is not a built-in model ({:?} or {:?})",
+                        pnlk::builtin::DEFAULT_NAME,
+                        pnlk::builtin::PARTIAL_NAME
+                    ),
+                )
+            })?
+            .map_err(errors::checkpoint)?;
+        Self::new(loaded, name.into())
     }
 
     /// Reads a model file. `pooling` applies to reference checkpoints, which do not record

@@ -113,8 +113,8 @@ impl RegisterArgs {
         }
     }
 
-    /// Scan-to-model settings, `points` per pass, from `init` when given.
-    pub fn scan_options(&self, points: usize, init: Option<Se3>) -> PyResult<ScanOptions> {
+    /// Scan-to-model settings, `points` per pass.
+    pub fn scan_options(&self, points: usize) -> PyResult<ScanOptions> {
         if self.sensor.iter().any(|v| !v.is_finite()) {
             return Err(errors::setting("sensor", "NaN or infinite coordinates"));
         }
@@ -123,8 +123,8 @@ impl RegisterArgs {
             passes: self.passes,
             points,
             seed: self.seed,
-            init,
             keep_start: self.keep_start,
+            search: spelled::<SearchMode>("search", &self.search)?,
             ..ScanOptions::default()
         })
     }

@@ -94,6 +94,7 @@ def test_scan_onto_a_model_equals_the_cli(pnlk_bin, tmp_path):
     cli = cli_json(pnlk_bin, "register", s, m, "--scan", "--refine", "icp")
     assert np.abs(r.transform - np.array(cli["transform"])).max() < 1e-6
     assert r.passes == cli["passes"]
+    assert r.searched == cli["searched"]
     rot, trans = pose_error(r.transform, np.linalg.inv(to_sensor))
     assert rot < 5.0 and trans < 0.05, (rot, trans)
 

@@ -14,6 +14,7 @@ use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
+use crate::search::SearchMode;
 use pnlk_geom::partial::seen_from;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
@@ -61,6 +62,38 @@ pub fn refine_config(method: crate::icp::IcpMethod, max_distance: Option<f64>) -
     }
 }
 
+/// Refines a scan registration `coarse` by ICP passes ([`icp_scan`] with `cfg`, no turned
+/// starts): from `coarse` and from the start of `opts` (its `init`, else the centred start),
+/// keeping the one that lays the scan on the model better, so that PointNetLK's result never
+/// leaves ICP worse off than ICP alone.
+pub fn refine_scan(
+    scan: &PointCloud,
+    model: &PointCloud,
+    coarse: &ScanRegistration,
+    cfg: &IcpConfig,
+    opts: &ScanOptions,
+) -> Result<ScanRegistration, GeomError> {
+    let local = ScanOptions {
+        search: SearchMode::Off,
+        ..*opts
+    };
+    let from_coarse = icp_scan(
+        scan,
+        model,
+        cfg,
+        &ScanOptions {
+            init: Some(coarse.transform),
+            ..local
+        },
+    )?;
+    let from_start = icp_scan(scan, model, cfg, &local)?;
+    Ok(if from_start.fit.confidence > from_coarse.fit.confidence {
+        from_start
+    } else {
+        from_coarse
+    })
+}
+
 /// Settings of scan-to-model registration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScanOptions {
@@ -81,6 +114,9 @@ pub struct ScanOptions {
     /// Keep the start when it lays the scan on the model better than the result does
     /// ([`crate::fit`]).
     pub keep_start: bool,
+    /// Whether to try turned starts too: `auto` where the passes from the start leave fewer
+    /// than [`crate::fit::SOLVED_INLIER_FRACTION`] of the scan on the model.
+    pub search: SearchMode,
 }
 
 impl Default for ScanOptions {
@@ -93,6 +129,7 @@ impl Default for ScanOptions {
             seed: 0,
             init: None,
             keep_start: true,
+            search: SearchMode::Auto,
         }
     }
 }
@@ -114,6 +151,8 @@ pub struct ScanRegistration {
     pub fit: Fit,
     /// Whether the start was kept because it scored better than the passes' result.
     pub kept_start: bool,
+    /// Whether turned starts were tried ([`ScanOptions::search`]).
+    pub searched: bool,
     /// Wall time.
     pub elapsed: Duration,
 }
@@ -131,7 +170,8 @@ impl ScanRegistration {
 }
 
 /// Registers `scan` onto `model` with PointNetLK, `updates` updates of the loop `lk` per
-/// visibility pass.
+/// visibility pass, and once the passes end the whole loop `lk` (both ways, as
+/// [`crate::register::register`] runs it) between the scan and the model's visible part.
 pub fn register_scan<F: FeatureExtractor + ?Sized>(
     net: &F,
     scan: &PointCloud,
@@ -143,7 +183,7 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
         max_iterations: updates.max(1),
         ..*lk
     };
-    passes(scan, model, opts, |visible, moved| {
+    let step = |visible: &[[f32; 3]], moved: &[[f32; 3]]| {
         let t = prepare_template(net, visible, &cfg)?;
         let r = register_batch(net, &[(&t, moved)], &cfg)?.remove(0);
         match r.status {
@@ -155,7 +195,27 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
             )),
             _ => Ok((r.transform, r.residual)),
         }
-    })
+    };
+    let whole_loop = |visible: &[[f32; 3]], _: &[[f32; 3]], moved: &[[f32; 3]]| {
+        let o = crate::register::RegisterOptions {
+            lk: *lk,
+            points: 0,
+            overlap: crate::overlap::OverlapMode::Off,
+            search: crate::search::SearchConfig {
+                mode: SearchMode::Off,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let r = crate::register::register(
+            net,
+            &PointCloud::new(moved.to_vec()),
+            &PointCloud::new(visible.to_vec()),
+            &o,
+        )?;
+        Ok((r.transform, r.lk.residual))
+    };
+    scan_loop(scan, model, opts, &step, &whole_loop)
 }
 
 /// Registers `scan` onto `model` with ICP, `cfg.max_iterations` iterations per visibility
@@ -171,7 +231,7 @@ pub fn icp_scan(
         max_distance: cfg.max_distance.map(|d| d / scale),
         ..*cfg
     };
-    passes(scan, model, opts, |visible, moved| {
+    let step = |visible: &[[f32; 3]], moved: &[[f32; 3]]| {
         let r = icp(
             &PointCloud::new(moved.to_vec()),
             &PointCloud::new(visible.to_vec()),
@@ -179,7 +239,23 @@ pub fn icp_scan(
             &cfg,
         )?;
         Ok((r.transform, r.rmse))
-    })
+    };
+    // The scan lies on the model's surface: near the answer its nearest model points are its
+    // own, so ICP onto the whole model, trimmed little, settles what the passes left.
+    let polish = |_: &[[f32; 3]], whole: &[[f32; 3]], moved: &[[f32; 3]]| {
+        let r = icp(
+            &PointCloud::new(moved.to_vec()),
+            &PointCloud::new(whole.to_vec()),
+            &Se3::identity(),
+            &IcpConfig {
+                max_iterations: POLISH_ITERATIONS,
+                trim: 0.05,
+                ..cfg
+            },
+        )?;
+        Ok((r.transform, r.rmse))
+    };
+    scan_loop(scan, model, opts, &step, &polish)
 }
 
 fn extent(c: &PointCloud) -> Result<f64, GeomError> {
@@ -230,98 +306,254 @@ fn centroid(points: &[[f32; 3]]) -> Result<nalgebra::Vector3<f64>, GeomError> {
     Ok(pnlk_geom::centroid(points)?.into())
 }
 
-/// The visibility loop; `step(visible model points, moved scan)` returns the update that
-/// brings the moved scan onto them, and its residual.
-fn passes(
-    scan: &PointCloud,
-    model: &PointCloud,
-    opts: &ScanOptions,
-    mut step: impl FnMut(&[[f32; 3]], &[[f32; 3]]) -> Result<(Se3, f64), GeomError>,
-) -> Result<ScanRegistration, GeomError> {
-    let start = Instant::now();
-    scan.validate()?;
-    if scan.len() < MIN_SCAN_POINTS {
-        return Err(GeomError::InvalidParameter(format!(
-            "the scan has {} points; scan-to-model registration needs at least {MIN_SCAN_POINTS}",
-            scan.len()
-        )));
-    }
-    if opts.sensor.iter().any(|v| !v.is_finite()) {
-        return Err(GeomError::InvalidParameter(format!(
-            "the sensor position {:?} is not finite",
-            opts.sensor
-        )));
-    }
-    let scale = extent(model)?;
-    let scan_pts = scaled(scan, scale, opts.points, opts.seed)?;
-    // The model densely (visibility halves it), the sensor in the same units.
-    let model_pts = scaled(model, scale, 4 * opts.points, opts.seed.wrapping_add(1))?;
-    flatness(&model_pts)?;
-    let model_box = PointCloud::new(model_pts.clone())
-        .bounding_box()
-        .ok_or(GeomError::EmptyCloud)?;
-    let sensor = opts.sensor.map(|v| v / scale);
-    let mut g = match opts.init {
-        Some(g) => Se3::new(g.rotation, g.translation / scale),
-        None => {
-            let (c, m) = (centroid(&scan_pts)?, centroid(&model_pts)?);
-            Se3::from_translation(m - c)
-        }
-    };
-    let unscaled = |g: &Se3| Se3::new(g.rotation, g.translation * scale);
-    let first = unscaled(&g);
-    let (mut done, mut converged, mut visible_count, mut residual) = (0, false, 0, f64::NAN);
-    for pass in 0..opts.passes.max(1) {
-        let at = g.apply(&nalgebra::Vector3::from(sensor));
-        let inside =
-            (0..3).all(|i| at[i] > model_box.min[i] as f64 && at[i] < model_box.max[i] as f64);
-        if inside {
+/// One visibility pass's move: `step(visible model points, moved scan)` returns the update
+/// that brings the moved scan onto them, and its residual.
+type Step<'a> = dyn Fn(&[[f32; 3]], &[[f32; 3]]) -> Result<(Se3, f64), GeomError> + Sync + 'a;
+
+/// The last move once the passes end: `finish(visible model points, whole model, moved scan)`.
+type Finish<'a> =
+    dyn Fn(&[[f32; 3]], &[[f32; 3]], &[[f32; 3]]) -> Result<(Se3, f64), GeomError> + 'a;
+
+/// Rotations of the search's grid ([`crate::search::grid`]) tried as starts where the passes
+/// from the start do not lay the scan on the model.
+pub const SEARCH_GRID: usize = 24;
+
+/// Passes every search start gets, on [`SEARCH_POINTS`] points, before the best by geometry go on.
+const SEARCH_PASSES: usize = 5;
+
+/// Points of the scan and of the model's visible part per screening pass.
+const SEARCH_POINTS: usize = 256;
+
+/// Screened starts that go on to the full passes.
+const SEARCH_KEEP: usize = 3;
+
+/// Iterations of [`icp_scan`]'s last ICP, onto the whole model.
+const POLISH_ITERATIONS: usize = 30;
+
+/// The scan and the model divided by the model's size, and where the sensor is.
+struct Scene {
+    scale: f64,
+    scan: Vec<[f32; 3]>,
+    model: Vec<[f32; 3]>,
+    model_box: pnlk_geom::BoundingBox,
+    sensor: nalgebra::Vector3<f64>,
+    points: usize,
+    seed: u64,
+}
+
+/// Where a run of passes ended (scaled units).
+#[derive(Clone, Copy)]
+struct Passed {
+    g: Se3,
+    passes: usize,
+    converged: bool,
+    visible: usize,
+    residual: f64,
+}
+
+impl Scene {
+    fn new(scan: &PointCloud, model: &PointCloud, opts: &ScanOptions) -> Result<Self, GeomError> {
+        scan.validate()?;
+        if scan.len() < MIN_SCAN_POINTS {
             return Err(GeomError::InvalidParameter(format!(
-                "the sensor is inside the model's bounding box at the estimate (pass {}): put it \
-                 where the scan was taken from, outside the object (--sensor X,Y,Z, scan frame)",
-                pass + 1
+                "the scan has {} points; scan-to-model registration needs at least {MIN_SCAN_POINTS}",
+                scan.len()
             )));
         }
-        let mut visible = seen_from(&model_pts, [at[0], at[1], at[2]])?;
+        if opts.sensor.iter().any(|v| !v.is_finite()) {
+            return Err(GeomError::InvalidParameter(format!(
+                "the sensor position {:?} is not finite",
+                opts.sensor
+            )));
+        }
+        let scale = extent(model)?;
+        // The model densely (visibility halves it), the sensor in the same units.
+        let model_pts = scaled(model, scale, 4 * opts.points, opts.seed.wrapping_add(1))?;
+        flatness(&model_pts)?;
+        let model_box = PointCloud::new(model_pts.clone())
+            .bounding_box()
+            .ok_or(GeomError::EmptyCloud)?;
+        Ok(Self {
+            scale,
+            scan: scaled(scan, scale, opts.points, opts.seed)?,
+            model: model_pts,
+            model_box,
+            sensor: nalgebra::Vector3::from(opts.sensor.map(|v| v / scale)),
+            points: opts.points,
+            seed: opts.seed,
+        })
+    }
+
+    fn unscaled(&self, g: &Se3) -> Se3 {
+        Se3::new(g.rotation, g.translation * self.scale)
+    }
+
+    /// The model's points that the sensor sees with the scan at `g` (at most `cap`, 0: all);
+    /// an error where the sensor is inside the model or sees too little of it.
+    fn visible(&self, g: &Se3, cap: usize, seed: u64) -> Result<Vec<[f32; 3]>, GeomError> {
+        let at = g.apply(&self.sensor);
+        let b = &self.model_box;
+        if (0..3).all(|i| at[i] > b.min[i] as f64 && at[i] < b.max[i] as f64) {
+            return Err(GeomError::InvalidParameter(
+                "the sensor is inside the model's bounding box at the estimate: put it where the \
+                 scan was taken from, outside the object (--sensor X,Y,Z, scan frame)"
+                    .into(),
+            ));
+        }
+        let visible = seen_from(&self.model, [at[0], at[1], at[2]])?;
         if visible.len() < MIN_SCAN_POINTS {
             return Err(GeomError::InvalidParameter(format!(
                 "the sensor sees {} points of the model; it needs at least {MIN_SCAN_POINTS}",
                 visible.len()
             )));
         }
-        if opts.points > 0 && visible.len() > opts.points {
-            visible = PointCloud::new(visible)
-                .resample(
-                    opts.points,
-                    &mut rng(opts.seed.wrapping_add(2 + pass as u64)),
-                )?
+        if cap > 0 && visible.len() > cap {
+            return Ok(PointCloud::new(visible)
+                .resample(cap, &mut rng(seed))?
                 .points()
-                .to_vec();
+                .to_vec());
         }
-        let moved: Vec<[f32; 3]> = scan_pts.iter().map(|p| g.apply_f32(*p)).collect();
-        let (delta, r) = step(&visible, &moved)?;
-        g = delta * g;
-        done = pass + 1;
-        visible_count = visible.len();
-        residual = r;
-        if delta.angle_deg().to_radians() < opts.tolerance
-            && delta.translation.norm() < opts.tolerance
-        {
-            converged = true;
-            break;
+        Ok(visible)
+    }
+
+    /// `g` with its translation replaced by the one that puts the moved scan's centroid on
+    /// that of the model's visible part (the whole model's centroid lies behind a partial
+    /// scan's), taken twice since the visible part depends on where the sensor is.
+    fn centred(&self, g: Se3) -> Result<Se3, GeomError> {
+        let c = g.rotation * centroid(&self.scan)?;
+        let mut g = Se3::new(g.rotation, centroid(&self.model)? - c);
+        for _ in 0..2 {
+            let seen = self.visible(&g, 0, self.seed)?;
+            g = Se3::new(g.rotation, centroid(&seen)? - c);
+        }
+        Ok(g)
+    }
+
+    /// Up to `passes` visibility passes from `g` on `scan` (the scene's scan or a subset),
+    /// the visible part capped at `cap` points.
+    fn passes(
+        &self,
+        mut g: Se3,
+        scan: &[[f32; 3]],
+        (passes, cap): (usize, usize),
+        tolerance: f64,
+        step: &Step,
+    ) -> Result<Passed, GeomError> {
+        let mut out = Passed {
+            g,
+            passes: 0,
+            converged: false,
+            visible: 0,
+            residual: f64::NAN,
+        };
+        for pass in 0..passes.max(1) {
+            let visible = self.visible(&g, cap, self.seed.wrapping_add(2 + pass as u64))?;
+            let moved: Vec<[f32; 3]> = scan.iter().map(|p| g.apply_f32(*p)).collect();
+            let (delta, r) = step(&visible, &moved)?;
+            g = delta * g;
+            out = Passed {
+                g,
+                passes: pass + 1,
+                converged: delta.angle_deg().to_radians() < tolerance
+                    && delta.translation.norm() < tolerance,
+                visible: visible.len(),
+                residual: r,
+            };
+            if out.converged {
+                break;
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The visibility loop ([`ScanOptions`]): passes from the start; where they leave the scan
+/// off the model and the search applies, passes from [`SEARCH_GRID`] turned starts too, the
+/// best by geometry kept; then `finish` once on the final visible part.
+fn scan_loop(
+    scan: &PointCloud,
+    model: &PointCloud,
+    opts: &ScanOptions,
+    step: &Step,
+    finish: &Finish,
+) -> Result<ScanRegistration, GeomError> {
+    use rayon::prelude::*;
+    let started = Instant::now();
+    let scene = Scene::new(scan, model, opts)?;
+    let scorer = FitScorer::new(scan, model, opts.seed)?;
+    let fit = |g: &Se3| scorer.fit(&scene.unscaled(g));
+    let g0 = match opts.init {
+        Some(g) => Se3::new(g.rotation, g.translation / scene.scale),
+        None => scene.centred(Se3::identity())?,
+    };
+    let full = (opts.passes, scene.points);
+    let mut best = scene.passes(g0, &scene.scan, full, opts.tolerance, step)?;
+    let mut best_fit = fit(&best.g);
+    let mut searched = false;
+    if opts.search.applies(&best_fit) {
+        searched = true;
+        let few = crate::search::seeded_subset(&scene.scan, SEARCH_POINTS, opts.seed ^ 0x5CA7);
+        // A turned start can put the sensor inside the model or show it too little of it
+        // (a sensor near the object): such starts drop out instead of failing the pair.
+        let starts: Vec<Se3> = crate::search::grid(SEARCH_GRID)
+            .into_iter()
+            .filter_map(|r| {
+                scene
+                    .centred(Se3::new(r, nalgebra::Vector3::zeros()) * g0)
+                    .ok()
+            })
+            .collect();
+        let mut screened: Vec<(f64, Se3)> = starts
+            .par_iter()
+            .filter_map(|g| {
+                let screening = (SEARCH_PASSES, SEARCH_POINTS);
+                let p = scene
+                    .passes(*g, &few, screening, opts.tolerance, step)
+                    .ok()?;
+                Some((fit(&p.g).confidence, p.g))
+            })
+            .collect();
+        screened.sort_by(|a, b| b.0.total_cmp(&a.0));
+        screened.truncate(SEARCH_KEEP);
+        let continued: Vec<Passed> = screened
+            .par_iter()
+            .filter_map(|(_, g)| {
+                scene
+                    .passes(*g, &scene.scan, full, opts.tolerance, step)
+                    .ok()
+            })
+            .collect();
+        for c in continued {
+            let f = fit(&c.g);
+            if f.confidence > best_fit.confidence {
+                (best, best_fit) = (c, f);
+            }
         }
     }
-    let result = unscaled(&g);
-    let checked =
-        FitScorer::new(scan, model, opts.seed)?.check(&result, opts.keep_start.then_some(&first));
+    {
+        let visible = scene.visible(&best.g, scene.points, scene.seed)?;
+        let moved: Vec<[f32; 3]> = scene.scan.iter().map(|p| best.g.apply_f32(*p)).collect();
+        // The passes' result stands where the last step fails or scores lower.
+        if let Ok((delta, r)) = finish(&visible, &scene.model, &moved) {
+            let g = delta * best.g;
+            if fit(&g).confidence >= best_fit.confidence {
+                best.g = g;
+                best.residual = r;
+            }
+        }
+    }
+    let result = scene.unscaled(&best.g);
+    let first = scene.unscaled(&g0);
+    let checked = scorer.check(&result, opts.keep_start.then_some(&first));
     Ok(ScanRegistration {
         transform: checked.transform,
         fit: checked.fit,
         kept_start: checked.kept_start,
-        passes: done,
-        converged,
-        visible: visible_count,
-        residual,
-        elapsed: start.elapsed(),
+        searched,
+        passes: best.passes,
+        converged: best.converged,
+        visible: best.visible,
+        residual: best.residual,
+        elapsed: started.elapsed(),
     })
 }

@@ -188,7 +188,8 @@ pub struct SearchOutcome {
     pub elapsed: Duration,
 }
 
-fn seeded_subset(points: &[[f32; 3]], n: usize, seed: u64) -> Vec<[f32; 3]> {
+/// Up to `n` of `points`, drawn with `seed` (all of them when there are no more).
+pub(crate) fn seeded_subset(points: &[[f32; 3]], n: usize, seed: u64) -> Vec<[f32; 3]> {
     if points.len() <= n {
         return points.to_vec();
     }

@@ -87,3 +87,63 @@ fn pointnetlk_runs_the_visibility_loop_and_bad_scans_are_named() {
     let e = register_scan(net, &scan, &flat, (&lk, 1), &ScanOptions::default()).unwrap_err();
     assert!(e.to_string().contains("flat"), "{e}");
 }
+
+#[test]
+fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
+    use pnlk::search::SearchMode;
+    let (scan, model, truth) = scan_and_model(150.0, 3);
+    let cfg = IcpConfig {
+        method: IcpMethod::PointToPlane,
+        max_iterations: 3,
+        trim: 0.2,
+        ..IcpConfig::default()
+    };
+    let local = ScanOptions {
+        search: SearchMode::Off,
+        ..ScanOptions::default()
+    };
+    let r = icp_scan(&scan, &model, &cfg, &local).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(
+        !r.searched && e.rotation_deg > 20.0,
+        "{e:?}: local passes alone"
+    );
+    let r = icp_scan(&scan, &model, &cfg, &ScanOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(
+        r.searched,
+        "the passes from the start did not lay the scan on the model"
+    );
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "{e:?} with turned starts"
+    );
+    assert!(r.fit.solved(), "{:?}", r.fit);
+    // PointNetLK's loop (which searches the same way where its passes fail) finds the basin;
+    // the last few hundredths of translation are what `--refine icp` is for.
+    let net = pnlk::builtin::network().unwrap();
+    let lk = pnlk::lk::LkConfig::default();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(
+        e.rotation_deg < 5.0 && e.translation < 0.05,
+        "{e:?} PointNetLK with turned starts"
+    );
+}
+
+#[test]
+fn the_built_in_partial_model_places_a_scan() {
+    assert_ne!(
+        pnlk::builtin::PARTIAL_MODEL_BYTES,
+        pnlk::builtin::MODEL_BYTES,
+        "two different models"
+    );
+    let net = pnlk::builtin::partial_network().unwrap();
+    let (scan, model, truth) = scan_and_model(20.0, 4);
+    let lk = pnlk::lk::LkConfig::default();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    // PointNetLK alone places a scan's rotation well and its translation within a few
+    // hundredths (0.035 here); `--refine icp` settles the rest.
+    assert!(e.rotation_deg < 2.0 && e.translation < 0.05, "{e:?}");
+}

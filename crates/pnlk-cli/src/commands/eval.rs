@@ -313,8 +313,8 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
 /// Several models, each a set of rows.
 #[derive(clap::Args)]
 pub struct ModelList {
-    /// Models (pnlk files or reference checkpoints), each a set of PointNetLK rows; default:
-    /// the built-in one.
+    /// Models (pnlk files, reference checkpoints, or `built-in` / `partial`), each a set of
+    /// PointNetLK rows; default: the built-in one (`eval partial`: both built-in ones).
     #[arg(long = "model", value_name = "PATH")]
     models: Vec<PathBuf>,
 }
@@ -323,8 +323,16 @@ pub struct ModelList {
 fn load_models(
     list: &ModelList,
 ) -> anyhow::Result<Vec<(String, pnlk::model::Pooling, FusedPointNet)>> {
+    load_models_or(list, &[pnlk::builtin::DEFAULT_NAME])
+}
+
+/// [`load_models`] with `defaults` (built-in names) when none is named.
+fn load_models_or(
+    list: &ModelList,
+    defaults: &[&str],
+) -> anyhow::Result<Vec<(String, pnlk::model::Pooling, FusedPointNet)>> {
     let paths: Vec<Option<PathBuf>> = if list.models.is_empty() {
-        vec![None]
+        defaults.iter().map(|d| Some(PathBuf::from(d))).collect()
     } else {
         list.models.iter().cloned().map(Some).collect()
     };
@@ -475,14 +483,22 @@ fn views(a: ViewsArgs) -> anyhow::Result<EvalReport> {
 fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
     use pnlk_lab::eval::partial::{PartialConfig, PartialMethod};
     let c = &a.common;
-    let nets: Vec<(String, FusedPointNet)> = load_models(&a.models)?
+    let defaults = [pnlk::builtin::DEFAULT_NAME, pnlk::builtin::PARTIAL_NAME];
+    let nets: Vec<(String, FusedPointNet)> = load_models_or(&a.models, &defaults)?
         .into_iter()
         .map(|(name, _, net)| (name, net))
         .collect();
     let lk = c.lk.lk();
     let mut methods = vec![
         ("ICP point-to-plane".to_string(), PartialMethod::Icp),
-        ("ICP scan-to-model".to_string(), PartialMethod::ScanIcp),
+        (
+            "ICP scan-to-model".to_string(),
+            PartialMethod::ScanIcp(pnlk::search::SearchMode::Off),
+        ),
+        (
+            "ICP scan-to-model, searched".to_string(),
+            PartialMethod::ScanIcp(pnlk::search::SearchMode::Auto),
+        ),
     ];
     for (name, net) in &nets {
         methods.push((format!("PointNetLK ({name})"), PartialMethod::Lk(net, lk)));

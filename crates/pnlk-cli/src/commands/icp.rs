@@ -97,7 +97,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let model = ScanArgs::model(&a.load.load(&a.template)?, 0)?;
         let opts = pnlk::scan::ScanOptions {
             keep_start: !a.no_keep_start,
-            ..a.scan.options(a.points, 0, init)?
+            // ICP stays the local method the paper compares with.
+            ..a.scan
+                .options(a.points, 0, init, pnlk::search::SearchMode::Off)?
         };
         let cfg = a.icp.config(a.max_iter.min(5));
         let r = pnlk::scan::icp_scan(&source, &model, &cfg, &opts).map_err(|e| {

@@ -105,12 +105,14 @@ pub struct ScanArgs {
 }
 
 impl ScanArgs {
-    /// The library settings, `points` per cloud and pass, from `init` when given.
+    /// The library settings, `points` per cloud and pass, from `init` when given, with turned
+    /// starts per `search`.
     pub fn options(
         &self,
         points: usize,
         seed: u64,
         init: Option<pnlk_geom::Se3>,
+        search: pnlk::search::SearchMode,
     ) -> anyhow::Result<pnlk::scan::ScanOptions> {
         let [x, y, z] = self.sensor[..] else {
             anyhow::bail!(
@@ -124,6 +126,7 @@ impl ScanArgs {
             points,
             seed,
             init,
+            search,
             ..Default::default()
         })
     }
@@ -135,7 +138,7 @@ impl ScanArgs {
 }
 
 /// A scan registration's JSON fields (`transform`, `passes`, `converged`, `visible`,
-/// `residual`, `elapsed_ms`).
+/// `residual`, `elapsed_ms`, `searched`, the fit).
 pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
     serde_json::json!({
         "transform": pnlk_io::transform::to_json_rows(&r.transform),
@@ -148,6 +151,7 @@ pub fn scan_json(r: &pnlk::scan::ScanRegistration) -> serde_json::Value {
         "confidence": r.fit.confidence,
         "inlier_fraction": r.fit.inlier_fraction,
         "trimmed_distance": r.fit.trimmed_distance,
+        "searched": r.searched,
     })
 }
 

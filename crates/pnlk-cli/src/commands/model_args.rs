@@ -1,6 +1,7 @@
 //! Choosing a model on the command line.
 
 use anyhow::Context;
+use pnlk::builtin::{DEFAULT_NAME, PARTIAL_NAME};
 use pnlk::checkpoint::{LoadedModel, load_model};
 use pnlk::model::{PointNetConfig, Pooling};
 use std::path::PathBuf;
@@ -10,8 +11,9 @@ use std::path::PathBuf;
 pub struct ModelArgs {
     /// The model: a pnlk model file, or a PointNetLK checkpoint (learning3d / original /
     /// Revisited; safetensors, or a PyTorch .pth/.t7, zip or legacy, read without executing
-    /// anything).
-    /// Default: the built-in model, trained by `pnlk train lk` on pnlk's procedural shapes.
+    /// anything), or a built-in one by name: `built-in` (trained by `pnlk train lk` on pnlk's
+    /// procedural shapes) or `partial` (that one fine-tuned on partial views, for --scan).
+    /// Default: `built-in`, and `partial` with --scan.
     #[arg(long, value_name = "PATH")]
     pub model: Option<PathBuf>,
     /// Pooling of a reference checkpoint, which does not record it (pnlk models carry theirs).
@@ -20,22 +22,40 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// The name to report: the file, or "built-in".
+    /// The name to report: the file, or the built-in model's name.
     pub fn name(&self) -> String {
         self.model
             .as_ref()
-            .map_or_else(|| "built-in".to_string(), |p| p.display().to_string())
+            .map_or_else(|| DEFAULT_NAME.to_string(), |p| p.display().to_string())
     }
 
     /// Loads the model given, or the built-in one.
     pub fn load(&self) -> anyhow::Result<LoadedModel> {
-        let Some(path) = self.model.as_ref() else {
-            return pnlk::builtin::model().context("the built-in model does not load");
-        };
-        let base = PointNetConfig {
-            pooling: self.pooling,
-            ..PointNetConfig::default()
-        };
-        load_model(path, &base).with_context(|| format!("cannot load the model {}", path.display()))
+        load_named(
+            self.model.as_deref().unwrap_or(DEFAULT_NAME.as_ref()),
+            self.pooling,
+        )
     }
+
+    /// Loads the model given, or the built-in partial-view one (with --scan).
+    pub fn load_for_scans(&self) -> anyhow::Result<LoadedModel> {
+        load_named(
+            self.model.as_deref().unwrap_or(PARTIAL_NAME.as_ref()),
+            self.pooling,
+        )
+    }
+}
+
+/// A built-in model by name ([`pnlk::builtin::by_name`]), else the file.
+fn load_named(path: &std::path::Path, pooling: Pooling) -> anyhow::Result<LoadedModel> {
+    if let Some(name) = path.to_str()
+        && let Some(loaded) = pnlk::builtin::by_name(name)
+    {
+        return loaded.with_context(|| format!("the built-in model {name} does not load"));
+    }
+    let base = PointNetConfig {
+        pooling,
+        ..PointNetConfig::default()
+    };
+    load_model(path, &base).with_context(|| format!("cannot load the model {}", path.display()))
 }

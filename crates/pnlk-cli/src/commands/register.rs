@@ -62,7 +62,9 @@ pub struct Args {
     /// that lays the source best on the template by geometry then run as the full loop.
     /// `auto` (default) searches only when fewer than 98% of the source points land on the
     /// template after the plain loop; `full` always, keeping the better; `off` never
-    /// (JSON: "search").
+    /// (JSON: "search"). With --scan: the 24 grid rotations as starts of the visibility
+    /// passes where the passes from the start fail (JSON: "searched"; --search-grid does not
+    /// apply).
     #[arg(long, default_value = "auto", value_parser = super::spelled::<SearchMode>())]
     search: SearchMode,
     /// Rotations of the search's grid (1 to 4096; the four principal-axis alignments come on
@@ -324,7 +326,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 fn scan(a: Args) -> anyhow::Result<()> {
     let scan = a.load.load(&a.source)?.cloud;
     let model_cloud = ScanArgs::model(&a.load.load(&a.template)?, a.seed)?;
-    let model = a.model.load()?;
+    let model = a.model.load_for_scans()?;
     let net = FusedPointNet::new(&model.weights)?;
     let lk = LkConfig {
         xtol: a.xtol,
@@ -339,14 +341,13 @@ fn scan(a: Args) -> anyhow::Result<()> {
         )
     };
     let points = pnlk::scan::points_per_pass(a.points);
-    let opts = a.scan.options(points, a.seed, None)?;
+    let opts = a.scan.options(points, a.seed, None, a.search)?;
     let coarse =
         pnlk::scan::register_scan(&net, &scan, &model_cloud, (&lk, 1), &opts).map_err(fail)?;
     let refined = match a.refine {
         Some(Refine::Icp) => {
             let cfg = pnlk::scan::refine_config(a.refine_method, a.refine_max_distance);
-            let opts = a.scan.options(points, a.seed, Some(coarse.transform))?;
-            Some(pnlk::scan::icp_scan(&scan, &model_cloud, &cfg, &opts).map_err(fail)?)
+            Some(pnlk::scan::refine_scan(&scan, &model_cloud, &coarse, &cfg, &opts).map_err(fail)?)
         }
         None => None,
     };

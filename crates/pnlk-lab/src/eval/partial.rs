@@ -14,6 +14,7 @@ use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
 use pnlk::register::{RegisterOptions, register};
 use pnlk::scan::{ScanOptions, icp_scan, register_scan};
+use pnlk::search::SearchMode;
 use pnlk_geom::partial::{random_sensor, seen_from};
 use pnlk_geom::perturb::TestPerturbation;
 use pnlk_geom::{PointCloud, Se3, rng};
@@ -54,11 +55,13 @@ impl Default for PartialConfig {
 pub enum PartialMethod<'a> {
     /// Point-to-plane ICP from the centroid alignment, the two clouds as they are.
     Icp,
-    /// Trimmed point-to-plane ICP with visibility passes.
-    ScanIcp,
+    /// Trimmed point-to-plane ICP with visibility passes, from the start alone or (`auto`)
+    /// with turned starts where that fails ([`ScanOptions::search`]).
+    ScanIcp(SearchMode),
     /// PointNetLK on the two clouds as they are (`register`, both ways).
     Lk(&'a dyn FeatureExtractor, LkConfig),
-    /// PointNetLK with visibility passes, then (when `true`) trimmed ICP passes from it.
+    /// PointNetLK with visibility passes (turned starts where the start fails), then (when
+    /// `true`) trimmed ICP passes from its result.
     ScanLk(&'a dyn FeatureExtractor, LkConfig, bool),
 }
 
@@ -91,7 +94,9 @@ impl PartialMethod<'_> {
                 let init = centroid_alignment(scan, model)?;
                 icp(scan, model, &init, &icp_config(50))?.transform
             }
-            PartialMethod::ScanIcp => icp_scan(scan, model, &icp_config(3), &opts)?.transform,
+            PartialMethod::ScanIcp(search) => {
+                icp_scan(scan, model, &icp_config(3), &ScanOptions { search, ..opts })?.transform
+            }
             PartialMethod::Lk(net, lk) => {
                 let o = RegisterOptions {
                     lk: LkConfig {
@@ -112,11 +117,7 @@ impl PartialMethod<'_> {
             PartialMethod::ScanLk(net, lk, refine) => {
                 let coarse = register_scan(net, scan, model, (&lk, 1), &opts)?;
                 if refine {
-                    let again = ScanOptions {
-                        init: Some(coarse.transform),
-                        ..opts
-                    };
-                    icp_scan(scan, model, &icp_config(3), &again)?.transform
+                    pnlk::scan::refine_scan(scan, model, &coarse, &icp_config(3), &opts)?.transform
                 } else {
                     coarse.transform
                 }

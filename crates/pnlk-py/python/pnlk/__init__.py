@@ -112,7 +112,7 @@ class ScanRegistration:
     ``transform`` maps the scan onto the model; ``passes`` counts the visibility passes,
     ``visible`` the model points the sensor sees at the estimate; ``residual`` is the last
     pass's (the feature residual, or ICP's RMSE after ``refine="icp"``, whose stages are then
-    under ``stages``).
+    under ``stages``); ``searched`` says whether turned starts were tried (``search``).
     """
 
     transform: np.ndarray
@@ -122,6 +122,7 @@ class ScanRegistration:
     residual: float
     elapsed_ms: float
     status: str
+    searched: bool
     confidence: float
     inlier_fraction: float
     trimmed_distance: float
@@ -213,14 +214,14 @@ def _number(name: str, value: Any, optional: bool = False) -> Optional[float]:
     return v
 
 
-@functools.lru_cache(maxsize=1)
-def _builtin() -> Model:
-    return Model.builtin()
+@functools.lru_cache(maxsize=2)
+def _builtin(name: str = "built-in") -> Model:
+    return Model.builtin(name)
 
 
-def _model(model: ModelLike) -> Model:
+def _model(model: ModelLike, default: str = "built-in") -> Model:
     if model is None:
-        return _builtin()
+        return _builtin(default)
     if isinstance(model, Model):
         return model
     if isinstance(model, (str, os.PathLike)):
@@ -303,7 +304,9 @@ def register(
     ``scan=True``: ``source`` is a partial scan in the sensor's frame (the sensor at
     ``sensor``), ``template`` a model of the whole object (a mesh file is sampled densely);
     each of at most ``passes`` passes takes the model's part the sensor sees and moves the
-    scan one step toward it. Returns a :class:`ScanRegistration`.
+    scan one step toward it (with ``search``, turned starts where the passes fail). The
+    default model is then the built-in partial-view one (``Model.builtin("partial")``).
+    Returns a :class:`ScanRegistration`.
 
     Raises ``ValueError`` for a bad array or setting (wrong shape or dtype, NaN, too few
     points, a degenerate cloud) and ``OSError`` for a file that cannot be read.
@@ -316,7 +319,8 @@ def register(
     )
     what = ("scan", "model") if scan else ("source", "template")
     d = _pnlk.register(
-        _cloud(source, what[0]), _cloud(template, what[1]), _model(model), args
+        _cloud(source, what[0]), _cloud(template, what[1]),
+        _model(model, "partial" if scan else "built-in"), args
     )
     return ScanRegistration._from(d) if scan else Registration._from(d)
 
