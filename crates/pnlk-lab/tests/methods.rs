@@ -77,3 +77,44 @@ fn a_shared_lk_stage_gives_the_estimates_of_separate_runs() {
     assert_eq!(shared[0].transform.to_rows(), refined.to_rows());
     assert!(shared[0].seconds >= shared[1].seconds);
 }
+
+#[test]
+fn object_add_s_forgives_a_half_view_turned_about_the_objects_axis_only() {
+    use pnlk_geom::Se3;
+    use pnlk_geom::metrics::ADD_S_SUCCESS;
+    use pnlk_lab::eval::{object_add_s, relative_add_s};
+    let axis_turn = Se3::new(
+        nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), 2.5).into(),
+        nalgebra::Vector3::zeros(),
+    );
+    // A cylinder about z is its own image under the turn; an assembly of parts is not.
+    for (mesh, symmetric) in [
+        (shapes::cylinder(0.3, 1.0, 64), true),
+        (shapes::asymmetric_assembly(), false),
+    ] {
+        let dense = mesh
+            .sample_surface(10_000, &mut rng(3))
+            .unwrap()
+            .without_normals();
+        let model = dense.resample(1000, &mut rng(4)).unwrap();
+        // The half facing +x, in the model's frame; truth: the identity.
+        let half = pnlk_geom::PointCloud::new(
+            model
+                .points()
+                .iter()
+                .copied()
+                .filter(|p| p[0] > 0.0)
+                .collect(),
+        );
+        let truth = Se3::identity();
+        let object = object_add_s(&model, &dense, &axis_turn, &truth).unwrap();
+        let on_view = relative_add_s((&half, None), &model, &axis_turn, &truth).unwrap();
+        assert!(on_view > 0.1, "the view's own points moved off: {on_view}");
+        if symmetric {
+            assert!(object < ADD_S_SUCCESS / 2.0, "cylinder: {object}");
+        } else {
+            assert!(object > 3.0 * ADD_S_SUCCESS, "assembly: {object}");
+        }
+        assert!(object_add_s(&model, &dense, &truth, &truth).unwrap() < ADD_S_SUCCESS / 2.0);
+    }
+}

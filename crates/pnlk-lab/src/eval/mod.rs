@@ -108,6 +108,26 @@ pub fn relative_add_s(
     Ok(pnlk_geom::metrics::add_s_to(&subset, reference, estimate, truth)? / extent)
 }
 
+/// ADD-S of an object's pose where the source is a partial view of it: the whole `model`
+/// (template frame) placed in the source's frame by the inverse of `estimate` (source →
+/// template), against its `dense` sample placed by the inverse of `truth`, as a share of the
+/// model's largest extent. On the view's own points a half-bottle turned about its axis lands
+/// on the other half and scores as a miss, though the sensor sees the same thing; on the
+/// whole object only the object's own symmetries are forgiven.
+pub fn object_add_s(
+    model: &pnlk_geom::PointCloud,
+    dense: &pnlk_geom::PointCloud,
+    estimate: &Se3,
+    truth: &Se3,
+) -> Result<f64, pnlk_geom::GeomError> {
+    relative_add_s(
+        (model, Some(dense)),
+        model,
+        &estimate.inverse(),
+        &truth.inverse(),
+    )
+}
+
 /// ZYX Euler angles (roll x, pitch y, yaw z) of a rotation, degrees.
 pub fn euler_deg(r: &Matrix3<f64>) -> [f64; 3] {
     let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();

@@ -5,7 +5,7 @@
 //! scan-to-model with visibility passes ([`pnlk::scan`]), told where the sensor was.
 
 use super::output::{EvalReport, Grid, success_tables_by_group};
-use super::{Protocol, RunInfo, Trial, relative_add_s};
+use super::{Protocol, RunInfo, Trial, object_add_s};
 use crate::LabError;
 use crate::eval::angle::Group;
 use crate::eval::methods::centroid_alignment;
@@ -170,7 +170,7 @@ pub fn report(
                     let start = Instant::now();
                     let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
                     let seconds = start.elapsed().as_secs_f64();
-                    let add_s = relative_add_s((&scan, None), &model, &estimate, &igt.inverse())?;
+                    let add_s = object_add_s(&model, dense, &estimate, &igt.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
                         method: name.clone(),
@@ -201,7 +201,9 @@ the sample's centre in a random direction), rotated by the angle about a random 
 {} trials per cell. Methods: point-to-plane ICP (50 iterations) from the centroid alignment; the same with visibility passes \
 (3 trimmed iterations a pass, 20% trimmed); PointNetLK on the two clouds (10 updates, both ways); PointNetLK with visibility \
 passes (one update a pass, at most {} passes), alone and followed by the ICP passes. Scan-to-model methods are told where \
-the sensor was. PointNetLK's loop: {}.",
+the sensor was. PointNetLK's loop: {}. ADD-S here is that of the object's pose: the whole template (the model) placed in the \
+scan's frame by the inverse of the estimate, against the shape's dense 10 000-point sample placed by the truth (a scan's own \
+points would count a half-bottle turned about its axis as a miss).",
         cfg.points,
         cfg.points,
         cfg.max_translation,
