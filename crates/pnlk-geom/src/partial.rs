@@ -10,6 +10,12 @@
 //!   sees, without normals or a mesh. Each point is flipped about a large sphere centred on the
 //!   sensor (`p ↦ p + 2(R − |p|)·p/|p|`); the points whose images lie on the convex hull of the
 //!   images and the sensor are visible. The hull is chull's (a quickhull in Rust).
+//! - [`depth_buffer`]: the same surface at a fraction of the cost (what scan-to-model
+//!   registration re-takes every pass): the points are binned by their direction from the
+//!   sensor, cells a few neighbour spacings wide, and a point is seen where it lies within a
+//!   few spacings of the nearest point of its cell. Written here rather than taken from a
+//!   renderer: it needs no mesh, and a pass costs a few hundred microseconds where the hull's
+//!   costs about a hundred milliseconds on 4000 points.
 //!
 //! Masks keep the cloud's coordinates: the sensor position only decides which points count.
 
@@ -156,6 +162,86 @@ pub fn seen_from(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<[f32; 3]>,
         .zip(&mask)
         .filter(|(_, m)| **m)
         .map(|(p, _)| *p)
+        .collect())
+}
+
+/// [`depth_buffer`]'s cell width, in neighbour spacings at the cloud's mean depth: wide
+/// enough that each cell of a surface facing the sensor holds a point. With these two
+/// settings scan-to-model PointNetLK placed all ten Stanford bunny scans within 8.3° of their
+/// poses; with cells of 2 or 3 spacings (tolerance 3), or the nearest of 3 × 3 cells of 2, 5–7
+/// of 10 within 8°.
+pub const DEPTH_BUFFER_CELL: f64 = 4.0;
+
+/// How far behind the nearest point of its cell a point may lie and still be seen, in
+/// neighbour spacings: a surface slanted to the sensor spans some depth within a cell (a cube's
+/// faces seen along its diagonal need 6 to keep 95% of their points), while the surfaces it
+/// hides lie further back.
+pub const DEPTH_BUFFER_TOLERANCE: f64 = 6.0;
+
+/// What a sensor at `sensor` sees of the surface the cloud samples, by a depth buffer over the
+/// directions from the sensor (module docs); `spacing` is the cloud's typical distance between
+/// neighbouring points. The sensor must be outside the cloud's bounding box.
+pub fn depth_buffer(
+    points: &[[f32; 3]],
+    sensor: [f64; 3],
+    spacing: f64,
+) -> Result<Vec<bool>, GeomError> {
+    use nalgebra::Vector3;
+    if !(spacing > 0.0 && spacing.is_finite()) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the depth buffer needs a positive neighbour spacing (got {spacing})"
+        )));
+    }
+    let depth = distances(points, sensor)?;
+    let cloud = PointCloud::new(points.to_vec());
+    let b = cloud.bounding_box().ok_or(GeomError::EmptyCloud)?;
+    if (0..3).all(|i| sensor[i] > b.min[i] as f64 && sensor[i] < b.max[i] as f64) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the sensor {sensor:?} is inside the cloud's bounding box (from {:?} to {:?}): \
+             a sensor sees a surface from outside",
+            b.min, b.max
+        )));
+    }
+    let s = Vector3::from(sensor);
+    let c: Vector3<f64> = crate::centroid(points)?.into();
+    let w = (c - s).normalize();
+    // Any unit vector off the axis spans the image plane with it.
+    let off = if w.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = w.cross(&off).normalize();
+    let v = w.cross(&u);
+    let mean_depth = depth.iter().sum::<f64>() / depth.len() as f64;
+    let cell = DEPTH_BUFFER_CELL * spacing / mean_depth;
+    let tolerance = DEPTH_BUFFER_TOLERANCE * spacing;
+    // Each point's cell (None: at or behind the sensor's plane, unseen) and depth along the axis.
+    let binned: Vec<Option<((i64, i64), f64)>> = points
+        .iter()
+        .map(|p| {
+            let r = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - s;
+            let z = r.dot(&w);
+            (z > 0.0).then(|| {
+                let key = (
+                    (r.dot(&u) / z / cell).floor() as i64,
+                    (r.dot(&v) / z / cell).floor() as i64,
+                );
+                (key, z)
+            })
+        })
+        .collect();
+    let mut nearest: std::collections::HashMap<(i64, i64), f64> = Default::default();
+    for (key, z) in binned.iter().flatten() {
+        let e = nearest.entry(*key).or_insert(f64::INFINITY);
+        *e = e.min(*z);
+    }
+    // Where no point of the front fell in a cell, what lies behind shows through it; cells
+    // of a few spacings make that rare (the nearest of 3 × 3 cells instead, or cells sized at
+    // the nearest depth, did worse on the bunny scans).
+    Ok(binned
+        .iter()
+        .map(|b| b.is_some_and(|(key, z)| z <= nearest[&key] + tolerance))
         .collect())
 }
 

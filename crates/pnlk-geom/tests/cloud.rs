@@ -3,7 +3,8 @@
 use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, median};
 use pnlk_geom::partial::{
-    SENSOR_SHIFT, depth_mask, hidden_point_removal, hidden_point_removal_with, visibility_mask,
+    SENSOR_SHIFT, depth_buffer, depth_mask, hidden_point_removal, hidden_point_removal_with,
+    visibility_mask,
 };
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{PointCloud, Se3, rng, shapes};
@@ -354,4 +355,81 @@ fn voxel_downsampling_averages_each_voxel() {
     let d = dense.voxel_downsample(0.1).unwrap();
     assert!(d.len() < 1000 && d.len() > 400, "{}", d.len());
     assert!(d.normals().is_some());
+}
+
+/// The median distance from a point to its nearest other one.
+fn spacing(points: &[[f32; 3]]) -> f64 {
+    let tree = pnlk_geom::knn::NearestNeighbors::new(points).unwrap();
+    let mut d: Vec<f64> = points
+        .iter()
+        .map(|p| (tree.k_nearest(p, 2)[1].1 as f64).sqrt())
+        .collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+#[test]
+fn the_depth_buffer_sees_one_cap_of_a_sphere() {
+    let r = 0.5f64;
+    let mut c = shapes::sphere(r as f32, 48, 96)
+        .sample_surface(3000, &mut rng(3))
+        .unwrap();
+    c.centre().unwrap();
+    let d = 3.0 * r;
+    let mask = depth_buffer(c.points(), [0.0, 0.0, d], spacing(c.points())).unwrap();
+    // The cap z > r²/d faces the sensor; the depth buffer's cells blur the horizon, where the
+    // hidden side lies just behind the seen one, and a cell that no front point fell in lets
+    // the back show through: few points of the far half are seen.
+    let cap = r * r / d;
+    let (mut right, mut far, mut far_seen) = (0, 0, 0);
+    for (p, &m) in c.points().iter().zip(&mask) {
+        let z = p[2] as f64;
+        right += usize::from(m == (z > cap));
+        if z < -0.1 {
+            far += 1;
+            far_seen += usize::from(m);
+        }
+    }
+    let n = c.len();
+    assert!(
+        right as f64 >= 0.9 * n as f64,
+        "{right}/{n} classified as the cap"
+    );
+    // (A sensor this near, at three radii, makes the front's cells small: about 9% show through.)
+    assert!(
+        far_seen * 10 <= far,
+        "{far_seen}/{far} of the far half seen"
+    );
+    assert!(
+        depth_buffer(c.points(), [0.0, 0.0, 0.1], 0.03).is_err(),
+        "a sensor inside"
+    );
+    assert!(
+        depth_buffer(c.points(), [0.0, 0.0, d], 0.0).is_err(),
+        "no spacing"
+    );
+}
+
+#[test]
+fn the_depth_buffer_sees_three_faces_of_a_cube_along_its_diagonal() {
+    let c = shapes::cuboid([2.0, 2.0, 2.0])
+        .sample_surface(6000, &mut rng(4))
+        .unwrap();
+    let mask = depth_buffer(c.points(), [4.0, 4.0, 4.0], spacing(c.points())).unwrap();
+    let on_near_face = |p: &[f32; 3]| p.iter().any(|&v| v > 1.0 - 1e-4);
+    // Far-face points by the silhouette edges share cells with near-face ones.
+    let (mut near, mut near_seen, mut far_seen) = (0, 0, 0);
+    for (p, &m) in c.points().iter().zip(&mask) {
+        if on_near_face(p) {
+            near += 1;
+            near_seen += usize::from(m);
+        } else {
+            far_seen += usize::from(m);
+        }
+    }
+    assert!(
+        near_seen as f64 >= 0.95 * near as f64,
+        "{near_seen}/{near} near-face points seen"
+    );
+    assert!(far_seen <= c.len() / 25, "{far_seen} far-face points seen");
 }

@@ -49,6 +49,7 @@ pub struct RegisterArgs {
     pub scan: bool,
     pub sensor: [f64; 3],
     pub passes: usize,
+    pub visibility: String,
     pub skip_invalid: bool,
 }
 
@@ -125,6 +126,7 @@ impl RegisterArgs {
             seed: self.seed,
             keep_start: self.keep_start,
             search: spelled::<SearchMode>("search", &self.search)?,
+            visibility: spelled::<pnlk::scan::Visibility>("visibility", &self.visibility)?,
             ..ScanOptions::default()
         })
     }
@@ -189,6 +191,7 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("refine_max_iter", icp.max_iterations)?;
     d.set_item("refine_points", REFINE_POINTS)?;
     d.set_item("passes", scan.passes)?;
+    d.set_item("visibility", scan.visibility.to_string())?;
     d.set_item("icp_max_iter", icp.max_iterations)?;
     d.set_item("icp_tolerance", icp.tolerance)?;
     d.set_item("icp_trim", icp.trim)?;

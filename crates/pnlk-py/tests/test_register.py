@@ -88,10 +88,12 @@ def test_scan_onto_a_model_equals_the_cli(pnlk_bin, tmp_path):
     scan = seen[depth < depth.mean()]
     s = save_xyz(tmp_path / "scan.xyz", scan)
     m = save_xyz(tmp_path / "model.xyz", model)
-    r = pnlk.register(s, m, scan=True, refine="icp")
+    r = pnlk.register(s, m, scan=True, refine="icp", visibility="mean-depth")
     assert isinstance(r, pnlk.ScanRegistration) and r.passes >= 1 and r.visible > 0
     assert set(r.stages) == {"lk", "icp"}
-    cli = cli_json(pnlk_bin, "register", s, m, "--scan", "--refine", "icp")
+    cli = cli_json(
+        pnlk_bin, "register", s, m, "--scan", "--refine", "icp", "--visibility", "mean-depth"
+    )
     assert np.abs(r.transform - np.array(cli["transform"])).max() < 1e-6
     assert r.passes == cli["passes"]
     assert r.searched == cli["searched"]

@@ -2,9 +2,9 @@
 //! saw of an object, in the sensor's frame) registered onto a model of the whole object.
 //!
 //! Each pass puts the sensor where the current estimate says it is in the model's frame,
-//! takes the model's points it sees (the paper's mean-depth model, [`seen_from`]), moves the
-//! scan one step toward them — a PointNetLK update ([`register_scan`]) or an ICP iteration
-//! ([`icp_scan`]) — and composes. Visibility is taken again after every pass, until a pass
+//! takes the model's points it sees ([`Visibility`]: the surface facing it, or the paper's
+//! mean-depth model), moves the scan one step toward them — a PointNetLK update
+//! ([`register_scan`]) or an ICP iteration ([`icp_scan`]) — and composes. Visibility is taken again after every pass, until a pass
 //! moves the scan by less than the tolerance or the passes run out.
 //!
 //! Both clouds are divided by the model's largest extent (as [`crate::register`] does), so
@@ -15,9 +15,10 @@ use crate::icp::{IcpConfig, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
 use crate::search::SearchMode;
-use pnlk_geom::partial::seen_from;
+use pnlk_geom::partial::{depth_buffer, seen_from};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
+use strum::{Display, EnumString, VariantNames};
 
 /// The fewest points a scan may have.
 pub const MIN_SCAN_POINTS: usize = 20;
@@ -117,6 +118,21 @@ pub struct ScanOptions {
     /// Whether to try turned starts too: `auto` where the passes from the start leave fewer
     /// than [`crate::fit::SOLVED_INLIER_FRACTION`] of the scan on the model.
     pub search: SearchMode,
+    /// Which of the model's points the sensor sees.
+    pub visibility: Visibility,
+}
+
+/// How the passes decide which of the model's points the sensor sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
+#[strum(serialize_all = "kebab-case")]
+pub enum Visibility {
+    /// The surface facing the sensor, hidden parts left out
+    /// ([`pnlk_geom::partial::depth_buffer`]): what a real scan holds.
+    #[default]
+    Surface,
+    /// The paper's model: the points nearer than their mean distance
+    /// ([`pnlk_geom::partial::seen_from`]), about half; for scans cut that way (`eval partial`).
+    MeanDepth,
 }
 
 impl Default for ScanOptions {
@@ -130,6 +146,7 @@ impl Default for ScanOptions {
             init: None,
             keep_start: true,
             search: SearchMode::Auto,
+            visibility: Visibility::Surface,
         }
     }
 }
@@ -337,6 +354,9 @@ struct Scene {
     model: Vec<[f32; 3]>,
     model_box: pnlk_geom::BoundingBox,
     sensor: nalgebra::Vector3<f64>,
+    visibility: Visibility,
+    /// The model's median neighbour spacing (scaled).
+    spacing: f64,
     points: usize,
     seed: u64,
 }
@@ -373,7 +393,11 @@ impl Scene {
         let model_box = PointCloud::new(model_pts.clone())
             .bounding_box()
             .ok_or(GeomError::EmptyCloud)?;
+        let tree = pnlk_geom::knn::NearestNeighbors::new(&model_pts)?;
+        let spacing = crate::fit::median_spacing(&tree, &model_pts, &mut rng(opts.seed ^ 0x5ACE));
         Ok(Self {
+            visibility: opts.visibility,
+            spacing,
             scale,
             scan: scaled(scan, scale, opts.points, opts.seed)?,
             model: model_pts,
@@ -400,7 +424,19 @@ impl Scene {
                     .into(),
             ));
         }
-        let visible = seen_from(&self.model, [at[0], at[1], at[2]])?;
+        let sensor = [at[0], at[1], at[2]];
+        let visible = match self.visibility {
+            Visibility::Surface => {
+                let mask = depth_buffer(&self.model, sensor, self.spacing)?;
+                self.model
+                    .iter()
+                    .zip(mask)
+                    .filter(|(_, m)| *m)
+                    .map(|(p, _)| *p)
+                    .collect()
+            }
+            Visibility::MeanDepth => seen_from(&self.model, sensor)?,
+        };
         if visible.len() < MIN_SCAN_POINTS {
             return Err(GeomError::InvalidParameter(format!(
                 "the sensor sees {} points of the model; it needs at least {MIN_SCAN_POINTS}",

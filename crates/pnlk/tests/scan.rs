@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 use pnlk::icp::{IcpConfig, IcpMethod};
-use pnlk::scan::{ScanOptions, icp_scan, register_scan};
+use pnlk::scan::{ScanOptions, Visibility, icp_scan, register_scan};
 use pnlk_geom::metrics::PoseError;
 use pnlk_geom::partial::seen_from;
 use pnlk_geom::{PointCloud, Se3, rng, shapes};
@@ -33,6 +33,14 @@ fn scan_and_model(angle_deg: f64, seed: u64) -> (PointCloud, PointCloud, Se3) {
     (scan, model, to_scan.inverse())
 }
 
+/// The loop's settings for the scans [`scan_and_model`] makes (cut by the paper's model).
+fn mean_depth() -> ScanOptions {
+    ScanOptions {
+        visibility: Visibility::MeanDepth,
+        ..ScanOptions::default()
+    }
+}
+
 #[test]
 fn icp_with_visibility_passes_finds_a_scans_pose() {
     let (scan, model, truth) = scan_and_model(10.0, 1);
@@ -49,7 +57,7 @@ fn icp_with_visibility_passes_finds_a_scans_pose() {
         trim: 0.2,
         ..IcpConfig::default()
     };
-    let r = icp_scan(&scan, &model, &cfg, &ScanOptions::default()).unwrap();
+    let r = icp_scan(&scan, &model, &cfg, &mean_depth()).unwrap();
     let e = PoseError::between(&r.transform, &truth);
     assert!(
         e.rotation_deg < 1.0 && e.translation < 0.02,
@@ -64,15 +72,15 @@ fn pointnetlk_runs_the_visibility_loop_and_bad_scans_are_named() {
     let net = pnlk::builtin::network().unwrap();
     let (scan, model, _) = scan_and_model(0.0, 2);
     let lk = pnlk::lk::LkConfig::default();
-    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &mean_depth()).unwrap();
     assert!(r.passes >= 1 && r.transform.rotation.iter().all(|v| v.is_finite()));
     // Too few points, a sensor inside the model, a flat model.
     let few = PointCloud::new(scan.points()[..10].to_vec());
-    let e = register_scan(net, &few, &model, (&lk, 1), &ScanOptions::default()).unwrap_err();
+    let e = register_scan(net, &few, &model, (&lk, 1), &mean_depth()).unwrap_err();
     assert!(e.to_string().contains("at least 20"), "{e}");
     let inside = ScanOptions {
         sensor: [0.2, -0.1, 3.5],
-        ..ScanOptions::default()
+        ..mean_depth()
     };
     let e = register_scan(net, &scan, &model, (&lk, 1), &inside).unwrap_err();
     assert!(
@@ -84,7 +92,7 @@ fn pointnetlk_runs_the_visibility_loop_and_bad_scans_are_named() {
             .map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0])
             .collect(),
     );
-    let e = register_scan(net, &scan, &flat, (&lk, 1), &ScanOptions::default()).unwrap_err();
+    let e = register_scan(net, &scan, &flat, (&lk, 1), &mean_depth()).unwrap_err();
     assert!(e.to_string().contains("flat"), "{e}");
 }
 
@@ -100,7 +108,7 @@ fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
     };
     let local = ScanOptions {
         search: SearchMode::Off,
-        ..ScanOptions::default()
+        ..mean_depth()
     };
     let r = icp_scan(&scan, &model, &cfg, &local).unwrap();
     let e = PoseError::between(&r.transform, &truth);
@@ -108,7 +116,7 @@ fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
         !r.searched && e.rotation_deg > 20.0,
         "{e:?}: local passes alone"
     );
-    let r = icp_scan(&scan, &model, &cfg, &ScanOptions::default()).unwrap();
+    let r = icp_scan(&scan, &model, &cfg, &mean_depth()).unwrap();
     let e = PoseError::between(&r.transform, &truth);
     assert!(
         r.searched,
@@ -123,7 +131,7 @@ fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
     // the last few hundredths of translation are what `--refine icp` is for.
     let net = pnlk::builtin::network().unwrap();
     let lk = pnlk::lk::LkConfig::default();
-    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &mean_depth()).unwrap();
     let e = PoseError::between(&r.transform, &truth);
     assert!(
         e.rotation_deg < 5.0 && e.translation < 0.05,
@@ -141,9 +149,51 @@ fn the_built_in_partial_model_places_a_scan() {
     let net = pnlk::builtin::partial_network().unwrap();
     let (scan, model, truth) = scan_and_model(20.0, 4);
     let lk = pnlk::lk::LkConfig::default();
-    let r = register_scan(net, &scan, &model, (&lk, 1), &ScanOptions::default()).unwrap();
+    let r = register_scan(net, &scan, &model, (&lk, 1), &mean_depth()).unwrap();
     let e = PoseError::between(&r.transform, &truth);
     // PointNetLK alone places a scan's rotation well and its translation within a few
     // hundredths (0.035 here); `--refine icp` settles the rest.
     assert!(e.rotation_deg < 2.0 && e.translation < 0.05, "{e:?}");
+}
+
+#[test]
+fn a_scan_of_the_surface_facing_the_sensor_is_placed_with_surface_visibility() {
+    // The default visibility, on a scan cut the way a real one is: the surface facing the
+    // sensor, hidden parts left out.
+    let mut model = shapes::asymmetric_assembly()
+        .sample_surface(6000, &mut rng(7))
+        .unwrap()
+        .without_normals();
+    model.normalize_unit_box().unwrap();
+    let to_scan = Se3::from_rotation_vector_translation(
+        &(Vector3::new(0.3, 1.0, -0.4).normalize() * 25f64.to_radians()),
+        &Vector3::new(0.2, -0.1, 3.5),
+    );
+    let mut other = shapes::asymmetric_assembly()
+        .sample_surface(6000, &mut rng(8))
+        .unwrap()
+        .without_normals();
+    other.normalize_unit_box().unwrap();
+    let placed = other.transformed(&to_scan);
+    let spacing = 1.0 / (placed.len() as f64).sqrt();
+    let mask = pnlk_geom::partial::depth_buffer(placed.points(), [0.0; 3], spacing).unwrap();
+    let scan = placed.filter(&mask);
+    let truth = to_scan.inverse();
+    let net = pnlk::builtin::partial_network().unwrap();
+    let lk = pnlk::lk::LkConfig::default();
+    let opts = ScanOptions::default();
+    assert_eq!(opts.visibility, Visibility::Surface);
+    let coarse = register_scan(net, &scan, &model, (&lk, 1), &opts).unwrap();
+    let e = PoseError::between(&coarse.transform, &truth);
+    assert!(
+        e.rotation_deg < 5.0 && e.translation < 0.05,
+        "{e:?} PointNetLK"
+    );
+    let cfg = pnlk::scan::refine_config(IcpMethod::PointToPlane, None);
+    let fine = pnlk::scan::refine_scan(&scan, &model, &coarse, &cfg, &opts).unwrap();
+    let e = PoseError::between(&fine.transform, &truth);
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.01,
+        "{e:?} refined"
+    );
 }

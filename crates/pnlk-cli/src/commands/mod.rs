@@ -87,8 +87,8 @@ impl LoopArgs {
 pub struct ScanArgs {
     /// SOURCE is a scan (what a sensor saw of an object, in the sensor's frame) and TEMPLATE a
     /// model of the whole object (a mesh is sampled densely): each pass takes the model's
-    /// points the sensor sees from where the estimate puts it (the paper's mean-depth model),
-    /// moves the scan one step toward them, and takes visibility again.
+    /// points the sensor sees from where the estimate puts it (--visibility), moves the scan
+    /// one step toward them, and takes visibility again.
     #[arg(long)]
     pub scan: bool,
     /// With --scan: the sensor's position in the scan's frame (a depth camera's: the origin).
@@ -102,6 +102,11 @@ pub struct ScanArgs {
     /// With --scan: the most visibility passes.
     #[arg(long, default_value_t = 30)]
     pub passes: usize,
+    /// With --scan: which model points the sensor sees: `surface` (the surface facing it,
+    /// hidden parts left out: what a real scan holds) or `mean-depth` (the paper's model: the
+    /// points nearer than their mean distance, for scans cut that way).
+    #[arg(long, default_value = "surface", value_parser = spelled::<pnlk::scan::Visibility>())]
+    pub visibility: pnlk::scan::Visibility,
 }
 
 impl ScanArgs {
@@ -127,6 +132,7 @@ impl ScanArgs {
             seed,
             init,
             search,
+            visibility: self.visibility,
             ..Default::default()
         })
     }

@@ -13,7 +13,7 @@ use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
 use pnlk::register::{RegisterOptions, register};
-use pnlk::scan::{ScanOptions, icp_scan, register_scan};
+use pnlk::scan::{ScanOptions, Visibility, icp_scan, register_scan};
 use pnlk::search::SearchMode;
 use pnlk_geom::partial::{random_sensor, seen_from};
 use pnlk_geom::perturb::TestPerturbation;
@@ -87,6 +87,8 @@ impl PartialMethod<'_> {
             sensor,
             passes: cfg.passes,
             points: cfg.points,
+            // The scans are cut by the paper's model: the loop is told so.
+            visibility: Visibility::MeanDepth,
             ..ScanOptions::default()
         };
         Ok(match *self {

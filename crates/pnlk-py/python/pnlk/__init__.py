@@ -275,6 +275,7 @@ def register(
     scan: bool = False,
     sensor: Sequence[float] = (0.0, 0.0, 0.0),
     passes: int = _D["passes"],
+    visibility: str = _D["visibility"],
     skip_invalid: bool = False,
 ) -> Union[Registration, ScanRegistration]:
     """Registers ``source`` onto ``template`` with PointNetLK (``pnlk register``).
@@ -304,7 +305,9 @@ def register(
     ``scan=True``: ``source`` is a partial scan in the sensor's frame (the sensor at
     ``sensor``), ``template`` a model of the whole object (a mesh file is sampled densely);
     each of at most ``passes`` passes takes the model's part the sensor sees and moves the
-    scan one step toward it (with ``search``, turned starts where the passes fail). The
+    scan one step toward it (with ``search``, turned starts where the passes fail);
+    ``visibility`` is ``--visibility``: ``"surface"`` (the surface facing the sensor, what a
+    real scan holds) or ``"mean-depth"`` (the paper's model, for scans cut that way). The
     default model is then the built-in partial-view one (``Model.builtin("partial")``).
     Returns a :class:`ScanRegistration`.
 
