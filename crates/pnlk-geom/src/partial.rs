@@ -71,17 +71,7 @@ pub fn hidden_point_removal_with(
             points.len()
         )));
     }
-    let cloud = PointCloud::new(points.to_vec());
-    if let Some(b) = cloud.bounding_box() {
-        let inside = (0..3).all(|i| sensor[i] > b.min[i] as f64 && sensor[i] < b.max[i] as f64);
-        if inside {
-            return Err(GeomError::InvalidParameter(format!(
-                "the sensor {sensor:?} is inside the cloud's bounding box (from {:?} to {:?}): \
-                 a sensor sees a surface from outside",
-                b.min, b.max
-            )));
-        }
-    }
+    outside(points, sensor)?;
     let radius = radius_factor * depth.iter().cloned().fold(0.0, f64::max);
     // Flipped images, relative to the sensor; the sensor itself (the origin) joins the hull.
     let mut images: Vec<Vec<f64>> = points
@@ -109,6 +99,22 @@ pub fn hidden_point_removal_with(
         .iter()
         .map(|v| on_hull.contains(&key(v)))
         .collect())
+}
+
+/// An error where `sensor` is inside the bounding box of `points`: a sensor sees a surface
+/// from outside.
+fn outside(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<(), GeomError> {
+    let b = PointCloud::new(points.to_vec())
+        .bounding_box()
+        .ok_or(GeomError::EmptyCloud)?;
+    if (0..3).all(|i| sensor[i] > b.min[i] as f64 && sensor[i] < b.max[i] as f64) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the sensor {sensor:?} is inside the cloud's bounding box (from {:?} to {:?}): \
+             a sensor sees a surface from outside",
+            b.min, b.max
+        )));
+    }
+    Ok(())
 }
 
 /// Each point's distance to `sensor`; an error for an empty cloud, a non-finite point or a
@@ -193,15 +199,7 @@ pub fn depth_buffer(
         )));
     }
     let depth = distances(points, sensor)?;
-    let cloud = PointCloud::new(points.to_vec());
-    let b = cloud.bounding_box().ok_or(GeomError::EmptyCloud)?;
-    if (0..3).all(|i| sensor[i] > b.min[i] as f64 && sensor[i] < b.max[i] as f64) {
-        return Err(GeomError::InvalidParameter(format!(
-            "the sensor {sensor:?} is inside the cloud's bounding box (from {:?} to {:?}): \
-             a sensor sees a surface from outside",
-            b.min, b.max
-        )));
-    }
+    outside(points, sensor)?;
     let s = Vector3::from(sensor);
     let c: Vector3<f64> = crate::centroid(points)?.into();
     let w = (c - s).normalize();
