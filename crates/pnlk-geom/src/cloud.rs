@@ -21,6 +21,22 @@ pub struct BoundingBox {
 }
 
 impl BoundingBox {
+    /// The box of `points`; `None` for none.
+    pub fn of(points: &[[f32; 3]]) -> Option<Self> {
+        let first = *points.first()?;
+        let mut b = Self {
+            min: first,
+            max: first,
+        };
+        for p in points {
+            for i in 0..3 {
+                b.min[i] = b.min[i].min(p[i]);
+                b.max[i] = b.max[i].max(p[i]);
+            }
+        }
+        Some(b)
+    }
+
     /// The extent on each axis.
     pub fn extent(&self) -> [f32; 3] {
         std::array::from_fn(|i| self.max[i] - self.min[i])
@@ -148,18 +164,7 @@ impl PointCloud {
 
     /// The axis-aligned bounding box, `None` for an empty cloud.
     pub fn bounding_box(&self) -> Option<BoundingBox> {
-        let first = *self.points.first()?;
-        let mut b = BoundingBox {
-            min: first,
-            max: first,
-        };
-        for p in &self.points {
-            for i in 0..3 {
-                b.min[i] = b.min[i].min(p[i]);
-                b.max[i] = b.max[i].max(p[i]);
-            }
-        }
-        Some(b)
+        BoundingBox::of(&self.points)
     }
 
     /// The mean of the points, accumulated in `f64`.

@@ -104,9 +104,7 @@ pub fn hidden_point_removal_with(
 /// An error where `sensor` is inside the bounding box of `points`: a sensor sees a surface
 /// from outside.
 fn outside(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<(), GeomError> {
-    let b = PointCloud::new(points.to_vec())
-        .bounding_box()
-        .ok_or(GeomError::EmptyCloud)?;
+    let b = crate::BoundingBox::of(points).ok_or(GeomError::EmptyCloud)?;
     if (0..3).all(|i| sensor[i] > b.min[i] as f64 && sensor[i] < b.max[i] as f64) {
         return Err(GeomError::InvalidParameter(format!(
             "the sensor {sensor:?} is inside the cloud's bounding box (from {:?} to {:?}): \

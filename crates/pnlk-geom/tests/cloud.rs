@@ -357,7 +357,8 @@ fn voxel_downsampling_averages_each_voxel() {
     assert!(d.normals().is_some());
 }
 
-/// The median distance from a point to its nearest other one.
+/// The median distance from a point to its nearest other one, over every point (exact, where
+/// `knn::median_spacing` takes a sample of 500).
 fn spacing(points: &[[f32; 3]]) -> f64 {
     let tree = pnlk_geom::knn::NearestNeighbors::new(points).unwrap();
     let mut d: Vec<f64> = points

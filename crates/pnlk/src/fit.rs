@@ -14,7 +14,7 @@
 //! in [0, 1]: 0 when no point lands on the template, near 1 when all land close to it. A
 //! partial overlap caps the inlier fraction at the overlap.
 
-use pnlk_geom::knn::{NearestNeighbors, median};
+use pnlk_geom::knn::NearestNeighbors;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use rand::seq::index::sample;
 
@@ -29,28 +29,7 @@ pub const FIT_POINTS: usize = 1000;
 /// pairs; a partial overlap never reaches it.
 pub const SOLVED_INLIER_FRACTION: f64 = 0.98;
 
-/// Template points whose neighbour spacing is measured.
-const SPACING_SAMPLES: usize = 500;
-
-/// The median distance from a point of `points` (up to [`SPACING_SAMPLES`] of them, drawn by
-/// `r`) to its nearest other one; `tree` holds `points`. 0 for coincident points.
-pub fn median_spacing(
-    tree: &NearestNeighbors,
-    points: &[[f32; 3]],
-    r: &mut pnlk_geom::SeededRng,
-) -> f64 {
-    let probes: Vec<usize> = if points.len() > SPACING_SAMPLES {
-        sample(r, points.len(), SPACING_SAMPLES).into_vec()
-    } else {
-        (0..points.len()).collect()
-    };
-    // The nearest *other* point: the second of the two nearest (the first is itself).
-    let spacing: Vec<f32> = probes
-        .iter()
-        .filter_map(|&i| tree.k_nearest(&points[i], 2).get(1).map(|n| n.1.sqrt()))
-        .collect();
-    median(&spacing).unwrap_or(0.0) as f64
-}
+pub use pnlk_geom::knn::median_spacing;
 
 /// The geometric score of one transform.
 #[derive(Debug, Clone, Copy, PartialEq)]

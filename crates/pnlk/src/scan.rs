@@ -4,8 +4,9 @@
 //! Each pass puts the sensor where the current estimate says it is in the model's frame,
 //! takes the model's points it sees ([`Visibility`]: the surface facing it, or the paper's
 //! mean-depth model), moves the scan one step toward them — a PointNetLK update
-//! ([`register_scan`]) or an ICP iteration ([`icp_scan`]) — and composes. Visibility is taken again after every pass, until a pass
-//! moves the scan by less than the tolerance or the passes run out.
+//! ([`register_scan`]) or an ICP iteration ([`icp_scan`]) — and composes. Visibility is taken
+//! again after every pass, until a pass moves the scan by less than the tolerance or the
+//! passes run out.
 //!
 //! Both clouds are divided by the model's largest extent (as [`crate::register`] does), so
 //! the network sees objects of about unit size; the transform is scaled back.
@@ -390,9 +391,7 @@ impl Scene {
         // The model densely (visibility halves it), the sensor in the same units.
         let model_pts = scaled(model, scale, 4 * opts.points, opts.seed.wrapping_add(1))?;
         flatness(&model_pts)?;
-        let model_box = PointCloud::new(model_pts.clone())
-            .bounding_box()
-            .ok_or(GeomError::EmptyCloud)?;
+        let model_box = pnlk_geom::BoundingBox::of(&model_pts).ok_or(GeomError::EmptyCloud)?;
         let tree = pnlk_geom::knn::NearestNeighbors::new(&model_pts)?;
         let spacing = crate::fit::median_spacing(&tree, &model_pts, &mut rng(opts.seed ^ 0x5ACE));
         Ok(Self {
