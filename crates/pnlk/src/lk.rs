@@ -111,7 +111,8 @@ pub enum Directions {
     /// [`crate::fit::SOLVED_INLIER_FRACTION`] of the source points on the template, the
     /// second way starts from it instead of from the start: it then settles in a few updates,
     /// and still halves the sampling noise. Pairs the first way misses get the second way's
-    /// chance from the start.
+    /// chance from the start; where [`crate::register::register`]'s orientation search runs,
+    /// after it, and only where it fails too (the search costs less and finds more).
     #[default]
     Auto,
 }

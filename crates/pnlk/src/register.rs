@@ -11,7 +11,7 @@ use crate::lk::{
 };
 use crate::model::FeatureExtractor;
 use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap};
-use crate::search::{SearchConfig, SearchOutcome, screen};
+use crate::search::{SearchConfig, SearchMode, SearchOutcome, screen};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
 
@@ -102,8 +102,8 @@ impl Registration {
 pub struct Search {
     /// The screening's winner.
     pub outcome: SearchOutcome,
-    /// Whether the loop from its start laid the source better than the plain loop, and
-    /// replaced it.
+    /// Whether the loop from its start laid the source better than the plain loop (and, where
+    /// the second way from the start ran after it, than that), and replaced it.
     pub won: bool,
 }
 
@@ -284,15 +284,25 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
     let mut results = register_batch(net, &batch, &opts.lk)?;
     // The template onto the source, its template prepared on the source's points. With
     // [`Directions::Auto`] it starts from the first way's result where that is solved, and
-    // settles in a few updates; elsewhere from the start.
+    // settles in a few updates; elsewhere from the start, unless the orientation search
+    // follows: that costs about half a second way from the start and finds more, and the
+    // second way from the start runs after it only where it fails too.
     let reversed_ways: Vec<(usize, Se3)> = (0..pairs.len())
         .filter_map(|i| {
-            let solved = |g: &Se3| scorers[i].fit(&unscale(g, scales[i])).solved();
+            let solved = scorers[i]
+                .fit(&unscale(&results[i].transform, scales[i]))
+                .solved();
+            if !solved
+                && opts.lk.directions == Directions::Auto
+                && opts.search.mode != SearchMode::Off
+            {
+                return None;
+            }
             second_way_start(
                 opts.lk.directions,
                 &results[i].transform,
                 &Se3::identity(),
-                solved,
+                |_| solved,
             )
             .map(|back| (i, back))
         })
@@ -331,6 +341,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .enumerate()
         .map(|(i, mut lk)| {
             let ((s, t), scale) = (pairs[i], scales[i]);
+            let first_way = lk.clone();
             lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
             lk.transform = unscale(&lk.transform, scale);
             let scorer = &scorers[i];
@@ -347,9 +358,19 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     &opts.search,
                     opts.seed,
                 )?;
+                // The second way, skipped above for the search: its template now, for the
+                // loop from the search's winner and, where that fails too, from the start.
+                let skipped =
+                    reversed_templates[i].is_none() && opts.lk.directions == Directions::Auto;
+                let prepared_now = if skipped {
+                    Some(prepare_template(net, &sources[i], &opts.lk)?)
+                } else {
+                    None
+                };
+                let reversed = reversed_templates[i].as_ref().or(prepared_now.as_ref());
                 let loop_from_start = LoopInputs {
                     template: &templates[i],
-                    reversed: reversed_templates[i].as_ref(),
+                    reversed,
                     source: &sources[i],
                     template_points: &templates_points[i],
                 }
@@ -361,12 +382,27 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 found.trajectory = found.trajectory.iter().map(|g| unscale(g, scale)).collect();
                 // The searched loop replaces the plain one only where it lays the source better
                 // (`check` keeps its second transform only where that scores higher).
-                let won = scorer
+                let mut won = scorer
                     .check(&lk.transform, Some(&found.transform))
                     .kept_start;
                 if won {
                     lk = found;
                     checked = scorer.check(&lk.transform, start.as_ref());
+                }
+                if let (Some(reversed), false) = (prepared_now.as_ref(), checked.fit.solved()) {
+                    let moved = templates_points[i].clone();
+                    let back = register_batch(net, &[(reversed, &moved)], &opts.lk)?.remove(0);
+                    let mut both = combine(first_way, back);
+                    both.transform = unscale(&both.transform, scale);
+                    both.trajectory = both.trajectory.iter().map(|g| unscale(g, scale)).collect();
+                    if scorer
+                        .check(&lk.transform, Some(&both.transform))
+                        .kept_start
+                    {
+                        lk = both;
+                        checked = scorer.check(&lk.transform, start.as_ref());
+                        won = false;
+                    }
                 }
                 search = Some(Search { outcome, won });
             }

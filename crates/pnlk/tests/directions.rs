@@ -162,3 +162,42 @@ fn the_jacobian_is_analytic_on_max_pooling_and_finite_differences_otherwise() {
         assert_eq!(auto.features, expected.features, "{pooling:?}");
     }
 }
+
+#[test]
+fn a_pair_beyond_the_basin_is_searched_instead_of_getting_the_second_way_from_the_start() {
+    // 160° about an oblique axis: the first way misses, and so does the second from the start.
+    let template = assembly(1000, 1);
+    let axis = nalgebra::Vector3::new(0.3, -0.8, 0.5).normalize() * 160f64.to_radians();
+    let truth = Se3::exp(&Twist::new(axis.x, axis.y, axis.z, 0.05, 0.0, -0.05));
+    let source = assembly(1000, 2).transformed(&truth.inverse());
+    let with = |mode| RegisterOptions {
+        overlap: OverlapMode::Off,
+        search: SearchConfig {
+            mode,
+            ..SearchConfig::default()
+        },
+        ..RegisterOptions::default()
+    };
+    let net = counting();
+    let off = register(&net, &source, &template, &with(SearchMode::Off)).unwrap();
+    let off_points = net.points.load(Ordering::Relaxed);
+    let e = PoseError::between(&off.transform, &truth);
+    assert!(e.rotation_deg > 30.0, "the plain loop found it: {e:?}");
+
+    let net = counting();
+    let auto = register(&net, &source, &template, &with(SearchMode::Auto)).unwrap();
+    let auto_points = net.points.load(Ordering::Relaxed);
+    assert!(auto.search.is_some_and(|s| s.won));
+    let e = PoseError::between(&auto.transform, &truth);
+    assert!(e.within(5.0, 0.02), "{e:?}");
+    // The screening's forwards: every hypothesis at the start and after each update, then the
+    // kept ones' continued updates, and the screening template. Had the second way from the
+    // start run first, the search would cost that much on top of everything `off` embedded.
+    let c = SearchConfig::default();
+    let screening = c.points * (c.hypotheses() * (c.updates + 1) + c.keep * (c.continued + 1) + 1);
+    println!("points embedded: off {off_points}, auto {auto_points}, screening {screening}");
+    assert!(
+        auto_points < off_points + screening,
+        "off {off_points}, auto {auto_points}, screening {screening}"
+    );
+}
