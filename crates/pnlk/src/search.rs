@@ -5,8 +5,9 @@
 //! on SO(3) ([`grid`]: a super-Fibonacci spiral, Alexa 2022) and by the four alignments of
 //! its principal axes with the template's ([`principal_alignments`]).
 //!
-//! **Screening.** On [`SearchConfig::points`] points per cloud, every hypothesis gets
-//! [`SearchConfig::updates`] plain LK updates in one batch; the [`SearchConfig::keep`] with
+//! **Screening.** On [`SearchConfig::points`] points per cloud and half the feature channels
+//! ([`SCREEN_CHANNEL_SHARE`]), every hypothesis gets [`SearchConfig::updates`] plain LK updates
+//! in one batch; the [`SearchConfig::keep`] with
 //! the smallest feature residual go on to convergence. A low feature residual in a wrong
 //! basin is not enough to win: of those, the one that lays the source on the template best
 //! by geometry ([`crate::fit`]) is the search's answer, from which
@@ -203,6 +204,28 @@ fn about(centre: &Vector3<f64>, r: &Matrix3<f64>) -> Se3 {
     Se3::new(*r, centre - r * centre)
 }
 
+/// The share of the feature channels the screening uses, where the model can drop the rest
+/// ([`FeatureExtractor::narrowed`]): those whose analytic Jacobian rows on the screening
+/// template are largest (every other channel on a model without one). The last layer is most
+/// of a forward, so the screening costs about half as much; on the ModelNet and procedural
+/// pairs of `pnlk eval angle` to 180° it chose the same winners but one (docs/registration.md).
+pub const SCREEN_CHANNEL_SHARE: f64 = 0.5;
+
+/// The channels of `net` that the screening keeps ([`SCREEN_CHANNEL_SHARE`]), in order.
+fn screening_channels<F: FeatureExtractor + ?Sized>(net: &F, template: &[[f32; 3]]) -> Vec<usize> {
+    let k = net.dim();
+    let kept = ((k as f64 * SCREEN_CHANNEL_SHARE).round() as usize).clamp(1, k);
+    let Some((_, j)) = net.analytic_jacobian(template) else {
+        return (0..k).step_by(k.div_ceil(kept)).collect();
+    };
+    let norm = |c: usize| j[c * 6..c * 6 + 6].iter().map(|v| v * v).sum::<f64>();
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| norm(b).total_cmp(&norm(a)));
+    order.truncate(kept);
+    order.sort_unstable();
+    order
+}
+
 /// Screens the hypotheses for `source` onto `template` (both already divided by `scale`) and
 /// returns the winner, scored on the raw clouds by `scorer`.
 pub fn screen<F: FeatureExtractor + ?Sized>(
@@ -218,6 +241,25 @@ pub fn screen<F: FeatureExtractor + ?Sized>(
     let started = std::time::Instant::now();
     let s = seeded_subset(source, cfg.points, seed ^ 0x5EA2C);
     let t = seeded_subset(template, cfg.points, seed ^ 0x7E3A1);
+    let outcome = match net.narrowed(&screening_channels(net, &t)) {
+        Some(narrow) => screen_subsets(&*narrow, &s, &t, scale, scorer, cfg)?,
+        None => screen_subsets(net, &s, &t, scale, scorer, cfg)?,
+    };
+    Ok(SearchOutcome {
+        elapsed: started.elapsed(),
+        ..outcome
+    })
+}
+
+/// [`screen`] on the subsets `s` and `t` with the network it chose.
+fn screen_subsets<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    s: &[[f32; 3]],
+    t: &[[f32; 3]],
+    scale: f64,
+    scorer: &FitScorer,
+    cfg: &SearchConfig,
+) -> Result<SearchOutcome, GeomError> {
     let lk = LkConfig {
         max_iterations: cfg.updates,
         steps: StepRule::Plain,
@@ -225,10 +267,10 @@ pub fn screen<F: FeatureExtractor + ?Sized>(
         directions: Directions::One,
         ..LkConfig::default()
     };
-    let prepared = prepare_template(net, &t, &lk)?;
-    let centre = pnlk_geom::centroid(&s).map(Vector3::from)?;
+    let prepared = prepare_template(net, t, &lk)?;
+    let centre = pnlk_geom::centroid(s).map(Vector3::from)?;
     let mut rotations = grid(cfg.grid);
-    rotations.extend(principal_alignments(&s, &t));
+    rotations.extend(principal_alignments(s, t));
     let starts: Vec<Se3> = rotations.iter().map(|r| about(&centre, r)).collect();
     let moved: Vec<Vec<[f32; 3]>> = starts
         .iter()
@@ -277,7 +319,7 @@ pub fn screen<F: FeatureExtractor + ?Sized>(
         fit,
         hypothesis,
         hypotheses: rotations.len(),
-        elapsed: started.elapsed(),
+        elapsed: Duration::ZERO,
     })
 }
 

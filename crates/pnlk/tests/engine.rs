@@ -127,6 +127,42 @@ fn fused_forward_matches_the_plain_computation() {
 }
 
 #[test]
+fn a_narrowed_network_gives_the_chosen_channels_of_the_full_features_and_their_jacobian() {
+    for pooling in [Pooling::Max, Pooling::Avg] {
+        let net = FusedPointNet::new(&weights(pooling, 5)).unwrap();
+        let channels: Vec<usize> = vec![0, 7, 8, 150, 151, 299];
+        let narrow = FeatureExtractor::narrowed(&net, &channels).expect("the fused net narrows");
+        assert_eq!(narrow.dim(), channels.len());
+        assert_eq!(narrow.pooling(), pooling);
+        let clouds = [cloud(300, 6), cloud(129, 7)];
+        let refs: Vec<&[[f32; 3]]> = clouds.iter().map(|c| c.points()).collect();
+        let (full, few) = (net.features(&refs), narrow.features(&refs));
+        for i in 0..refs.len() {
+            for (j, &c) in channels.iter().enumerate() {
+                let (a, b) = (few[i * channels.len() + j], full[i * 300 + c]);
+                assert!(
+                    (a - b).abs() <= 1e-5 * b.abs().max(1.0),
+                    "{pooling:?} {c}: {a} {b}"
+                );
+            }
+        }
+        if pooling == Pooling::Max {
+            let (_, jf) = net.analytic_jacobian(refs[0]).unwrap();
+            let (_, jn) = narrow.analytic_jacobian(refs[0]).unwrap();
+            for (j, &c) in channels.iter().enumerate() {
+                for d in 0..6 {
+                    let (a, b) = (jn[j * 6 + d], jf[c * 6 + d]);
+                    assert!(
+                        (a - b).abs() <= 1e-4 * b.abs().max(1.0),
+                        "J {c},{d}: {a} {b}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn analytic_jacobian_agrees_with_finite_differences() {
     let w = weights(Pooling::Max, 5);
     let net = FusedPointNet::new(&w).unwrap();

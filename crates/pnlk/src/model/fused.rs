@@ -16,6 +16,7 @@ const TILE: usize = 128;
 /// Output channels of the last layer computed at once.
 const CHUNK: usize = 256;
 
+#[derive(Clone)]
 struct Dense {
     cin: usize,
     cout: usize,
@@ -360,6 +361,33 @@ impl FusedPointNet {
         (f, a)
     }
 
+    /// The same network with only `channels` of its last layer (in that order): a forward
+    /// costs about the share of the last layer's multiply-adds it keeps.
+    ///
+    /// # Panics
+    /// On an empty list or a channel out of range.
+    pub fn narrowed(&self, channels: &[usize]) -> FusedPointNet {
+        let last = self.layers.last().expect("at least one layer");
+        assert!(!channels.is_empty() && channels.iter().all(|&c| c < last.cout));
+        let wt = (0..last.cin)
+            .flat_map(|r| channels.iter().map(move |&c| last.wt[r * last.cout + c]))
+            .collect();
+        let mut layers = self.layers.clone();
+        *layers.last_mut().expect("at least one layer") = Dense {
+            cin: last.cin,
+            cout: channels.len(),
+            wt,
+            bias: channels.iter().map(|&c| last.bias[c]).collect(),
+        };
+        let mut config = self.config.clone();
+        *config.widths.last_mut().expect("widths") = channels.len();
+        FusedPointNet {
+            config,
+            layers,
+            max_hidden: self.max_hidden,
+        }
+    }
+
     /// The folded layers `(W out×in row-major, b)`, as the kernels use them.
     pub fn folded_layers(&self) -> Vec<(Vec<f32>, Vec<f32>)> {
         self.layers
@@ -380,6 +408,10 @@ impl FeatureExtractor for FusedPointNet {
 
     fn features(&self, clouds: &[&[[f32; 3]]]) -> Vec<f32> {
         self.forward(clouds)
+    }
+
+    fn narrowed(&self, channels: &[usize]) -> Option<Box<dyn FeatureExtractor>> {
+        Some(Box::new(FusedPointNet::narrowed(self, channels)))
     }
 
     /// Revisited's analytic Jacobian: channel k of the max pool is differentiated at its

@@ -37,6 +37,13 @@ pub trait FeatureExtractor: Sync {
         let _ = points;
         None
     }
+
+    /// The same features restricted to `channels` (indices below [`Self::dim`]), computed
+    /// for less where the model can skip the others; `None` where it cannot.
+    fn narrowed(&self, channels: &[usize]) -> Option<Box<dyn FeatureExtractor>> {
+        let _ = channels;
+        None
+    }
 }
 
 /// The features of clouds seen through visibility masks (`true`: visible, one per point): each
