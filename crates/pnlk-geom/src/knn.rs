@@ -80,22 +80,31 @@ pub fn median(values: &[f32]) -> Option<f32> {
 /// Template points whose neighbour spacing is measured.
 pub const SPACING_SAMPLES: usize = 500;
 
-/// The median distance from a point of `points` (up to [`SPACING_SAMPLES`] of them, drawn by
-/// `r`) to its nearest other one; `tree` holds `points`. 0 for coincident points.
-pub fn median_spacing(
+/// The distance from each of (up to [`SPACING_SAMPLES`] of) `points`, drawn by `r`, to its
+/// nearest other one; `tree` holds `points`.
+pub fn neighbour_spacings(
     tree: &NearestNeighbors,
     points: &[[f32; 3]],
     r: &mut crate::SeededRng,
-) -> f64 {
+) -> Vec<f32> {
     let probes: Vec<usize> = if points.len() > SPACING_SAMPLES {
         rand::seq::index::sample(r, points.len(), SPACING_SAMPLES).into_vec()
     } else {
         (0..points.len()).collect()
     };
     // The nearest *other* point: the second of the two nearest (the first is itself).
-    let spacing: Vec<f32> = probes
+    probes
         .iter()
         .filter_map(|&i| tree.k_nearest(&points[i], 2).get(1).map(|n| n.1.sqrt()))
-        .collect();
-    median(&spacing).unwrap_or(0.0) as f64
+        .collect()
+}
+
+/// The median of [`neighbour_spacings`]: the cloud's sampling distance. 0 for coincident
+/// points.
+pub fn median_spacing(
+    tree: &NearestNeighbors,
+    points: &[[f32; 3]],
+    r: &mut crate::SeededRng,
+) -> f64 {
+    median(&neighbour_spacings(tree, points, r)).unwrap_or(0.0) as f64
 }

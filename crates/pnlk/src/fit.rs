@@ -13,6 +13,13 @@
 //!
 //! in [0, 1]: 0 when no point lands on the template, near 1 when all land close to it. A
 //! partial overlap caps the inlier fraction at the overlap.
+//!
+//! A whole-shape pair counts as *solved* ([`Fit::solved`]) from an inlier fraction of
+//! [`SOLVED_INLIER_FRACTION`]. An independent sample of the same surface at the truth scores
+//! about what the template's own points score against each other, and a template sampled
+//! thinly in places (a chair's legs: 3% of its points have no other within τ) never reaches
+//! that fraction; there a pair also counts as solved within [`SOLVED_MARGIN`] of the
+//! template's own share and [`SOLVED_DISTANCE_MARGIN`] of its own mean distance.
 
 use pnlk_geom::knn::NearestNeighbors;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
@@ -29,6 +36,16 @@ pub const FIT_POINTS: usize = 1000;
 /// pairs; a partial overlap never reaches it.
 pub const SOLVED_INLIER_FRACTION: f64 = 0.98;
 
+/// Below [`SOLVED_INLIER_FRACTION`], a pair still counts as solved where its inlier fraction
+/// is at most this much below the template's own share of points within τ of another point
+/// and its inliers' mean distance at most [`SOLVED_DISTANCE_MARGIN`] × τ above theirs.
+/// ModelNet's chair (own share 0.97, mean 0.36 τ): solved pairs 0.959–0.971 and 0.37–0.39 τ.
+pub const SOLVED_MARGIN: f64 = 0.02;
+
+/// See [`SOLVED_MARGIN`]. A bathtub turned over scored 0.979–0.988 within τ at 0.42 τ, its
+/// own points 0.35 τ.
+pub const SOLVED_DISTANCE_MARGIN: f64 = 0.04;
+
 pub use pnlk_geom::knn::median_spacing;
 
 /// The geometric score of one transform.
@@ -42,13 +59,16 @@ pub struct Fit {
     pub trimmed_distance: f64,
     /// τ: [`SPACING_FACTOR`] × the template's median neighbour spacing (the clouds' units).
     pub inlier_distance: f64,
+    solved: bool,
 }
 
 impl Fit {
-    /// Whether at least [`SOLVED_INLIER_FRACTION`] of the source points land on the template:
-    /// what a whole-shape registration that found its answer scores.
+    /// Whether the source lies on the template as a whole-shape registration that found its
+    /// answer does: at least [`SOLVED_INLIER_FRACTION`] of its points within τ, or, on a
+    /// template sampled thinly in places, about as many and as near as the template's own
+    /// points score against each other (the module's doc).
     pub fn solved(&self) -> bool {
-        self.inlier_fraction >= SOLVED_INLIER_FRACTION
+        self.solved
     }
 }
 
@@ -58,6 +78,9 @@ pub struct FitScorer {
     tree: NearestNeighbors,
     source: Vec<[f32; 3]>,
     tau: f64,
+    /// The template's points scored against the others: the share within τ, and those
+    /// inliers' mean distance over τ.
+    own: (f64, f64),
 }
 
 impl FitScorer {
@@ -68,7 +91,8 @@ impl FitScorer {
         let t = template.points();
         let tree = NearestNeighbors::new(t)?;
         let mut r = rng(seed ^ 0xF17);
-        let spacing = median_spacing(&tree, t, &mut r);
+        let spacings = pnlk_geom::knn::neighbour_spacings(&tree, t, &mut r);
+        let spacing = pnlk_geom::knn::median(&spacings).unwrap_or(0.0) as f64;
         let extent = template
             .bounding_box()
             .map_or(0.0, |b| b.max_extent() as f64);
@@ -82,6 +106,15 @@ impl FitScorer {
         if !(tau > 0.0 && tau.is_finite()) {
             return Err(GeomError::ZeroExtent);
         }
+        let near: Vec<f64> = spacings
+            .iter()
+            .map(|&d| d as f64)
+            .filter(|&d| d < tau)
+            .collect();
+        let own = (
+            near.len() as f64 / spacings.len().max(1) as f64,
+            near.iter().sum::<f64>() / near.len().max(1) as f64 / tau,
+        );
         let s = source.points();
         let source = if s.len() > FIT_POINTS {
             sample(&mut r, s.len(), FIT_POINTS)
@@ -91,7 +124,12 @@ impl FitScorer {
         } else {
             s.to_vec()
         };
-        Ok(Self { tree, source, tau })
+        Ok(Self {
+            tree,
+            source,
+            tau,
+            own,
+        })
     }
 
     /// τ, the inlier distance ([`Fit::inlier_distance`]).
@@ -122,6 +160,9 @@ impl FitScorer {
             inlier_fraction,
             trimmed_distance,
             inlier_distance: self.tau,
+            solved: inlier_fraction >= SOLVED_INLIER_FRACTION
+                || (inlier_fraction >= self.own.0 - SOLVED_MARGIN
+                    && trimmed_distance / self.tau <= self.own.1 + SOLVED_DISTANCE_MARGIN),
         }
     }
 }

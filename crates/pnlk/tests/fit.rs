@@ -107,3 +107,63 @@ fn a_registration_that_would_end_worse_keeps_its_start() {
     let r = register(net, &moved, &template, &RegisterOptions::default()).unwrap();
     assert!(!r.kept_start && r.fit.confidence > 0.5, "{:?}", r.fit);
 }
+
+/// `n` points far from everything else and from each other (more than τ apart).
+fn isolated(n: usize, seed: u64) -> Vec<[f32; 3]> {
+    let mut r = rng(seed);
+    (0..n)
+        .map(|_| {
+            let mut p = [0f32; 3];
+            for v in &mut p {
+                *v = 3.0 + 10.0 * rand::Rng::random::<f32>(&mut r);
+            }
+            p
+        })
+        .collect()
+}
+
+#[test]
+fn a_template_sampled_thinly_in_places_counts_a_pair_solved_below_the_usual_fraction() {
+    // 3% of the template's points have no other near them (as a chair's legs in a 1000-point
+    // sample), and an independent sample of the same object has its own such points.
+    let with_strays = |seed: u64| {
+        let mut p = chair_like(970, seed).points().to_vec();
+        p.extend(isolated(30, seed + 100));
+        PointCloud::new(p)
+    };
+    let template = with_strays(1);
+    let truth = Se3::exp(&Twist::new(0.3, -0.2, 0.4, 0.1, 0.05, -0.1));
+    let source = with_strays(2).transformed(&truth.inverse());
+    let scorer = FitScorer::new(&source, &template, 0).unwrap();
+    let right = scorer.fit(&truth);
+    assert!(right.inlier_fraction < 0.98, "{right:?}");
+    assert!(right.solved(), "{right:?}");
+    // The same source jittered by up to 0.4 τ per coordinate: about as many inliers, but
+    // farther than the template's own points are from each other.
+    let tau = scorer.inlier_distance() as f32;
+    let mut r = rng(9);
+    let jittered = PointCloud::new(
+        source
+            .points()
+            .iter()
+            .map(|p| p.map(|v| v + 0.4 * tau * (2.0 * rand::Rng::random::<f32>(&mut r) - 1.0)))
+            .collect(),
+    );
+    let off = FitScorer::new(&jittered, &template, 0).unwrap().fit(&truth);
+    assert!(off.inlier_fraction > 0.9, "{off:?}");
+    assert!(!off.solved(), "{off:?}");
+    // A template without strays: the usual fraction decides.
+    let plain = chair_like(1000, 3);
+    let scorer = FitScorer::new(&chair_like(1000, 4), &plain, 0).unwrap();
+    let f = scorer.fit(&Se3::identity());
+    assert!(f.inlier_fraction >= 0.98 && f.solved(), "{f:?}");
+    let f = scorer.fit(&Se3::exp(&Twist::new(
+        0.0,
+        0.0,
+        0.0,
+        0.5 * scorer.inlier_distance(),
+        0.0,
+        0.0,
+    )));
+    assert_eq!(f.solved(), f.inlier_fraction >= 0.98, "{f:?}");
+}

@@ -63,8 +63,9 @@ pub struct LoopArgs {
     /// start, and takes the midpoint of the two estimates where they agree within 5°,
     /// otherwise the one with the smaller feature residual (twice the cost); `auto` does the
     /// same but starts the second way from the first's result where that lays 98% of the
-    /// source on the template (it then settles in a few updates); `one` registers the source
-    /// onto the template only (the references).
+    /// source on the template (it then settles in a few updates), and where the search
+    /// follows runs it from the start only if the search fails too; `one` registers the
+    /// source onto the template only (the references).
     #[arg(long, default_value = "auto", value_parser = spelled::<Directions>())]
     pub lk_directions: Directions,
 }

@@ -61,7 +61,9 @@ pub struct Args {
     /// alignments, a few LK updates each in one batch, the best few to convergence, the one
     /// that lays the source best on the template by geometry then run as the full loop.
     /// `auto` (default) searches only when fewer than 98% of the source points land on the
-    /// template after the plain loop; `full` always, keeping the better; `off` never
+    /// template after the plain loop (on a template sampled thinly in places: fewer, or
+    /// farther, than its own points lie from each other); `full` always, keeping the better;
+    /// `off` never
     /// (JSON: "search"). With --scan: the 24 grid rotations as starts of the visibility
     /// passes where the passes from the start fail (JSON: "searched"; --search-grid does not
     /// apply).

@@ -297,7 +297,9 @@ def register(
     identity); the result's ``overlap`` then describes that stage.
 
     ``search`` (``"auto"``, ``"full"``, ``"off"``) is ``--search``: with ``"auto"``, a pair
-    that fewer than 98% of the source points land on after the plain loop is searched over
+    that fewer than 98% of the source points land on after the plain loop (on a template
+    sampled thinly in places: fewer, or farther, than its own points lie from each other) is
+    searched over
     orientations (``search_grid`` rotations of a uniform grid on SO(3) and the four
     principal-axis alignments, screened in batches); the loop from the best start replaces
     the plain one where it lays the source better. The result's ``search`` describes it.
