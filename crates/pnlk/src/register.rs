@@ -386,23 +386,22 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     .check(&lk.transform, Some(&found.transform))
                     .kept_start;
                 if won {
-                    lk = found;
+                    lk = found.clone();
                     checked = scorer.check(&lk.transform, start.as_ref());
                 }
                 if let (Some(reversed), false) = (prepared_now.as_ref(), checked.fit.solved()) {
+                    // Both fail: the plain loop's two ways after all, and, as where they run
+                    // first, the searched loop replaces them only where it scores higher.
                     let moved = templates_points[i].clone();
                     let back = register_batch(net, &[(reversed, &moved)], &opts.lk)?.remove(0);
                     let mut both = combine(first_way, back);
                     both.transform = unscale(&both.transform, scale);
                     both.trajectory = both.trajectory.iter().map(|g| unscale(g, scale)).collect();
-                    if scorer
-                        .check(&lk.transform, Some(&both.transform))
-                        .kept_start
-                    {
-                        lk = both;
-                        checked = scorer.check(&lk.transform, start.as_ref());
-                        won = false;
-                    }
+                    won = scorer
+                        .check(&both.transform, Some(&found.transform))
+                        .kept_start;
+                    lk = if won { found } else { both };
+                    checked = scorer.check(&lk.transform, start.as_ref());
                 }
                 search = Some(Search { outcome, won });
             }
