@@ -126,8 +126,11 @@ fn the_burn_loop_computes_what_the_inference_loop_does() {
 #[test]
 fn gradients_flow_through_the_unrolled_loop_and_training_lowers_the_loss() {
     let device = Device::flex().autodiff();
+    // A seeded start: burn's own initialisation draws from an unseeded generator, and a few of
+    // its draws raised the loss in 20 steps once in CI (seeds 1-12 all lower it).
     let cfg = PointNetModelConfig::new().with_widths(vec![3, 16, 32, 64]);
-    let mut model = cfg.init(&device);
+    let mut model =
+        PointNet::from_weights(&PointNetWeights::random(cfg.to_pnlk(), 7), &device).unwrap();
     // A large motion, which the untrained network does not undo in 3 updates.
     let (p0, p1, igt) = clouds_moved(128, Twist::new(0.6, -0.5, 0.4, 0.1, 0.05, -0.1));
     let igt_t = Tensor::<3>::from_data(
