@@ -219,26 +219,36 @@ fn hidden_point_removal_sees_one_cap_of_a_sphere() {
     assert_eq!(visible_below, 0, "points well below the horizon seen");
 }
 
+/// Of a 2-unit cube's points seen along its diagonal from (4, 4, 4), with the faces x = 1,
+/// y = 1, z = 1 towards the sensor: (points on those faces, of them seen, others seen).
+fn cube_faces_seen(points: &[[f32; 3]], mask: &[bool]) -> (usize, usize, usize) {
+    let (mut near, mut near_seen, mut far_seen) = (0, 0, 0);
+    for (p, &m) in points.iter().zip(mask) {
+        if p.iter().any(|&v| v > 1.0 - 1e-4) {
+            near += 1;
+            near_seen += usize::from(m);
+        } else {
+            far_seen += usize::from(m);
+        }
+    }
+    (near, near_seen, far_seen)
+}
+
 #[test]
 fn hidden_point_removal_sees_three_faces_of_a_cube_along_its_diagonal() {
     let c = shapes::cuboid([2.0, 2.0, 2.0])
         .sample_surface(6000, &mut rng(4))
         .unwrap();
     let mask = hidden_point_removal(c.points(), [4.0, 4.0, 4.0]).unwrap();
-    // The faces x = 1, y = 1, z = 1 face the sensor.
-    let on_near_face = |p: &[f32; 3]| p.iter().any(|&v| v > 1.0 - 1e-4);
+    let (near, near_seen, far_seen) = cube_faces_seen(c.points(), &mask);
     // Far-face points next to the silhouette edges may pass (HPR is exact only in the limit);
     // none away from them.
-    let (mut near, mut near_seen, mut far_seen, mut deep_seen) = (0, 0, 0, 0);
-    for (p, &m) in c.points().iter().zip(&mask) {
-        if on_near_face(p) {
-            near += 1;
-            near_seen += usize::from(m);
-        } else {
-            far_seen += usize::from(m);
-            deep_seen += usize::from(m && p.iter().all(|&v| v < 0.8));
-        }
-    }
+    let deep_seen = c
+        .points()
+        .iter()
+        .zip(&mask)
+        .filter(|(p, m)| **m && p.iter().all(|&v| v < 0.8))
+        .count();
     assert!(
         near_seen as f64 >= 0.95 * near as f64,
         "{near_seen}/{near} near-face points seen"
@@ -417,17 +427,8 @@ fn the_depth_buffer_sees_three_faces_of_a_cube_along_its_diagonal() {
         .sample_surface(6000, &mut rng(4))
         .unwrap();
     let mask = depth_buffer(c.points(), [4.0, 4.0, 4.0], spacing(c.points())).unwrap();
-    let on_near_face = |p: &[f32; 3]| p.iter().any(|&v| v > 1.0 - 1e-4);
     // Far-face points by the silhouette edges share cells with near-face ones.
-    let (mut near, mut near_seen, mut far_seen) = (0, 0, 0);
-    for (p, &m) in c.points().iter().zip(&mask) {
-        if on_near_face(p) {
-            near += 1;
-            near_seen += usize::from(m);
-        } else {
-            far_seen += usize::from(m);
-        }
-    }
+    let (near, near_seen, far_seen) = cube_faces_seen(c.points(), &mask);
     assert!(
         near_seen as f64 >= 0.95 * near as f64,
         "{near_seen}/{near} near-face points seen"

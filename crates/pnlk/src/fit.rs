@@ -106,14 +106,14 @@ impl FitScorer {
         if !(tau > 0.0 && tau.is_finite()) {
             return Err(GeomError::ZeroExtent);
         }
-        let near: Vec<f64> = spacings
+        let (near, sum) = spacings
             .iter()
             .map(|&d| d as f64)
             .filter(|&d| d < tau)
-            .collect();
+            .fold((0usize, 0.0), |(n, sum), d| (n + 1, sum + d));
         let own = (
-            near.len() as f64 / spacings.len().max(1) as f64,
-            near.iter().sum::<f64>() / near.len().max(1) as f64 / tau,
+            near as f64 / spacings.len().max(1) as f64,
+            sum / near.max(1) as f64 / tau,
         );
         let s = source.points();
         let source = if s.len() > FIT_POINTS {

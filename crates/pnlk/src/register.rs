@@ -130,6 +130,15 @@ fn unscale(g: &Se3, scale: f64) -> Se3 {
     Se3::new(g.rotation, g.translation * scale)
 }
 
+/// A loop's result, run on clouds divided by `scale`, in the clouds' own units.
+fn unscaled(r: LkResult, scale: f64) -> LkResult {
+    LkResult {
+        transform: unscale(&r.transform, scale),
+        trajectory: r.trajectory.iter().map(|g| unscale(g, scale)).collect(),
+        ..r
+    }
+}
+
 fn rescale(g: &Se3, scale: f64) -> Se3 {
     Se3::new(g.rotation, g.translation / scale)
 }
@@ -339,11 +348,9 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
     let registrations = results
         .into_iter()
         .enumerate()
-        .map(|(i, mut lk)| {
+        .map(|(i, first_way)| {
             let ((s, t), scale) = (pairs[i], scales[i]);
-            let first_way = lk.clone();
-            lk.trajectory = lk.trajectory.iter().map(|g| unscale(g, scale)).collect();
-            lk.transform = unscale(&lk.transform, scale);
+            let mut lk = unscaled(first_way.clone(), scale);
             let scorer = &scorers[i];
             let start = opts.keep_start.then_some(Se3::identity());
             let mut checked = scorer.check(&lk.transform, start.as_ref());
@@ -377,9 +384,7 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 .run_from(net, &rescale(&outcome.start, scale), &opts.lk, |g| {
                     scorer.fit(&unscale(g, scale)).solved()
                 })?;
-                let mut found = loop_from_start;
-                found.transform = unscale(&found.transform, scale);
-                found.trajectory = found.trajectory.iter().map(|g| unscale(g, scale)).collect();
+                let found = unscaled(loop_from_start, scale);
                 // The searched loop replaces the plain one only where it lays the source better
                 // (`check` keeps its second transform only where that scores higher).
                 let mut won = scorer
@@ -392,11 +397,9 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 if let (Some(reversed), false) = (prepared_now.as_ref(), checked.fit.solved()) {
                     // Both fail: the plain loop's two ways after all, and, as where they run
                     // first, the searched loop replaces them only where it scores higher.
-                    let moved = templates_points[i].clone();
-                    let back = register_batch(net, &[(reversed, &moved)], &opts.lk)?.remove(0);
-                    let mut both = combine(first_way, back);
-                    both.transform = unscale(&both.transform, scale);
-                    both.trajectory = both.trajectory.iter().map(|g| unscale(g, scale)).collect();
+                    let back = register_batch(net, &[(reversed, &templates_points[i])], &opts.lk)?
+                        .remove(0);
+                    let both = unscaled(combine(first_way, back), scale);
                     won = scorer
                         .check(&both.transform, Some(&found.transform))
                         .kept_start;

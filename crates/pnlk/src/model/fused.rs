@@ -372,13 +372,13 @@ impl FusedPointNet {
         let wt = (0..last.cin)
             .flat_map(|r| channels.iter().map(move |&c| last.wt[r * last.cout + c]))
             .collect();
-        let mut layers = self.layers.clone();
-        *layers.last_mut().expect("at least one layer") = Dense {
+        let mut layers = self.layers[..self.layers.len() - 1].to_vec();
+        layers.push(Dense {
             cin: last.cin,
             cout: channels.len(),
             wt,
             bias: channels.iter().map(|&c| last.bias[c]).collect(),
-        };
+        });
         let mut config = self.config.clone();
         *config.widths.last_mut().expect("widths") = channels.len();
         FusedPointNet {
