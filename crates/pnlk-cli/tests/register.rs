@@ -178,6 +178,7 @@ fn bench_json_has_the_documented_keys() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert!(v["register_ms"]["1000"].as_f64().unwrap() > 0.0);
     assert!(v["register_default_ms"]["1000"].as_f64().unwrap() > 0.0);
+    assert!(v["register_searched_ms"]["1000"].as_f64().unwrap() > 0.0);
     assert!(v["cold_register_ms"].as_f64().unwrap() > 0.0);
     if cfg!(target_os = "linux") {
         // A first registration touches fresh memory.

@@ -32,6 +32,15 @@ pub fn bench_pair(n: usize, seed: u64) -> (PointCloud, PointCloud) {
     (t.transformed(&g), t)
 }
 
+/// A source for [`bench_cloud`] turned by 150°, beyond the loop's basin: `pnlk register`
+/// searches it ([`pnlk::search`]).
+pub fn bench_far_pair(n: usize, seed: u64) -> (PointCloud, PointCloud) {
+    let t = bench_cloud(n, seed);
+    let axis = nalgebra::Vector3::new(0.6, -0.5, 0.62).normalize() * 150f64.to_radians();
+    let g = Se3::exp(&Twist::new(axis.x, axis.y, axis.z, 0.05, 0.02, -0.03));
+    (t.transformed(&g), t)
+}
+
 /// The least time each measurement is warmed up for (and at least one run: a run longer than
 /// this is its own warm-up).
 pub const WARM_UP: std::time::Duration = std::time::Duration::from_millis(200);
@@ -238,7 +247,7 @@ impl BenchConfig {
         } else {
             0
         };
-        self.sizes.len() + 4 + icp
+        self.sizes.len() + 5 + icp
     }
 }
 
@@ -288,6 +297,8 @@ pub struct BenchResult {
     pub register_default_ms: Vec<(usize, f64)>,
     /// (points, median ms) of one registration: the 6-forward Jacobian plus 10 updates.
     pub register_ms: Vec<(usize, f64)>,
+    /// The same for a pair 150° apart ([`bench_far_pair`]), which the default loop searches.
+    pub register_searched_ms: f64,
     /// The effective GFLOP/s of each registration row (17 forwards).
     pub register_gflops: Vec<f64>,
     /// One forward of 1000 points, ms, and its GFLOP/s.
@@ -331,6 +342,10 @@ pub fn run(
         1000,
         median_ms(cfg.repeats, || register_default_once(net, &s, &t)),
     )];
+    tick();
+    let (far_s, far_t) = bench_far_pair(1000, 1);
+    let register_searched_ms =
+        median_ms(cfg.repeats, || register_default_once(net, &far_s, &far_t));
     tick();
     let mut register_ms = Vec::new();
     let mut register_gflops = Vec::new();
@@ -386,6 +401,7 @@ pub fn run(
     BenchResult {
         cold_register,
         register_default_ms,
+        register_searched_ms,
         register_ms,
         register_gflops,
         forward_ms,
@@ -430,6 +446,10 @@ impl BenchResult {
                 "register N={n:>7}: {ms:9.2} ms  (the default loop, as `pnlk register`)\n"
             );
         }
+        s += &format!(
+            "register N=   1000: {:9.2} ms  (the default loop, a pair 150° apart: searched)\n",
+            self.register_searched_ms
+        );
         s += &format!(
             "first registration in the process: {:.2} ms{}\n",
             self.cold_register.ms,
@@ -507,6 +527,7 @@ impl BenchResult {
             "icp_ms": icp,
             "register_ms": by_size(&mut self.register_ms.iter().copied()),
             "register_default_ms": by_size(&mut self.register_default_ms.iter().copied()),
+            "register_searched_ms": { "1000": self.register_searched_ms },
             "cold_register_ms": self.cold_register.ms,
             "cold_register_minor_faults": self.cold_register.minor_faults,
             "forward_ms": { "1000": self.forward_ms },

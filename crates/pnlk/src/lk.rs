@@ -545,6 +545,20 @@ impl Active<'_> {
     }
 }
 
+/// Marks all but the `keep` pairs with the smallest finite residuals as dropped (ties keep
+/// the earlier pair).
+fn drop_worst(state: &[Active], dropped: &mut [bool], keep: usize) {
+    let key = |i: usize| {
+        let r = state[i].residual;
+        if r.is_finite() { r } else { f64::INFINITY }
+    };
+    let mut order: Vec<usize> = (0..state.len()).filter(|&i| !dropped[i]).collect();
+    order.sort_by(|&a, &b| key(a).total_cmp(&key(b)));
+    for &i in order.iter().skip(keep) {
+        dropped[i] = true;
+    }
+}
+
 /// `φ(cloud) − f0` and its norm.
 fn residual(f: &[f32], template: &Template) -> (Vec<f64>, f64) {
     let r: Vec<f64> = f
@@ -563,7 +577,25 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
     pairs: &[(&Template, &[[f32; 3]])],
     cfg: &LkConfig,
 ) -> Result<Vec<LkResult>, GeomError> {
+    Ok(register_batch_pruned(net, pairs, cfg, &[])?
+        .into_iter()
+        .map(|r| r.expect("nothing pruned"))
+        .collect())
+}
+
+/// [`register_batch`] that drops the worst pairs as it goes: after update `u + 1` only the
+/// `keep_after[u]` pairs with the smallest residuals stay (the others, running or stopped,
+/// come back as `None`); past the end of `keep_after` no pair is dropped. Many starts of one
+/// pair are screened this way (successive halving) without restarting the survivors.
+pub fn register_batch_pruned<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    pairs: &[(&Template, &[[f32; 3]])],
+    cfg: &LkConfig,
+    keep_after: &[usize],
+) -> Result<Vec<Option<LkResult>>, GeomError> {
     let k = net.dim();
+    let mut dropped = vec![false; pairs.len()];
+    let mut done = 0;
     let mut state: Vec<Active> = pairs
         .iter()
         .map(|(t, src)| {
@@ -596,11 +628,11 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
             a.trajectory.push(a.raw(&Se3::identity()));
         }
     }
-    for _ in 0..cfg.max_iterations {
+    for update in 0..cfg.max_iterations {
         // The step of every pair still running.
         let mut steps: Vec<(usize, Twist)> = Vec::new();
         for (i, a) in state.iter_mut().enumerate() {
-            if a.status.is_some() {
+            if a.status.is_some() || dropped[i] {
                 continue;
             }
             match a.step(k) {
@@ -670,19 +702,28 @@ pub fn register_batch<F: FeatureExtractor + ?Sized>(
                 a.trajectory.push(raw);
             }
         }
+        if let Some(&keep) = keep_after.get(update) {
+            drop_worst(&state, &mut dropped, keep);
+        }
+        done = update + 1;
+    }
+    // Pairs that all stopped early are cut to what the remaining prunings would leave.
+    if let Some(&keep) = keep_after.iter().skip(done).min() {
+        drop_worst(&state, &mut dropped, keep);
     }
     Ok(state
         .into_iter()
-        .map(|a| {
+        .zip(dropped)
+        .map(|(a, dropped)| {
             let status = a.status.unwrap_or(LkStatus::MaxIterations);
-            LkResult {
+            (!dropped).then(|| LkResult {
                 transform: a.raw(&a.g),
                 iterations: a.updates,
                 converged: matches!(status, LkStatus::Converged | LkStatus::Settled),
                 status,
                 residual: a.residual,
                 trajectory: a.trajectory,
-            }
+            })
         })
         .collect())
 }

@@ -6,9 +6,10 @@
 //! its principal axes with the template's ([`principal_alignments`]).
 //!
 //! **Screening.** On [`SearchConfig::points`] points per cloud and half the feature channels
-//! ([`SCREEN_CHANNEL_SHARE`]), every hypothesis gets [`SearchConfig::updates`] plain LK updates
-//! in one batch; the [`SearchConfig::keep`] with
-//! the smallest feature residual go on to convergence. A low feature residual in a wrong
+//! ([`SCREEN_CHANNEL_SHARE`]), the hypotheses get [`SearchConfig::updates`] plain LK updates
+//! in one batch, and after each only those with the smallest feature residuals stay
+//! (successive halving, [`SearchConfig::pruning`]), down to [`SearchConfig::keep`], which go
+//! on to convergence in the same batch. A low feature residual in a wrong
 //! basin is not enough to win: of those, the one that lays the source on the template best
 //! by geometry ([`crate::fit`]) is the search's answer, from which
 //! [`crate::register::register`] runs its full loop once more.
@@ -21,7 +22,9 @@
 #[cfg(doc)]
 use crate::fit::SOLVED_INLIER_FRACTION;
 use crate::fit::{Fit, FitScorer};
-use crate::lk::{Directions, FeatureWeights, LkConfig, StepRule, prepare_template, register_batch};
+use crate::lk::{
+    Directions, FeatureWeights, LkConfig, StepRule, prepare_template, register_batch_pruned,
+};
 use crate::model::FeatureExtractor;
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use pnlk_geom::{GeomError, Se3, rng};
@@ -65,9 +68,10 @@ pub struct SearchConfig {
     pub grid: usize,
     /// Points per cloud in the screening.
     pub points: usize,
-    /// Plain LK updates every hypothesis gets.
+    /// Plain LK updates of the screening; after each, fewer hypotheses stay.
     pub updates: usize,
-    /// Hypotheses, the smallest feature residuals, that go on to convergence.
+    /// Hypotheses, the smallest feature residuals, left after the screening's updates; they
+    /// go on to convergence.
     pub keep: usize,
     /// Updates at most of those that go on.
     pub continued: usize,
@@ -112,6 +116,19 @@ impl SearchConfig {
     /// The hypotheses screened per pair.
     pub fn hypotheses(&self) -> usize {
         self.grid + 4
+    }
+
+    /// How many hypotheses stay after each screening update: from all of them down to
+    /// [`Self::keep`] after the last, by the same factor each time (successive halving: with
+    /// the defaults 28 → 15 → 8 → 4), so most forwards go to the likelier starts.
+    pub fn pruning(&self) -> Vec<usize> {
+        let n = self.hypotheses() as f64;
+        let keep = self.keep.min(self.hypotheses());
+        let updates = self.updates.max(1);
+        let ratio = keep as f64 / n;
+        (1..=updates)
+            .map(|u| ((n * ratio.powf(u as f64 / updates as f64)).round() as usize).max(keep))
+            .collect()
     }
 }
 
@@ -277,39 +294,24 @@ fn screen_subsets<F: FeatureExtractor + ?Sized>(
         .map(|g| s.iter().map(|p| g.apply_f32(*p)).collect())
         .collect();
     let batch: Vec<_> = moved.iter().map(|m| (&prepared, m.as_slice())).collect();
-    let first = register_batch(net, &batch, &lk)?;
-    // The smallest residuals go on, from where their updates left them.
-    let mut order: Vec<usize> = (0..first.len())
-        .filter(|&i| first[i].residual.is_finite())
-        .collect();
-    order.sort_by(|&a, &b| first[a].residual.total_cmp(&first[b].residual));
-    order.truncate(cfg.keep);
-    if order.is_empty() {
+    let lk = LkConfig {
+        max_iterations: cfg.updates + cfg.continued,
+        ..lk
+    };
+    let survivors = register_batch_pruned(net, &batch, &lk, &cfg.pruning())?;
+    if survivors.iter().flatten().all(|r| !r.residual.is_finite()) {
         return Err(GeomError::InvalidParameter(
             "every search hypothesis gave non-finite features".into(),
         ));
     }
-    let reached: Vec<Se3> = order
-        .iter()
-        .map(|&i| first[i].transform * starts[i])
-        .collect();
-    let moved: Vec<Vec<[f32; 3]>> = reached
-        .iter()
-        .map(|g| s.iter().map(|p| g.apply_f32(*p)).collect())
-        .collect();
-    let batch: Vec<_> = moved.iter().map(|m| (&prepared, m.as_slice())).collect();
-    let more = LkConfig {
-        max_iterations: cfg.continued,
-        ..lk
-    };
-    let last = register_batch(net, &batch, &more)?;
     let unscale = |g: &Se3| Se3::new(g.rotation, g.translation * scale);
-    let (hypothesis, start, fit) = order
+    let (hypothesis, start, fit) = survivors
         .iter()
-        .zip(&reached)
-        .zip(&last)
-        .map(|((&i, g0), r)| {
-            let g = unscale(&(r.transform * *g0));
+        .enumerate()
+        .filter_map(|(i, r)| r.as_ref().map(|r| (i, r)))
+        .filter(|(_, r)| r.residual.is_finite())
+        .map(|(i, r)| {
+            let g = unscale(&(r.transform * starts[i]));
             (i, g, scorer.fit(&g))
         })
         .max_by(|a, b| a.2.confidence.total_cmp(&b.2.confidence))
@@ -369,6 +371,22 @@ mod tests {
             .map(|a| pnlk_geom::so3::angle(&(a * r)).to_degrees())
             .fold(f64::INFINITY, f64::min);
         assert!(best < 1.0, "{best}°");
+    }
+
+    #[test]
+    fn the_screening_halves_the_hypotheses_down_to_those_kept() {
+        assert_eq!(SearchConfig::default().pruning(), vec![15, 8, 4]);
+        let one = SearchConfig {
+            updates: 1,
+            ..Default::default()
+        };
+        assert_eq!(one.pruning(), vec![4]);
+        let all = SearchConfig {
+            grid: 2,
+            keep: 10,
+            ..Default::default()
+        };
+        assert_eq!(all.pruning(), vec![6, 6, 6]);
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! finite differences, degenerate inputs, batches and scaling. Random weights: no files needed.
 
 use pnlk::lk::{
-    JacobianKind, LkConfig, LkStatus, prepare_template, register_batch, register_points,
+    JacobianKind, LkConfig, LkStatus, prepare_template, register_batch, register_batch_pruned,
+    register_points,
 };
 use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
 use pnlk::register::{RegisterOptions, register};
@@ -307,6 +308,64 @@ fn a_batch_gives_each_pair_its_own_result_and_stops_each_on_its_own() {
     .unwrap();
     assert_eq!(traj.trajectory.len(), traj.iterations + 1);
     assert_eq!(*traj.trajectory.last().unwrap(), traj.transform);
+}
+
+#[test]
+fn a_pruned_batch_keeps_the_smallest_residuals_and_runs_the_survivors_on() {
+    let net = FusedPointNet::new(&weights(Pooling::Max, 9)).unwrap();
+    let t = cloud(300, 10);
+    let starts: Vec<PointCloud> = (0..6)
+        .map(|i| {
+            let a = 0.15 * i as f64;
+            t.transformed(&Se3::exp(&Twist::new(
+                a,
+                -0.5 * a,
+                0.3,
+                0.02 * a,
+                0.0,
+                0.01,
+            )))
+        })
+        .collect();
+    let cfg = LkConfig {
+        max_iterations: 5,
+        xtol: -1.0,
+        ..LkConfig::default()
+    };
+    let tp = prepare_template(&net, t.points(), &cfg).unwrap();
+    let pairs: Vec<_> = starts.iter().map(|s| (&tp, s.points())).collect();
+    let pruned = register_batch_pruned(&net, &pairs, &cfg, &[3, 1]).unwrap();
+    // What the pruning should keep, from unpruned runs of 1 and 2 updates.
+    let after = |n: usize, among: &[usize]| -> Vec<usize> {
+        let run = register_batch(
+            &net,
+            &pairs,
+            &LkConfig {
+                max_iterations: n,
+                ..cfg
+            },
+        )
+        .unwrap();
+        let mut order = among.to_vec();
+        order.sort_by(|&a, &b| run[a].residual.total_cmp(&run[b].residual));
+        order
+    };
+    let three: Vec<usize> = after(1, &[0, 1, 2, 3, 4, 5])[..3].to_vec();
+    let one = after(2, &three)[0];
+    for (i, r) in pruned.iter().enumerate() {
+        assert_eq!(
+            r.is_some(),
+            i == one,
+            "hypothesis {i}: kept {}",
+            r.is_some()
+        );
+    }
+    // The survivor runs on as if alone.
+    let alone = register_batch(&net, &pairs[one..=one], &cfg)
+        .unwrap()
+        .remove(0);
+    assert_eq!(pruned[one].as_ref(), Some(&alone));
+    assert_eq!(alone.iterations, 5);
 }
 
 #[test]

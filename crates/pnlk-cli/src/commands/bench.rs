@@ -12,7 +12,8 @@ use pnlk_train::settings::EngineKind;
     after_help = "Timings are medians over --repeats runs, each measurement after at least 0.2 s of \
 untimed warm-up runs, on this machine as it is (other load counts). The first registration of the process \
 is reported apart, with its page faults: what a one-shot `pnlk register` pays on top. `register (the default \
-loop)`: `pnlk register`'s loop, options and feature points on a 1000-point pair 30° apart. `register (the \
+loop)`: `pnlk register`'s loop, options and feature points on a 1000-point pair 30° apart, and on one \
+150° apart, which it searches over orientations (`--search auto`). `register (the \
 reference loop)`: template preparation (6-forward Jacobian) plus 10 updates with early stop off, 17 forwards \
 in all, N points per cloud, and its time over its FLOP floor at the measured fp32 FMA peak (independent \
 FMA chains in AVX-512 or AVX2 registers on every thread). Without --model the built-in model is timed."
