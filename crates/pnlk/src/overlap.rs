@@ -3,9 +3,10 @@
 //!
 //! **Detection.** PointNetLK's features see whole clouds, so on a partial overlap its
 //! estimate is rough. After the loop, the better of its result and the start is scored
-//! ([`crate::fit`]); a pair whose best inlier fraction is below [`WHOLE_INLIER_FRACTION`] is
-//! treated as a partial overlap ([`OverlapMode::Auto`]). Whole shapes that the loop aligned
-//! score 0.95–1 and are left as they are.
+//! ([`crate::fit`]); a pair that is not solved ([`Fit::solved`]) and whose best inlier
+//! fraction is below [`WHOLE_INLIER_FRACTION`] is treated as a partial overlap
+//! ([`OverlapMode::Auto`]). Whole shapes that the loop aligned are solved (the thinly sampled
+//! ones at 0.96–0.97) and are left as they are.
 //!
 //! **Alignment.** Generalized ICP ([`crate::icp::IcpMethod::Gicp`]) in stages from each start
 //! given (the identity and the loop's result), each stage from the last one's result: the
@@ -28,7 +29,8 @@ use strum::{Display, EnumString, VariantNames};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "kebab-case")]
 pub enum OverlapMode {
-    /// When the loop's best fit has fewer inliers than [`WHOLE_INLIER_FRACTION`].
+    /// When the loop's best fit is not solved and has fewer inliers than
+    /// [`WHOLE_INLIER_FRACTION`].
     #[default]
     Auto,
     /// Always.
@@ -41,15 +43,17 @@ impl OverlapMode {
     /// Whether a pair whose best fit so far is `fit` goes through the stage.
     pub fn applies(self, fit: &Fit) -> bool {
         match self {
-            Self::Auto => fit.inlier_fraction < WHOLE_INLIER_FRACTION,
+            Self::Auto => fit.inlier_fraction < WHOLE_INLIER_FRACTION && !fit.solved(),
             Self::On => true,
             Self::Off => false,
         }
     }
 }
 
-/// Below this inlier fraction a pair counts as a partial overlap.
-pub const WHOLE_INLIER_FRACTION: f64 = 0.9;
+/// Below this inlier fraction a pair that is not solved ([`Fit::solved`]) counts as a partial
+/// overlap. Two bunny scans 45° apart overlap by about 93%: PointNetLK's result 5–7° off
+/// still scored 0.90–0.94 and, with 0.9 here, was left as it was (8 of 30 pairs at 45°).
+pub const WHOLE_INLIER_FRACTION: f64 = 0.95;
 
 /// The first stage's maximum correspondence distance, × the template's largest extent.
 pub const CAPTURE_EXTENT: f64 = 0.1;

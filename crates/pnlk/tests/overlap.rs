@@ -133,3 +133,37 @@ fn disjoint_parts_and_other_units_give_finite_results_and_a_tiny_scan_a_clear_er
         "{err}"
     );
 }
+
+#[test]
+fn a_pair_with_most_points_on_the_template_but_not_solved_goes_through_the_stage() {
+    // 93% of the source on the template and 7% off it: what a high-overlap scan pair gives a
+    // few degrees off (bunny scans 45° apart: 0.90–0.94 within τ at 5–7° off).
+    let surface: Vec<[f32; 3]> = (0..900)
+        .map(|i| {
+            let (x, y) = ((i % 30) as f32 / 29.0, (i / 30) as f32 / 29.0);
+            [x, y, 0.1 * (3.0 * x).sin() + 0.05 * (5.0 * y).cos()]
+        })
+        .collect();
+    let template = PointCloud::new(surface.clone());
+    let off: Vec<[f32; 3]> = surface
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if i % 100 < 7 {
+                [p[0], p[1], p[2] + 0.5]
+            } else {
+                *p
+            }
+        })
+        .collect();
+    let scorer = pnlk::fit::FitScorer::new(&PointCloud::new(off), &template, 1).unwrap();
+    let partly = scorer.fit(&Se3::identity());
+    assert!((partly.inlier_fraction - 0.93).abs() < 0.005, "{partly:?}");
+    assert!(!partly.solved() && OverlapMode::Auto.applies(&partly));
+    // The same source wholly on the template: solved, left to PointNetLK.
+    let whole = pnlk::fit::FitScorer::new(&template, &template, 1)
+        .unwrap()
+        .fit(&Se3::identity());
+    assert!(whole.solved() && !OverlapMode::Auto.applies(&whole));
+    assert!(OverlapMode::On.applies(&whole) && !OverlapMode::Off.applies(&partly));
+}

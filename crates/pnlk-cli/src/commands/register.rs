@@ -52,8 +52,9 @@ pub struct Args {
     no_keep_start: bool,
     /// Align as a partial overlap (two scans from different viewpoints): generalized ICP,
     /// coarse to fine, from the PointNetLK result and from the identity, the best kept. `auto`
-    /// (default) does it when fewer than 90% of the source points land on the template after
-    /// PointNetLK; `on` always; `off` never (JSON: "overlap").
+    /// (default) does it when, after PointNetLK, fewer than 95% of the source points land on
+    /// the template and the pair does not count as solved (docs/registration.md); `on`
+    /// always; `off` never (JSON: "overlap").
     #[arg(long, default_value = "auto", value_parser = super::spelled::<OverlapMode>())]
     overlap: OverlapMode,
     /// Search over orientations for a start beyond the loop's basin (about 90°): the source
