@@ -595,7 +595,6 @@ pub fn register_batch_pruned<F: FeatureExtractor + ?Sized>(
 ) -> Result<Vec<Option<LkResult>>, GeomError> {
     let k = net.dim();
     let mut dropped = vec![false; pairs.len()];
-    let mut done = 0;
     let mut state: Vec<Active> = pairs
         .iter()
         .map(|(t, src)| {
@@ -705,10 +704,10 @@ pub fn register_batch_pruned<F: FeatureExtractor + ?Sized>(
         if let Some(&keep) = keep_after.get(update) {
             drop_worst(&state, &mut dropped, keep);
         }
-        done = update + 1;
     }
-    // Pairs that all stopped early are cut to what the remaining prunings would leave.
-    if let Some(&keep) = keep_after.iter().skip(done).min() {
+    // Where every pair stopped before the last pruning, they are cut to what it would leave
+    // (a no-op otherwise: no pruning ever lets more pairs stay than one before it did).
+    if let Some(&keep) = keep_after.iter().min() {
         drop_worst(&state, &mut dropped, keep);
     }
     Ok(state
