@@ -46,6 +46,13 @@ pub const SOLVED_MARGIN: f64 = 0.02;
 /// own points 0.35 τ.
 pub const SOLVED_DISTANCE_MARGIN: f64 = 0.04;
 
+/// A scan's points lie within τ of a whole model in wrong poses too (a half shell laid on
+/// another part of the surface): scan-to-model registration also searches where the inliers'
+/// mean distance is more than this many τ above that of the model's own points (ModelNet,
+/// the partial-view protocol: 0.31–0.38 τ at the answers, a mesh turned 89° away at 0.57 τ
+/// with 98% of its points within τ).
+pub const SCAN_DISTANCE_MARGIN: f64 = 0.1;
+
 pub use pnlk_geom::knn::median_spacing;
 
 /// The geometric score of one transform.
@@ -135,6 +142,12 @@ impl FitScorer {
     /// τ, the inlier distance ([`Fit::inlier_distance`]).
     pub fn inlier_distance(&self) -> f64 {
         self.tau
+    }
+
+    /// Whether `fit`'s inliers lie within `margin` τ of the mean distance of the template's
+    /// own points to each other.
+    pub fn lies_close(&self, fit: &Fit, margin: f64) -> bool {
+        fit.trimmed_distance / self.tau <= self.own.1 + margin
     }
 
     /// The score of `g` (source → template).

@@ -12,7 +12,7 @@
 //! the network sees objects of about unit size; the transform is scaled back.
 
 use crate::fit::{Fit, FitScorer};
-use crate::icp::{IcpConfig, icp};
+use crate::icp::{IcpConfig, IcpMethod, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
 use crate::search::SearchMode;
@@ -54,7 +54,7 @@ pub fn points_per_pass(points: usize) -> usize {
 /// The ICP passes that refine a PointNetLK scan registration (`register --scan --refine
 /// icp`): three iterations of `method` per visibility pass, the worst 20% of the pairs
 /// dropped (the scan's points beyond the model's visible part).
-pub fn refine_config(method: crate::icp::IcpMethod, max_distance: Option<f64>) -> IcpConfig {
+pub fn refine_config(method: IcpMethod, max_distance: Option<f64>) -> IcpConfig {
     IcpConfig {
         method,
         max_iterations: 3,
@@ -116,8 +116,9 @@ pub struct ScanOptions {
     /// Keep the start when it lays the scan on the model better than the result does
     /// ([`crate::fit`]).
     pub keep_start: bool,
-    /// Whether to try turned starts too: `auto` where the passes from the start leave fewer
-    /// than [`crate::fit::SOLVED_INLIER_FRACTION`] of the scan on the model.
+    /// Whether to try turned starts too: `auto` where the passes from the start leave the
+    /// scan off the model (not [`crate::fit::Fit::solved`]) or its points farther from it
+    /// than the model's own lie from each other ([`crate::fit::SCAN_DISTANCE_MARGIN`]).
     pub search: SearchMode,
     /// Which of the model's points the sensor sees.
     pub visibility: Visibility,
@@ -260,12 +261,14 @@ pub fn icp_scan(
     };
     // The scan lies on the model's surface: near the answer its nearest model points are its
     // own, so ICP onto the whole model, trimmed little, settles what the passes left.
+    // Generalized ICP whatever the passes' error ([`POLISH_METHOD`]).
     let polish = |_: &[[f32; 3]], whole: &[[f32; 3]], moved: &[[f32; 3]]| {
         let r = icp(
             &PointCloud::new(moved.to_vec()),
             &PointCloud::new(whole.to_vec()),
             &Se3::identity(),
             &IcpConfig {
+                method: POLISH_METHOD,
                 max_iterations: POLISH_ITERATIONS,
                 trim: 0.05,
                 ..cfg
@@ -347,6 +350,12 @@ const SEARCH_KEEP: usize = 3;
 
 /// Iterations of [`icp_scan`]'s last ICP, onto the whole model.
 const POLISH_ITERATIONS: usize = 30;
+
+/// The error of [`icp_scan`]'s last ICP: plane-to-plane covariances on both clouds settle
+/// nearer the truth than point-to-plane does on two independent samples (the partial-view
+/// protocol, ICP passes started at the truth, 20 pairs per group: the worst tenth 0.7–1.0°
+/// away against 0.9–1.7°).
+const POLISH_METHOD: IcpMethod = IcpMethod::Gicp;
 
 /// The scan and the model divided by the model's size, and where the sensor is.
 struct Scene {
@@ -525,7 +534,13 @@ fn scan_loop(
     let mut best = scene.passes(g0, &scene.scan, full, opts.tolerance, step)?;
     let mut best_fit = fit(&best.g);
     let mut searched = false;
-    if opts.search.applies(&best_fit) {
+    let search = match opts.search {
+        SearchMode::Auto => {
+            !best_fit.solved() || !scorer.lies_close(&best_fit, crate::fit::SCAN_DISTANCE_MARGIN)
+        }
+        mode => mode.applies(&best_fit),
+    };
+    if search {
         searched = true;
         let few = crate::search::seeded_subset(&scene.scan, SEARCH_POINTS, opts.seed ^ 0x5CA7);
         // A turned start can put the sensor inside the model or show it too little of it

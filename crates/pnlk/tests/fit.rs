@@ -167,3 +167,19 @@ fn a_template_sampled_thinly_in_places_counts_a_pair_solved_below_the_usual_frac
     )));
     assert_eq!(f.solved(), f.inlier_fraction >= 0.98, "{f:?}");
 }
+
+#[test]
+fn a_source_on_the_template_but_farther_than_its_own_points_does_not_lie_close() {
+    use pnlk::fit::SCAN_DISTANCE_MARGIN;
+    let template = chair_like(2000, 1);
+    let source = chair_like(1000, 2);
+    let scorer = FitScorer::new(&source, &template, 0).unwrap();
+    let right = scorer.fit(&Se3::identity());
+    assert!(scorer.lies_close(&right, SCAN_DISTANCE_MARGIN), "{right:?}");
+    // Moved off the surface by most of τ: most points still within τ, but farther on average.
+    let tau = scorer.inlier_distance();
+    let d = 0.7 * tau / 3f64.sqrt();
+    let off = scorer.fit(&Se3::exp(&Twist::new(0.0, 0.0, 0.0, d, d, d)));
+    assert!(off.inlier_fraction > 0.8, "{off:?}");
+    assert!(!scorer.lies_close(&off, SCAN_DISTANCE_MARGIN), "{off:?}");
+}
