@@ -196,4 +196,26 @@ fn a_scan_of_the_surface_facing_the_sensor_is_placed_with_surface_visibility() {
         e.rotation_deg < 1.0 && e.translation < 0.01,
         "{e:?} refined"
     );
+    // The refinement keeps the best of its ICP runs: at least as good as each of them.
+    for passes in [opts.passes, pnlk::scan::REFINE_SHORT_PASSES] {
+        let one = icp_scan(
+            &scan,
+            &model,
+            &cfg,
+            &ScanOptions {
+                init: Some(coarse.transform),
+                passes,
+                search: pnlk::search::SearchMode::Off,
+                ..opts
+            },
+        )
+        .unwrap();
+        assert!(
+            fine.fit.confidence >= one.fit.confidence,
+            "{} passes: {:?} against the refinement's {:?}",
+            passes,
+            one.fit,
+            fine.fit
+        );
+    }
 }
