@@ -114,7 +114,7 @@ pub fn refine_scan(
 
 /// Visibility passes of [`refine_scan`]'s second ICP from PointNetLK's result, before the
 /// last ICP onto the whole model. Started at the truth, the full passes of the partial-view
-/// protocol drift 1–3°; with this candidate `--refine icp` placed 2 more of `pnlk eval
+/// protocol drift up to 1–2°; with this candidate `--refine icp` placed 2 more of `pnlk eval
 /// partial`'s 240 pairs at 0°–90° (ModelNet and the unseen families, 20 per cell).
 pub const REFINE_SHORT_PASSES: usize = 1;
 
