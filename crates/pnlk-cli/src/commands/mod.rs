@@ -89,7 +89,8 @@ pub struct ScanArgs {
     /// SOURCE is a scan (what a sensor saw of an object, in the sensor's frame) and TEMPLATE a
     /// model of the whole object (a mesh is sampled densely): each pass takes the model's
     /// points the sensor sees from where the estimate puts it (--visibility), moves the scan
-    /// one step toward them, and takes visibility again.
+    /// one step toward them, and takes visibility again. ICP (`icp --scan`, `--refine icp`)
+    /// ends with generalized ICP onto the whole model.
     #[arg(long)]
     pub scan: bool,
     /// With --scan: the sensor's position in the scan's frame (a depth camera's: the origin).
