@@ -81,35 +81,34 @@ pub fn refine_scan(
         search: SearchMode::Off,
         ..*opts
     };
-    let from_coarse = icp_scan(
-        scan,
-        model,
-        cfg,
-        &ScanOptions {
-            init: Some(coarse.transform),
-            ..local
-        },
-    )?;
-    let short = icp_scan(
-        scan,
-        model,
-        cfg,
-        &ScanOptions {
-            init: Some(coarse.transform),
-            passes: REFINE_SHORT_PASSES,
-            ..local
-        },
-    )?;
-    let from_start = icp_scan(scan, model, cfg, &local)?;
-    Ok([short, from_start]
+    let from_coarse = |passes| {
+        icp_scan(
+            scan,
+            model,
+            cfg,
+            &ScanOptions {
+                init: Some(coarse.transform),
+                passes,
+                ..local
+            },
+        )
+    };
+    // Ties keep the earlier run.
+    let runs = [
+        from_coarse(opts.passes)?,
+        from_coarse(REFINE_SHORT_PASSES)?,
+        icp_scan(scan, model, cfg, &local)?,
+    ];
+    Ok(runs
         .into_iter()
-        .fold(from_coarse, |best, r| {
+        .reduce(|best, r| {
             if r.fit.confidence > best.fit.confidence {
                 r
             } else {
                 best
             }
-        }))
+        })
+        .expect("three runs"))
 }
 
 /// Visibility passes of [`refine_scan`]'s second ICP from PointNetLK's result, before the
@@ -556,13 +555,9 @@ fn scan_loop(
     let mut best = scene.passes(g0, &scene.scan, full, opts.tolerance, step)?;
     let mut best_fit = fit(&best.g);
     let mut searched = false;
-    let search = match opts.search {
-        SearchMode::Auto => {
-            !best_fit.solved() || !scorer.lies_close(&best_fit, crate::fit::SCAN_DISTANCE_MARGIN)
-        }
-        mode => mode.applies(&best_fit),
-    };
-    if search {
+    // The shared rule, and in `auto` also a scan lying loosely on the model.
+    let loose = !scorer.lies_close(&best_fit, crate::fit::SCAN_DISTANCE_MARGIN);
+    if opts.search.applies(&best_fit) || (opts.search == SearchMode::Auto && loose) {
         searched = true;
         let few = crate::search::seeded_subset(&scene.scan, SEARCH_POINTS, opts.seed ^ 0x5CA7);
         // A turned start can put the sensor inside the model or show it too little of it
