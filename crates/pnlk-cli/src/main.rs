@@ -52,7 +52,24 @@ enum Command {
     Demo(commands::demo::Args),
 }
 
+/// Output piped into a reader that stops early (`pnlk demo | head`): end quietly, as other
+/// command-line tools do, instead of panicking on the broken pipe (Rust ignores SIGPIPE).
+#[cfg(unix)]
+fn default_sigpipe() {
+    const SIGPIPE: i32 = 13;
+    const SIG_DFL: usize = 0;
+    unsafe extern "C" {
+        fn signal(signum: i32, handler: usize) -> usize;
+    }
+    // SAFETY: restores the default disposition of one signal before any thread starts.
+    unsafe {
+        signal(SIGPIPE, SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(unix)]
+    default_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Register(a) => commands::register::run(a),
