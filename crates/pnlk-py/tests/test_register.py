@@ -205,7 +205,7 @@ def test_two_views_go_through_the_overlap_stage_as_on_the_cli(pnlk_bin, tmp_path
     source = apply(turn, seen)
     truth = np.linalg.inv(turn)
     r = pnlk.register(source, template)
-    assert r.overlap is not None and r.overlap["from"] in ("identity", "pointnetlk")
+    assert r.overlap is not None and r.overlap["from"] in ("identity", "pointnetlk", "turned")
     rot, tr = pose_error(r.transform, truth)
     assert rot < 2.0 and tr < 0.01, (rot, tr)
     off = pnlk.register(source, template, overlap="off")

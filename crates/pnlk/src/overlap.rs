@@ -9,7 +9,8 @@
 //! ones at 0.96–0.97) and are left as they are.
 //!
 //! **Alignment.** Generalized ICP ([`crate::icp::IcpMethod::Gicp`]) in stages from each start
-//! given (the identity and the loop's result), each stage from the last one's result: the
+//! given (the identity and the loop's result, and the best of the identity's
+//! [`turned_starts`] after the first stage), each stage from the last one's result: the
 //! maximum correspondence distance starts at [`CAPTURE_EXTENT`] of the template's extent (the
 //! basin) and halves down to [`TIGHT_SPACINGS`] template point spacings, so that in the end
 //! only the overlap counts and what the other scan never saw does not drag the estimate.
@@ -20,7 +21,8 @@
 //! 15°), and the winner replaces the start only where it scores that margin higher still.
 
 use crate::fit::{Fit, FitScorer};
-use crate::icp::{IcpConfig, IcpMethod, IcpResult, icp_stages};
+use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult};
+use nalgebra::Vector3;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
@@ -71,10 +73,43 @@ pub const OVERLAP_MARGIN: f64 = 0.05;
 /// Iterations of each stage at most.
 pub const STAGE_ITERATIONS: usize = 50;
 
+/// The turn of [`turned_starts`], degrees.
+pub const TURN_DEG: f64 = 30.0;
+
+/// `start` followed by a turn of [`TURN_DEG`] about each of ±x, ±y and ±z through the moved
+/// source's centroid (`source_centroid` before `start`): six more starts for the stage, whose
+/// basin from one start is narrower than the initial errors of 45° that users hand it.
+pub fn turned_starts(start: &Se3, source_centroid: &Vector3<f64>) -> Vec<Se3> {
+    let pivot = start.apply(source_centroid);
+    let angle = TURN_DEG.to_radians();
+    [1.0, -1.0]
+        .into_iter()
+        .flat_map(|sign| (0..3).map(move |axis| Vector3::ith(axis, sign * angle)))
+        .map(|w| crate::search::about(&pivot, &pnlk_geom::so3::exp(&w)) * *start)
+        .collect()
+}
+
+/// Two starts whose first stage ends within this angle (and one inlier distance) of each
+/// other are taken to end alike: the later one stops there.
+pub const SAME_POSE_DEG: f64 = 1.0;
+
 /// The points per cloud the stage uses at most (a seeded subsample of denser clouds): on the
 /// 70 000-point LiDAR pair of the shared data 8000 cost a third of 20 000's time, and the
 /// result moved by 2 mm.
 pub const OVERLAP_POINTS: usize = 8_000;
+
+/// The points per cloud of the screened starts' first stage at most: on the 3DMatch pair of
+/// the shared data six first stages on 8000 points doubled the registration's time.
+pub const SCREEN_POINTS: usize = 2_000;
+
+/// `c`, or a seeded subsample of `n` of its points where it has more.
+fn limit_to(c: &PointCloud, n: usize, seed: u64) -> Result<PointCloud, GeomError> {
+    if c.len() > n {
+        c.resample(n, &mut rng(seed))
+    } else {
+        Ok(c.clone())
+    }
+}
 
 /// The maximum correspondence distances of the stages: from `capture` halving down to
 /// `tight` (the last), or `capture` alone when it is already tighter.
@@ -106,12 +141,15 @@ pub struct OverlapAlignment {
 }
 
 /// Aligns the overlap of `source` and `template` from each of `starts` (at least one) and
-/// keeps the result with the highest confidence under `scorer` (built for these clouds): the
-/// first start's, unless a later one's scores [`OVERLAP_MARGIN`] higher.
+/// from the best of `screened` (more starts that first get the first stage only; the one
+/// that scores highest there goes on), and keeps the result with the highest confidence under
+/// `scorer` (built for these clouds): the first start's, unless a later one's scores
+/// [`OVERLAP_MARGIN`] higher.
 pub fn align_overlap(
     source: &PointCloud,
     template: &PointCloud,
     starts: &[Se3],
+    screened: &[Se3],
     scorer: &FitScorer,
     seed: u64,
 ) -> Result<OverlapAlignment, GeomError> {
@@ -121,15 +159,8 @@ pub fn align_overlap(
             "the overlap stage needs at least one start".into(),
         ));
     }
-    let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
-        if c.len() > OVERLAP_POINTS {
-            c.resample(OVERLAP_POINTS, &mut rng(seed))
-        } else {
-            Ok(c.clone())
-        }
-    };
-    let s = limit(source, seed.wrapping_add(201))?;
-    let t = limit(template, seed.wrapping_add(202))?;
+    let s = limit_to(source, OVERLAP_POINTS, seed.wrapping_add(201))?;
+    let t = limit_to(template, OVERLAP_POINTS, seed.wrapping_add(202))?;
     let extent = t.bounding_box().map_or(0.0, |b| b.max_extent() as f64);
     let spacing = scorer.inlier_distance() / crate::fit::SPACING_FACTOR;
     let cfg = IcpConfig {
@@ -138,9 +169,55 @@ pub fn align_overlap(
         ..IcpConfig::default()
     };
     let distances = schedule(CAPTURE_EXTENT * extent, TIGHT_SPACINGS * spacing);
-    let mut best: Option<OverlapAlignment> = None;
+    let problem = IcpProblem::new(&s, &t, &cfg)?;
+    let (s_screen, t_screen) = (
+        limit_to(&s, SCREEN_POINTS, seed.wrapping_add(203))?,
+        limit_to(&t, SCREEN_POINTS, seed.wrapping_add(204))?,
+    );
+    let smaller = s_screen.len() < s.len() || t_screen.len() < t.len();
+    let screening = if smaller {
+        Some(IcpProblem::new(&s_screen, &t_screen, &cfg)?)
+    } else {
+        None
+    };
+    let screening = screening.as_ref().unwrap_or(&problem);
+    let mut captured: Vec<Se3> = Vec::with_capacity(starts.len() + screened.len());
+    // The first stage from `g`, or `None` where it ends where an earlier start's did (it
+    // would end alike, and could not win against it).
+    let mut capture = |g: &Se3, p: &IcpProblem| -> Result<Option<IcpResult>, GeomError> {
+        let c = p.run(g, &distances[..1])?;
+        let repeats = captured.iter().any(|e| {
+            let d = e.inverse() * c.transform;
+            d.angle_deg() < SAME_POSE_DEG && d.translation.norm() < scorer.inlier_distance()
+        });
+        captured.push(c.transform);
+        Ok((!repeats).then_some(c))
+    };
+    let mut runs: Vec<(usize, IcpResult)> = Vec::new();
     for (i, g) in starts.iter().enumerate() {
-        let second = icp_stages(&s, &t, g, &cfg, &distances)?;
+        if let Some(c) = capture(g, &problem)? {
+            runs.push((i, c));
+        }
+    }
+    let mut top: Option<(usize, IcpResult, f64)> = None;
+    for (i, g) in screened.iter().enumerate() {
+        if let Some(c) = capture(g, screening)? {
+            let confidence = scorer.fit(&c.transform).confidence;
+            if top.as_ref().is_none_or(|t| confidence > t.2) {
+                top = Some((starts.len() + i, c, confidence));
+            }
+        }
+    }
+    runs.extend(top.map(|(i, c, _)| (i, c)));
+    let mut best: Option<OverlapAlignment> = None;
+    for (i, capture) in runs {
+        let second = if distances.len() > 1 {
+            let mut rest = problem.run(&capture.transform, &distances[1..])?;
+            rest.iterations += capture.iterations;
+            rest
+        } else {
+            capture
+        };
         let fit = scorer.fit(&second.transform);
         if best.is_none_or(|b| fit.confidence > b.fit.confidence + OVERLAP_MARGIN) {
             best = Some(OverlapAlignment {

@@ -10,7 +10,7 @@ use crate::lk::{
     AGREE_DEG, Directions, LkConfig, LkResult, Template, prepare_template, register_batch,
 };
 use crate::model::FeatureExtractor;
-use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap};
+use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap, turned_starts};
 use crate::search::{SearchConfig, SearchMode, SearchOutcome, screen};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
@@ -84,15 +84,14 @@ impl Registration {
         crate::fit::status(self.kept_start, self.lk.status.name())
     }
 
-    /// Where the overlap stage's winning run started: `"identity"` or `"pointnetlk"` (the
-    /// loop's result); `None` where the stage did not run.
+    /// Where the overlap stage's winning run started: `"identity"`, `"pointnetlk"` (the
+    /// loop's result) or `"turned"` (the identity turned, [`turned_starts`]); `None` where the
+    /// stage did not run.
     pub fn overlap_start(&self) -> Option<&'static str> {
-        self.overlap.map(|o| {
-            if o.start == 0 {
-                "identity"
-            } else {
-                "pointnetlk"
-            }
+        self.overlap.map(|o| match o.start {
+            0 => "identity",
+            1 => "pointnetlk",
+            _ => "turned",
         })
     }
 }
@@ -412,7 +411,8 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             if opts.overlap.applies(&checked.fit) {
                 // The identity first: the loop's result must score a margin higher to win.
                 let starts = [Se3::identity(), lk.transform];
-                let a = align_overlap(s, t, &starts, scorer, opts.seed)?;
+                let turned = turned_starts(&Se3::identity(), &s.centroid()?.into());
+                let a = align_overlap(s, t, &starts, &turned, scorer, opts.seed)?;
                 checked = scorer.check_with_margin(&a.transform, start.as_ref(), OVERLAP_MARGIN);
                 overlap = Some(a);
             }

@@ -217,7 +217,8 @@ pub(crate) fn seeded_subset(points: &[[f32; 3]], n: usize, seed: u64) -> Vec<[f3
         .collect()
 }
 
-fn about(centre: &Vector3<f64>, r: &Matrix3<f64>) -> Se3 {
+/// The rotation `r` about `centre`.
+pub(crate) fn about(centre: &Vector3<f64>, r: &Matrix3<f64>) -> Se3 {
     Se3::new(*r, centre - r * centre)
 }
 

@@ -167,3 +167,44 @@ fn a_pair_with_most_points_on_the_template_but_not_solved_goes_through_the_stage
     assert!(whole.solved() && !OverlapMode::Auto.applies(&whole));
     assert!(OverlapMode::On.applies(&whole) && !OverlapMode::Off.applies(&partly));
 }
+
+#[test]
+fn turned_starts_reach_pairs_beyond_one_starts_basin() {
+    use pnlk::fit::FitScorer;
+    use pnlk::overlap::{TURN_DEG, align_overlap, turned_starts};
+    use rand::Rng;
+    let (mut alone_failed, mut turned_solved) = (0, 0);
+    for seed in 0..6u64 {
+        let shape = dense(20 + seed);
+        let template = view(&shape, 0.0, 30 + seed);
+        // A turn of 75° about a random axis: beyond the basin of one GICP run.
+        let mut r = rng(40 + seed);
+        let w: [f64; 3] = std::array::from_fn(|_| r.random::<f64>() - 0.5);
+        let n = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (source, truth) = turned(
+            &view(&shape, 50.0, 50 + seed),
+            w.map(|v| v * 75f64.to_radians() / n),
+        );
+        let scorer = FitScorer::new(&source, &template, 0).unwrap();
+        let c = nalgebra::Vector3::from(source.centroid().unwrap());
+        let starts = turned_starts(&Se3::identity(), &c);
+        assert_eq!(starts.len(), 6);
+        for g in &starts {
+            // Each is the start turned by TURN_DEG about the moved centroid, which stays put.
+            assert!((g.angle_deg() - TURN_DEG).abs() < 1e-9);
+            assert!((g.apply(&c) - c).norm() < 1e-12);
+        }
+        let identity = [Se3::identity()];
+        let alone = align_overlap(&source, &template, &identity, &[], &scorer, 0).unwrap();
+        let with = align_overlap(&source, &template, &identity, &starts, &scorer, 0).unwrap();
+        alone_failed +=
+            usize::from(!PoseError::between(&alone.transform, &truth).within(5.0, 0.01));
+        let e = PoseError::between(&with.transform, &truth);
+        turned_solved += usize::from(e.within(1.0, 0.005));
+        assert!(with.fit.confidence >= alone.fit.confidence, "{e:?}");
+    }
+    // From the identity alone most of these fail (4 of 6 when written); with the turned
+    // starts all are solved.
+    assert!(alone_failed >= 3, "{alone_failed}");
+    assert_eq!(turned_solved, 6);
+}

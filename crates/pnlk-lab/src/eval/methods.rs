@@ -174,7 +174,7 @@ impl Method<'_> {
                     }
                     Kind::Gicp => {
                         let start = Instant::now();
-                        let a = align_overlap(source, template, &[icp_start()?], &scorer, 0)?;
+                        let a = align_overlap(source, template, &[icp_start()?], &[], &scorer, 0)?;
                         Estimate {
                             transform: a.transform,
                             seconds: start.elapsed().as_secs_f64(),

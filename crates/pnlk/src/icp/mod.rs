@@ -120,9 +120,8 @@ pub fn icp(
 
 /// ICP in stages, each from the last one's result with its own maximum correspondence
 /// distance (`max_distances`, in order; `cfg.max_distance` is not used) and up to
-/// `cfg.max_iterations` iterations: a coarse-to-fine schedule. The trees, normals and
-/// covariances are computed once. The result's `iterations` counts every stage's; the rest
-/// is the last stage's.
+/// `cfg.max_iterations` iterations: a coarse-to-fine schedule. The result's `iterations`
+/// counts every stage's; the rest is the last stage's.
 pub fn icp_stages(
     source: &PointCloud,
     template: &PointCloud,
@@ -130,124 +129,166 @@ pub fn icp_stages(
     cfg: &IcpConfig,
     max_distances: &[Option<f64>],
 ) -> Result<IcpResult, GeomError> {
-    source.validate()?;
-    template.validate()?;
-    if max_distances.is_empty() {
-        return Err(GeomError::InvalidParameter(
-            "ICP needs at least one stage".into(),
-        ));
-    }
-    if !(0.0..=0.9).contains(&cfg.trim) {
-        return Err(GeomError::InvalidParameter(format!(
-            "trim fraction {} must be within [0, 0.9]",
-            cfg.trim
-        )));
-    }
-    for d in max_distances.iter().flatten() {
-        if d.is_nan() || *d <= 0.0 {
+    IcpProblem::new(source, template, cfg)?.run(init, max_distances)
+}
+
+/// One pair prepared for ICP (the trees, normals and covariances computed once), to run
+/// from several starts or in several schedules.
+pub struct IcpProblem<'a> {
+    source: &'a PointCloud,
+    template: &'a PointCloud,
+    cfg: IcpConfig,
+    tree: Option<NearestNeighbors>,
+    normals: Option<Vec<[f32; 3]>>,
+    /// Generalized ICP: the covariances of both clouds in their own frames.
+    covariances: Option<(Covariances, Covariances)>,
+}
+
+impl<'a> IcpProblem<'a> {
+    /// Checks the clouds and the settings and prepares what `cfg.method` needs.
+    pub fn new(
+        source: &'a PointCloud,
+        template: &'a PointCloud,
+        cfg: &IcpConfig,
+    ) -> Result<Self, GeomError> {
+        source.validate()?;
+        template.validate()?;
+        if !(0.0..=0.9).contains(&cfg.trim) {
             return Err(GeomError::InvalidParameter(format!(
-                "maximum correspondence distance {d} must be positive"
+                "trim fraction {} must be within [0, 0.9]",
+                cfg.trim
             )));
         }
-    }
-    let tree = if cfg.brute_force && cfg.method == IcpMethod::PointToPoint {
-        None
-    } else {
-        Some(NearestNeighbors::new(template.points())?)
-    };
-    let normals: Option<Vec<[f32; 3]>> = match cfg.method {
-        IcpMethod::PointToPoint | IcpMethod::Gicp => None,
-        IcpMethod::PointToPlane => Some(match template.normals() {
-            Some(n) => n.to_vec(),
-            None => estimate_normals_with(
-                tree.as_ref().expect("built for point-to-plane"),
-                template.points(),
-                cfg.normal_neighbours,
-            ),
-        }),
-    };
-    // Generalized ICP: the covariances of both clouds in their own frames.
-    let covariances: Option<(Covariances, Covariances)> = match cfg.method {
-        IcpMethod::Gicp => {
-            let k = cfg.normal_neighbours;
-            let source_tree = NearestNeighbors::new(source.points())?;
-            Some((
-                plane_covariances_with(&source_tree, source.points(), k),
-                plane_covariances_with(
-                    tree.as_ref().expect("built for generalized ICP"),
+        let tree = if cfg.brute_force && cfg.method == IcpMethod::PointToPoint {
+            None
+        } else {
+            Some(NearestNeighbors::new(template.points())?)
+        };
+        let normals: Option<Vec<[f32; 3]>> = match cfg.method {
+            IcpMethod::PointToPoint | IcpMethod::Gicp => None,
+            IcpMethod::PointToPlane => Some(match template.normals() {
+                Some(n) => n.to_vec(),
+                None => estimate_normals_with(
+                    tree.as_ref().expect("built for point-to-plane"),
                     template.points(),
-                    k,
+                    cfg.normal_neighbours,
                 ),
-            ))
-        }
-        _ => None,
-    };
-    let mut moved_cov: Vec<Matrix3<f64>> = Vec::new();
-    let matcher = Matcher::new(
-        template.points(),
-        if cfg.brute_force { None } else { tree.as_ref() },
-    );
-    let mut g = *init;
-    let mut converged = false;
-    let mut iterations = 0;
-    let mut max_d2 = f64::INFINITY;
-    let mut moved: Vec<[f32; 3]> = Vec::with_capacity(source.len());
-    for stage in max_distances {
-        max_d2 = stage.map_or(f64::INFINITY, |d| d * d);
-        converged = false;
-        for _ in 0..cfg.max_iterations {
-            moved.clear();
-            moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
-            let mut pairs = matcher.pairs(&moved, max_d2);
-            trim(&mut pairs, cfg.trim);
-            let step = match cfg.method {
-                IcpMethod::PointToPoint => step::point_to_point(&moved, template.points(), &pairs),
-                IcpMethod::PointToPlane => step::point_to_plane(
-                    &moved,
-                    template.points(),
-                    normals.as_deref().unwrap_or(&[]),
-                    &pairs,
-                ),
-                IcpMethod::Gicp => {
-                    let (source_cov, template_cov) = covariances.as_ref().expect("computed above");
-                    let r = g.rotation;
-                    moved_cov.clear();
-                    moved_cov.extend(source_cov.iter().map(|c| r * c * r.transpose()));
-                    step::plane_to_plane(
-                        &moved,
-                        &moved_cov,
+            }),
+        };
+        let covariances = match cfg.method {
+            IcpMethod::Gicp => {
+                let k = cfg.normal_neighbours;
+                let source_tree = NearestNeighbors::new(source.points())?;
+                Some((
+                    plane_covariances_with(&source_tree, source.points(), k),
+                    plane_covariances_with(
+                        tree.as_ref().expect("built for generalized ICP"),
                         template.points(),
-                        template_cov,
-                        &pairs,
-                    )
-                }
-            };
-            let Some(step) = step else { break };
-            iterations += 1;
-            g = step.compose(&g);
-            if pnlk_geom::so3::angle(&step.rotation) < cfg.tolerance
-                && step.translation.norm() < cfg.tolerance
-            {
-                converged = true;
-                break;
+                        k,
+                    ),
+                ))
+            }
+            _ => None,
+        };
+        Ok(Self {
+            source,
+            template,
+            cfg: *cfg,
+            tree,
+            normals,
+            covariances,
+        })
+    }
+
+    /// ICP from `init` in stages (see [`icp_stages`]).
+    pub fn run(&self, init: &Se3, max_distances: &[Option<f64>]) -> Result<IcpResult, GeomError> {
+        let (source, template, cfg) = (self.source, self.template, &self.cfg);
+        if max_distances.is_empty() {
+            return Err(GeomError::InvalidParameter(
+                "ICP needs at least one stage".into(),
+            ));
+        }
+        for d in max_distances.iter().flatten() {
+            if d.is_nan() || *d <= 0.0 {
+                return Err(GeomError::InvalidParameter(format!(
+                    "maximum correspondence distance {d} must be positive"
+                )));
             }
         }
+        let mut moved_cov: Vec<Matrix3<f64>> = Vec::new();
+        let matcher = Matcher::new(
+            template.points(),
+            if cfg.brute_force {
+                None
+            } else {
+                self.tree.as_ref()
+            },
+        );
+        let mut g = *init;
+        let mut converged = false;
+        let mut iterations = 0;
+        let mut max_d2 = f64::INFINITY;
+        let mut moved: Vec<[f32; 3]> = Vec::with_capacity(source.len());
+        for stage in max_distances {
+            max_d2 = stage.map_or(f64::INFINITY, |d| d * d);
+            converged = false;
+            for _ in 0..cfg.max_iterations {
+                moved.clear();
+                moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
+                let mut pairs = matcher.pairs(&moved, max_d2);
+                trim(&mut pairs, cfg.trim);
+                let step = match cfg.method {
+                    IcpMethod::PointToPoint => {
+                        step::point_to_point(&moved, template.points(), &pairs)
+                    }
+                    IcpMethod::PointToPlane => step::point_to_plane(
+                        &moved,
+                        template.points(),
+                        self.normals.as_deref().unwrap_or(&[]),
+                        &pairs,
+                    ),
+                    IcpMethod::Gicp => {
+                        let (source_cov, template_cov) =
+                            self.covariances.as_ref().expect("computed in new");
+                        let r = g.rotation;
+                        moved_cov.clear();
+                        moved_cov.extend(source_cov.iter().map(|c| r * c * r.transpose()));
+                        step::plane_to_plane(
+                            &moved,
+                            &moved_cov,
+                            template.points(),
+                            template_cov,
+                            &pairs,
+                        )
+                    }
+                };
+                let Some(step) = step else { break };
+                iterations += 1;
+                g = step.compose(&g);
+                if pnlk_geom::so3::angle(&step.rotation) < cfg.tolerance
+                    && step.translation.norm() < cfg.tolerance
+                {
+                    converged = true;
+                    break;
+                }
+            }
+        }
+        moved.clear();
+        moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
+        let pairs = matcher.pairs(&moved, max_d2);
+        let rmse = if pairs.is_empty() {
+            f64::INFINITY
+        } else {
+            (pairs.par_iter().map(|p| p.2).sum::<f64>() / pairs.len() as f64).sqrt()
+        };
+        Ok(IcpResult {
+            transform: g,
+            iterations,
+            converged,
+            rmse,
+            fitness: pairs.len() as f64 / source.len() as f64,
+        })
     }
-    moved.clear();
-    moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
-    let pairs = matcher.pairs(&moved, max_d2);
-    let rmse = if pairs.is_empty() {
-        f64::INFINITY
-    } else {
-        (pairs.par_iter().map(|p| p.2).sum::<f64>() / pairs.len() as f64).sqrt()
-    };
-    Ok(IcpResult {
-        transform: g,
-        iterations,
-        converged,
-        rmse,
-        fitness: pairs.len() as f64 / source.len() as f64,
-    })
 }
 
 /// Keeps the `1 − fraction` pairs with the smallest distances.
