@@ -16,6 +16,7 @@ pub mod checkpoint;
 mod error;
 pub mod fit;
 pub mod goicp;
+pub mod half_turn;
 pub mod icp;
 pub mod lk;
 pub mod model;

@@ -6,6 +6,7 @@
 //! to the full clouds in their own units.
 
 use crate::fit::{Fit, FitScorer};
+use crate::half_turn::turned_back_if_better;
 use crate::lk::{
     AGREE_DEG, Directions, LkConfig, LkResult, Template, prepare_template, register_batch,
 };
@@ -518,8 +519,13 @@ pub fn refine(
     };
     let s = limit(source, opts.seed.wrapping_add(101))?;
     let t = limit(template, opts.seed.wrapping_add(102))?;
-    let refinement = crate::icp::icp(&s, &t, &coarse.transform, icp_cfg)?;
+    let problem = crate::icp::IcpProblem::new(&s, &t, icp_cfg)?;
+    let mut refinement = problem.run(&coarse.transform, &[icp_cfg.max_distance])?;
     let scorer = FitScorer::new(source, template, opts.seed)?;
+    if coarse.overlap.is_none() {
+        // A whole shape: the result turned over may lie better ([`crate::half_turn`]).
+        refinement = turned_back_if_better(&problem, refinement, icp_cfg.max_distance, &scorer)?;
+    }
     // After the overlap stage, ICP (often run without a distance limit) can pull the overlap
     // apart: its result must then score better than the stage's to replace it.
     let guard = coarse.overlap.is_some().then_some(&coarse.transform);

@@ -154,7 +154,7 @@ pub fn grid(n: usize) -> Vec<Matrix3<f64>> {
 }
 
 /// The principal axes of the points, largest variance first, as the columns of a rotation.
-fn principal_axes(points: &[[f32; 3]]) -> Matrix3<f64> {
+pub(crate) fn principal_axes(points: &[[f32; 3]]) -> Matrix3<f64> {
     let n = points.len().max(1) as f64;
     let m = points.iter().fold(Vector3::zeros(), |m, p| {
         m + Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)

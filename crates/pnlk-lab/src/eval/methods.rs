@@ -1,7 +1,8 @@
 //! The registration methods compared: PointNetLK with a model, ICP of either kind, and
 //! PointNetLK refined by ICP, each with the iteration budget of the protocol.
 
-use pnlk::icp::{IcpConfig, IcpMethod, icp};
+use pnlk::half_turn::turned_back_if_better;
+use pnlk::icp::{IcpConfig, IcpMethod, IcpProblem, icp};
 use pnlk::lk::LkConfig;
 use pnlk::model::FeatureExtractor;
 use pnlk::overlap::{OverlapMode, align_overlap};
@@ -151,7 +152,12 @@ impl Method<'_> {
         };
         let refined = |c: Estimate, method| -> Result<Estimate, GeomError> {
             let start = Instant::now();
-            let transform = icp(source, template, &c.transform, &icp_cfg(method))?.transform;
+            // As `register --refine icp` does on whole shapes: the result turned over too.
+            let cfg = icp_cfg(method);
+            let problem = IcpProblem::new(source, template, &cfg)?;
+            let r = problem.run(&c.transform, &[cfg.max_distance])?;
+            let transform =
+                turned_back_if_better(&problem, r, cfg.max_distance, &scorer)?.transform;
             Ok(Estimate {
                 transform,
                 seconds: c.seconds + start.elapsed().as_secs_f64(),

@@ -200,8 +200,28 @@ impl<'a> IcpProblem<'a> {
         })
     }
 
+    /// The cloud moved.
+    pub fn source(&self) -> &'a PointCloud {
+        self.source
+    }
+
+    /// The cloud it is moved onto.
+    pub fn template(&self) -> &'a PointCloud {
+        self.template
+    }
+
     /// ICP from `init` in stages (see [`icp_stages`]).
     pub fn run(&self, init: &Se3, max_distances: &[Option<f64>]) -> Result<IcpResult, GeomError> {
+        self.run_for(init, max_distances, self.cfg.max_iterations)
+    }
+
+    /// [`IcpProblem::run`] with at most `max_iterations` per stage instead of the settings'.
+    pub fn run_for(
+        &self,
+        init: &Se3,
+        max_distances: &[Option<f64>],
+        max_iterations: usize,
+    ) -> Result<IcpResult, GeomError> {
         let (source, template, cfg) = (self.source, self.template, &self.cfg);
         if max_distances.is_empty() {
             return Err(GeomError::InvalidParameter(
@@ -232,7 +252,7 @@ impl<'a> IcpProblem<'a> {
         for stage in max_distances {
             max_d2 = stage.map_or(f64::INFINITY, |d| d * d);
             converged = false;
-            for _ in 0..cfg.max_iterations {
+            for _ in 0..max_iterations {
                 moved.clear();
                 moved.extend(source.points().iter().map(|p| g.apply_f32(*p)));
                 let mut pairs = matcher.pairs(&moved, max_d2);

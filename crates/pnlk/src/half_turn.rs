@@ -1,0 +1,109 @@
+//! Shapes that are nearly symmetric under a half turn (a bathtub spun end for end, an airplane
+//! upside down): the refinement's check that the result is not the turned-over pose.
+//!
+//! A shape that lays 98% of its points within τ of the template in both poses counts as
+//! solved in either, so neither the search nor the loop tells them apart; the geometry does,
+//! at a finer scale than the loop's (a ModelNet bathtub: confidence 0.57 turned, 0.65 at the
+//! truth after ICP). [`best_half_turn`] turns the refined result by 180° about each of
+//! [`AXES`] (the cube's 13 rotation axes laid on the template's principal frame: the axis of
+//! a half-turn symmetry is a principal axis, but where two spreads are close their axes lie
+//! anywhere in their plane, as the bathtub's did 29° away), runs
+//! [`SCREEN_ITERATIONS`] ICP iterations from each, continues the one that scores highest,
+//! and offers it where it scores [`MARGIN`] above the result.
+
+use crate::fit::{Fit, FitScorer};
+use crate::icp::{IcpProblem, IcpResult};
+use crate::search::{about, principal_axes};
+use nalgebra::{Matrix3, Vector3};
+use pnlk_geom::{GeomError, Se3};
+
+/// The axes turned about: the cube's 3 face, 6 edge and 4 vertex axes, in the template's
+/// principal frame. No axis is more than 27.6° from one of them, so the turn about the
+/// nearest one leaves at most 55° for ICP, and at most 31° for an axis in a principal plane.
+pub const AXES: usize = 13;
+
+/// ICP iterations of each turned start before the best goes on.
+pub const SCREEN_ITERATIONS: usize = 10;
+
+/// How much higher than the result's the turned pose's confidence must be to replace it.
+pub const MARGIN: f64 = 0.05;
+
+fn cube_axes() -> Vec<Vector3<f64>> {
+    let mut axes = vec![Vector3::x(), Vector3::y(), Vector3::z()];
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        for sign in [1.0, -1.0] {
+            let mut a = Vector3::zeros();
+            a[i] = 1.0;
+            a[j] = sign;
+            axes.push(a.normalize());
+        }
+    }
+    for (sy, sz) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+        axes.push(Vector3::new(1.0, sy, sz).normalize());
+    }
+    axes
+}
+
+/// `g` followed by a half turn about each of the [`AXES`] axes (in `template`'s principal
+/// frame) through the moved source's centroid (`source_centroid` before `g`).
+pub fn half_turns(g: &Se3, source_centroid: &Vector3<f64>, template: &[[f32; 3]]) -> Vec<Se3> {
+    let frame = principal_axes(template);
+    let pivot = g.apply(source_centroid);
+    cube_axes()
+        .into_iter()
+        .map(|a| {
+            let a = frame * a;
+            let r = 2.0 * a * a.transpose() - Matrix3::identity();
+            about(&pivot, &r) * *g
+        })
+        .collect()
+}
+
+/// The best of ICP from each of `starts` ([`half_turns`] of the result): each gets
+/// [`SCREEN_ITERATIONS`] iterations, the highest-scoring goes on to the problem's own limit.
+/// `None` where there is no start; else the run and its fit (the caller compares it with the
+/// result's, [`MARGIN`]).
+pub fn best_half_turn(
+    problem: &IcpProblem,
+    starts: &[Se3],
+    max_distance: Option<f64>,
+    scorer: &FitScorer,
+) -> Result<Option<(IcpResult, Fit)>, GeomError> {
+    let mut best: Option<(IcpResult, f64)> = None;
+    for g in starts {
+        let r = problem.run_for(g, &[max_distance], SCREEN_ITERATIONS)?;
+        let confidence = scorer.fit(&r.transform).confidence;
+        if best.as_ref().is_none_or(|b| confidence > b.1) {
+            best = Some((r, confidence));
+        }
+    }
+    let Some((screened, _)) = best else {
+        return Ok(None);
+    };
+    let mut r = problem.run(&screened.transform, &[max_distance])?;
+    r.iterations += screened.iterations;
+    let fit = scorer.fit(&r.transform);
+    Ok(Some((r, fit)))
+}
+
+/// `result` (a run of `problem`, source → template), or where the best of its
+/// [`half_turns`] scores [`MARGIN`] higher under `scorer`, that run.
+pub fn turned_back_if_better(
+    problem: &IcpProblem,
+    result: IcpResult,
+    max_distance: Option<f64>,
+    scorer: &FitScorer,
+) -> Result<IcpResult, GeomError> {
+    let turns = half_turns(
+        &result.transform,
+        &problem.source().centroid()?.into(),
+        problem.template().points(),
+    );
+    let own = scorer.fit(&result.transform).confidence;
+    Ok(
+        match best_half_turn(problem, &turns, max_distance, scorer)? {
+            Some((turned, fit)) if fit.confidence > own + MARGIN => turned,
+            _ => result,
+        },
+    )
+}
