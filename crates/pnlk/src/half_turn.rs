@@ -4,18 +4,22 @@
 //! A shape that lays 98% of its points within τ of the template in both poses counts as
 //! solved in either, so neither the search nor the loop tells them apart; the geometry does,
 //! at a finer scale than the loop's (a ModelNet bathtub: confidence 0.57 turned, 0.65 at the
-//! truth after ICP). [`best_half_turn`] turns the refined result by 180° about each of
-//! [`AXES`] (the cube's 13 rotation axes laid on the template's principal frame: the axis of
-//! a half-turn symmetry is a principal axis, but where two spreads are close their axes lie
-//! anywhere in their plane, as the bathtub's did 29° away), runs
-//! [`SCREEN_ITERATIONS`] ICP iterations from each, continues the one that scores highest,
-//! and offers it where it scores [`MARGIN`] above the result.
+//! truth after ICP). [`half_turns`] turns the refined result by 180° about each of the cube's
+//! [`AXES`] rotation axes laid on the template's principal frame (the axis of a half-turn
+//! symmetry is a principal axis, but where two spreads are close their axes lie anywhere in
+//! their plane, as the bathtub's did, 29° away); [`best_half_turn`] runs
+//! [`SCREEN_ITERATIONS`] ICP iterations from each (on [`SCREEN_POINTS`] source points) and
+//! continues the one that scores highest; [`turned_back_if_better`] takes it where it scores
+//! [`MARGIN`] above the result.
 
 use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpProblem, IcpResult};
 use crate::search::{about, principal_axes};
 use nalgebra::{Matrix3, Vector3};
-use pnlk_geom::{GeomError, Se3};
+use pnlk_geom::{GeomError, Se3, rng};
+
+/// The seed of the screening's subsample.
+const SCREEN_SEED: u64 = 0x4a1f;
 
 /// The axes turned about: the cube's 3 face, 6 edge and 4 vertex axes, in the template's
 /// principal frame. No axis is more than 27.6° from one of them, so the turn about the
@@ -24,6 +28,10 @@ pub const AXES: usize = 13;
 
 /// ICP iterations of each turned start before the best goes on.
 pub const SCREEN_ITERATIONS: usize = 10;
+
+/// Source points of those iterations at most (a seeded subsample): on 1000-point ModelNet
+/// pairs the 13 screens on every point cost about 50 ms, four times the rest of the ICP stage.
+pub const SCREEN_POINTS: usize = 250;
 
 /// How much higher than the result's the turned pose's confidence must be to replace it.
 pub const MARGIN: f64 = 0.05;
@@ -60,24 +68,41 @@ pub fn half_turns(g: &Se3, source_centroid: &Vector3<f64>, template: &[[f32; 3]]
 }
 
 /// The best of ICP from each of `starts` ([`half_turns`] of the result): each gets
-/// [`SCREEN_ITERATIONS`] iterations, the highest-scoring goes on to the problem's own limit.
-/// `None` where there is no start; else the run and its fit (the caller compares it with the
-/// result's, [`MARGIN`]).
+/// [`SCREEN_ITERATIONS`] iterations on [`SCREEN_POINTS`] source points, and the
+/// highest-scoring goes on to the problem's own limit on every point where it scores above
+/// `above` (the result's confidence: a bathtub's turned-back pose scored 0.65–0.66 there
+/// against 0.57, the turns of right results 0.56–0.57 against 0.65). `None` where none goes
+/// on; else the run and its fit.
 pub fn best_half_turn(
     problem: &IcpProblem,
     starts: &[Se3],
     max_distance: Option<f64>,
     scorer: &FitScorer,
+    above: f64,
 ) -> Result<Option<(IcpResult, Fit)>, GeomError> {
+    let fewer = if problem.source().len() > SCREEN_POINTS {
+        Some(
+            problem
+                .source()
+                .resample(SCREEN_POINTS, &mut rng(SCREEN_SEED))?,
+        )
+    } else {
+        None
+    };
+    let screening = match &fewer {
+        Some(s) => Some(IcpProblem::new(s, problem.template(), problem.config())?),
+        None => None,
+    };
+    let screening = screening.as_ref().unwrap_or(problem);
     let mut best: Option<(IcpResult, f64)> = None;
     for g in starts {
-        let r = problem.run_for(g, &[max_distance], SCREEN_ITERATIONS)?;
+        let r = screening.run_for(g, &[max_distance], SCREEN_ITERATIONS)?;
         let confidence = scorer.fit(&r.transform).confidence;
         if best.as_ref().is_none_or(|b| confidence > b.1) {
             best = Some((r, confidence));
         }
     }
-    let Some((screened, _)) = best else {
+    let Some((screened, _)) = best.filter(|b| b.1 > above) else {
         return Ok(None);
     };
     let mut r = problem.run(&screened.transform, &[max_distance])?;
@@ -101,7 +126,7 @@ pub fn turned_back_if_better(
     );
     let own = scorer.fit(&result.transform).confidence;
     Ok(
-        match best_half_turn(problem, &turns, max_distance, scorer)? {
+        match best_half_turn(problem, &turns, max_distance, scorer, own)? {
             Some((turned, fit)) if fit.confidence > own + MARGIN => turned,
             _ => result,
         },

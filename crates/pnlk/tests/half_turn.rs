@@ -5,7 +5,7 @@ use nalgebra::{Matrix3, Vector3};
 use pnlk::fit::FitScorer;
 use pnlk::geom::metrics::PoseError;
 use pnlk::geom::{PointCloud, Se3, Twist, rng, shapes};
-use pnlk::half_turn::{MARGIN, best_half_turn, half_turns};
+use pnlk::half_turn::{MARGIN, best_half_turn, half_turns, turned_back_if_better};
 use pnlk::icp::{IcpConfig, IcpMethod, IcpProblem};
 
 /// A long box with a block on one end: a half turn about its vertical axis puts the block
@@ -43,26 +43,35 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     assert!(wrong.inlier_fraction > 0.8, "{wrong:?}");
     let starts = half_turns(&turned, &c, template.points());
     assert_eq!(starts.len(), pnlk::half_turn::AXES);
-    let (back, fit) = best_half_turn(&problem, &starts, None, &scorer)
+    let (back, fit) = best_half_turn(&problem, &starts, None, &scorer, wrong.confidence)
         .unwrap()
-        .expect("starts given");
+        .expect("the turned-back pose scores higher");
     let e = PoseError::between(&back.transform, &truth);
     assert!(e.within(1.0, 0.01), "{e:?}");
     assert!(
         fit.confidence > wrong.confidence + MARGIN,
         "{fit:?} against {wrong:?}"
     );
-    // From the right result, no half turn scores higher by the margin.
-    let right = problem.run(&truth, &[None]).unwrap().transform;
+    let r = problem.run(&(spin * truth), &[None]).unwrap();
+    let chosen = turned_back_if_better(&problem, r, None, &scorer).unwrap();
+    assert!(PoseError::between(&chosen.transform, &truth).within(1.0, 0.01));
+    // From the right result no half turn scores higher: it stays as it is.
+    let r = problem.run(&truth, &[None]).unwrap();
+    let right = r.transform;
     let starts = half_turns(&right, &c, template.points());
-    let (_, other) = best_half_turn(&problem, &starts, None, &scorer)
-        .unwrap()
-        .unwrap();
-    assert!(other.confidence <= scorer.fit(&right).confidence + MARGIN);
-    // No start, no run.
+    let own = scorer.fit(&right).confidence;
     assert!(
-        best_half_turn(&problem, &[], None, &scorer)
+        best_half_turn(&problem, &starts, None, &scorer, own)
             .unwrap()
             .is_none()
     );
+    assert_eq!(
+        turned_back_if_better(&problem, r, None, &scorer)
+            .unwrap()
+            .transform,
+        right
+    );
+    // No start, no run.
+    let none = best_half_turn(&problem, &[], None, &scorer, f64::NEG_INFINITY).unwrap();
+    assert!(none.is_none());
 }

@@ -210,6 +210,11 @@ impl<'a> IcpProblem<'a> {
         self.template
     }
 
+    /// The settings it runs with.
+    pub fn config(&self) -> &IcpConfig {
+        &self.cfg
+    }
+
     /// ICP from `init` in stages (see [`icp_stages`]).
     pub fn run(&self, init: &Se3, max_distances: &[Option<f64>]) -> Result<IcpResult, GeomError> {
         self.run_for(init, max_distances, self.cfg.max_iterations)
