@@ -13,10 +13,10 @@
 //! [`MARGIN`] above the result.
 
 use crate::fit::{Fit, FitScorer};
-use crate::icp::{IcpProblem, IcpResult};
+use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult};
 use crate::search::{about, principal_axes};
 use nalgebra::{Matrix3, Vector3};
-use pnlk_geom::{GeomError, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 
 /// The seed of the screening's subsample.
 const SCREEN_SEED: u64 = 0x4a1f;
@@ -131,4 +131,39 @@ pub fn turned_back_if_better(
             _ => result,
         },
     )
+}
+
+/// Points per cloud at most of [`turned_over`] (seeded subsamples of denser clouds).
+pub const CHECK_POINTS: usize = 2_000;
+
+/// How much farther than the template's own points from each other (× τ) the inliers of a
+/// solved result must lie for `register` to check it with [`turned_over`]: solved ModelNet
+/// chairs lay theirs 0.01–0.03 τ farther, a bathtub spun end for end 0.07 τ.
+pub const LOOSE_MARGIN: f64 = 0.05;
+
+/// For `register`'s search: point-to-plane ICP from `g` (source → template), and where the
+/// best of its [`half_turns`] scores [`MARGIN`] higher under `scorer`, that pose.
+pub fn turned_over(
+    source: &PointCloud,
+    template: &PointCloud,
+    g: &Se3,
+    scorer: &FitScorer,
+    seed: u64,
+) -> Result<Option<Se3>, GeomError> {
+    let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
+        if c.len() > CHECK_POINTS {
+            c.resample(CHECK_POINTS, &mut rng(seed))
+        } else {
+            Ok(c.clone())
+        }
+    };
+    let (s, t) = (limit(source, seed ^ 0x51)?, limit(template, seed ^ 0x52)?);
+    let cfg = IcpConfig {
+        method: IcpMethod::PointToPlane,
+        ..IcpConfig::default()
+    };
+    let problem = IcpProblem::new(&s, &t, &cfg)?;
+    let r = problem.run(g, &[None])?;
+    let turned = turned_back_if_better(&problem, r, None, scorer)?;
+    Ok((turned.transform != r.transform).then_some(turned.transform))
 }

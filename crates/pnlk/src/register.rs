@@ -6,12 +6,15 @@
 //! to the full clouds in their own units.
 
 use crate::fit::{Fit, FitScorer};
-use crate::half_turn::turned_back_if_better;
+use crate::half_turn::{LOOSE_MARGIN, turned_back_if_better, turned_over};
 use crate::lk::{
     AGREE_DEG, Directions, LkConfig, LkResult, Template, prepare_template, register_batch,
 };
 use crate::model::FeatureExtractor;
-use crate::overlap::{OVERLAP_MARGIN, OverlapAlignment, OverlapMode, align_overlap, turned_starts};
+use crate::overlap::{
+    OVERLAP_MARGIN, OverlapAlignment, OverlapMode, WHOLE_INLIER_FRACTION, align_overlap,
+    turned_starts,
+};
 use crate::search::{SearchConfig, SearchMode, SearchOutcome, screen};
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use std::time::{Duration, Instant};
@@ -407,6 +410,30 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     checked = scorer.check(&lk.transform, start.as_ref());
                 }
                 search = Some(Search { outcome, won });
+            }
+            if opts.search.mode != SearchMode::Off
+                && checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
+                && !scorer.lies_close(&checked.fit, LOOSE_MARGIN)
+            {
+                // A whole shape, but loosely: perhaps a nearly symmetric one turned over
+                // ([`crate::half_turn`]); the loop from the turned pose where ICP finds one.
+                if let Some(g) = turned_over(s, t, &checked.transform, scorer, opts.seed)? {
+                    let inputs = LoopInputs {
+                        template: &templates[i],
+                        reversed: None,
+                        source: &sources[i],
+                        template_points: &templates_points[i],
+                    };
+                    let found = inputs.run_from(net, &rescale(&g, scale), &opts.lk, |_| true)?;
+                    let found = unscaled(found, scale);
+                    if scorer
+                        .check(&lk.transform, Some(&found.transform))
+                        .kept_start
+                    {
+                        lk = found;
+                        checked = scorer.check(&lk.transform, start.as_ref());
+                    }
+                }
             }
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {

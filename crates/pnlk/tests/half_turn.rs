@@ -75,3 +75,26 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     let none = best_half_turn(&problem, &[], None, &scorer, f64::NEG_INFINITY).unwrap();
     assert!(none.is_none());
 }
+
+#[test]
+fn registers_check_finds_the_turned_over_pose_and_leaves_a_right_one() {
+    use pnlk::half_turn::turned_over;
+    let template = tub(1500, 3);
+    let truth = Se3::exp(&Twist::new(-0.7, 0.5, 1.9, -0.1, 0.2, 0.05));
+    let source = tub(1500, 4).transformed(&truth.inverse());
+    let scorer = FitScorer::new(&source, &template, 0).unwrap();
+    let spin = Se3::new(
+        Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
+        Vector3::zeros(),
+    );
+    let g = turned_over(&source, &template, &(spin * truth), &scorer, 0)
+        .unwrap()
+        .expect("the pose turned back scores higher");
+    let e = PoseError::between(&g, &truth);
+    assert!(e.within(1.0, 0.01), "{e:?}");
+    assert!(
+        turned_over(&source, &template, &truth, &scorer, 0)
+            .unwrap()
+            .is_none()
+    );
+}
