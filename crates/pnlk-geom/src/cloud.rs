@@ -256,6 +256,16 @@ impl PointCloud {
         Ok(self.select(&resample_indices(self.len(), n, rng)?))
     }
 
+    /// The cloud itself, or where it has more than `n` points (`n` > 0) a subsample of `n`
+    /// drawn with `seed`: a bound on the cost of a stage on dense clouds.
+    pub fn at_most(&self, n: usize, seed: u64) -> Result<Self, GeomError> {
+        if n > 0 && self.len() > n {
+            self.resample(n, &mut crate::rng(seed))
+        } else {
+            Ok(self.clone())
+        }
+    }
+
     /// Adds Gaussian noise of standard deviation `sigma` to every coordinate.
     pub fn add_gaussian_noise<R: Rng + ?Sized>(
         &mut self,

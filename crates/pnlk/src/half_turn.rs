@@ -16,7 +16,7 @@ use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult};
 use crate::search::{about, principal_axes};
 use nalgebra::{Matrix3, Vector3};
-use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3};
 
 /// The seed of the screening's subsample.
 const SCREEN_SEED: u64 = 0x4a1f;
@@ -80,18 +80,15 @@ pub fn best_half_turn(
     scorer: &FitScorer,
     above: f64,
 ) -> Result<Option<(IcpResult, Fit)>, GeomError> {
-    let fewer = if problem.source().len() > SCREEN_POINTS {
-        Some(
-            problem
-                .source()
-                .resample(SCREEN_POINTS, &mut rng(SCREEN_SEED))?,
-        )
+    let fewer = problem.source().at_most(SCREEN_POINTS, SCREEN_SEED)?;
+    let screening = if fewer.len() < problem.source().len() {
+        Some(IcpProblem::new(
+            &fewer,
+            problem.template(),
+            problem.config(),
+        )?)
     } else {
         None
-    };
-    let screening = match &fewer {
-        Some(s) => Some(IcpProblem::new(s, problem.template(), problem.config())?),
-        None => None,
     };
     let screening = screening.as_ref().unwrap_or(problem);
     let mut best: Option<(IcpResult, f64)> = None;
@@ -150,14 +147,8 @@ pub fn turned_over(
     scorer: &FitScorer,
     seed: u64,
 ) -> Result<Option<Se3>, GeomError> {
-    let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
-        if c.len() > CHECK_POINTS {
-            c.resample(CHECK_POINTS, &mut rng(seed))
-        } else {
-            Ok(c.clone())
-        }
-    };
-    let (s, t) = (limit(source, seed ^ 0x51)?, limit(template, seed ^ 0x52)?);
+    let s = source.at_most(CHECK_POINTS, seed ^ 0x51)?;
+    let t = template.at_most(CHECK_POINTS, seed ^ 0x52)?;
     let cfg = IcpConfig {
         method: IcpMethod::PointToPlane,
         ..IcpConfig::default()

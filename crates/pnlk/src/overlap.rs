@@ -23,7 +23,7 @@
 use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult};
 use nalgebra::Vector3;
-use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
 
@@ -102,15 +102,6 @@ pub const OVERLAP_POINTS: usize = 8_000;
 /// the shared data six first stages on 8000 points doubled the registration's time.
 pub const SCREEN_POINTS: usize = 2_000;
 
-/// `c`, or a seeded subsample of `n` of its points where it has more.
-fn limit_to(c: &PointCloud, n: usize, seed: u64) -> Result<PointCloud, GeomError> {
-    if c.len() > n {
-        c.resample(n, &mut rng(seed))
-    } else {
-        Ok(c.clone())
-    }
-}
-
 /// The maximum correspondence distances of the stages: from `capture` halving down to
 /// `tight` (the last), or `capture` alone when it is already tighter.
 fn schedule(capture: f64, tight: f64) -> Vec<Option<f64>> {
@@ -159,8 +150,8 @@ pub fn align_overlap(
             "the overlap stage needs at least one start".into(),
         ));
     }
-    let s = limit_to(source, OVERLAP_POINTS, seed.wrapping_add(201))?;
-    let t = limit_to(template, OVERLAP_POINTS, seed.wrapping_add(202))?;
+    let s = source.at_most(OVERLAP_POINTS, seed.wrapping_add(201))?;
+    let t = template.at_most(OVERLAP_POINTS, seed.wrapping_add(202))?;
     let extent = t.bounding_box().map_or(0.0, |b| b.max_extent() as f64);
     let spacing = scorer.inlier_distance() / crate::fit::SPACING_FACTOR;
     let cfg = IcpConfig {
@@ -171,8 +162,8 @@ pub fn align_overlap(
     let distances = schedule(CAPTURE_EXTENT * extent, TIGHT_SPACINGS * spacing);
     let problem = IcpProblem::new(&s, &t, &cfg)?;
     let (s_screen, t_screen) = (
-        limit_to(&s, SCREEN_POINTS, seed.wrapping_add(203))?,
-        limit_to(&t, SCREEN_POINTS, seed.wrapping_add(204))?,
+        s.at_most(SCREEN_POINTS, seed.wrapping_add(203))?,
+        t.at_most(SCREEN_POINTS, seed.wrapping_add(204))?,
     );
     let smaller = s_screen.len() < s.len() || t_screen.len() < t.len();
     let screening = if smaller {

@@ -537,15 +537,8 @@ pub fn refine(
     icp_points: usize,
 ) -> Result<Refined, GeomError> {
     let start = Instant::now();
-    let limit = |c: &PointCloud, seed: u64| -> Result<PointCloud, GeomError> {
-        if icp_points > 0 && c.len() > icp_points {
-            c.resample(icp_points, &mut rng(seed))
-        } else {
-            Ok(c.clone())
-        }
-    };
-    let s = limit(source, opts.seed.wrapping_add(101))?;
-    let t = limit(template, opts.seed.wrapping_add(102))?;
+    let s = source.at_most(icp_points, opts.seed.wrapping_add(101))?;
+    let t = template.at_most(icp_points, opts.seed.wrapping_add(102))?;
     let problem = crate::icp::IcpProblem::new(&s, &t, icp_cfg)?;
     let mut refinement = problem.run(&coarse.transform, &[icp_cfg.max_distance])?;
     let scorer = FitScorer::new(source, template, opts.seed)?;
