@@ -51,7 +51,8 @@ pub struct Args {
     #[arg(long)]
     no_keep_start: bool,
     /// Align as a partial overlap (two scans from different viewpoints): generalized ICP,
-    /// coarse to fine, from the PointNetLK result and from the identity, the best kept. `auto`
+    /// coarse to fine, from the PointNetLK result, from the identity and from the best of
+    /// the identity turned 30° six ways, the best kept. `auto`
     /// (default) does it when, after PointNetLK, fewer than 95% of the source points land on
     /// the template and the pair does not count as solved (docs/registration.md); `on`
     /// always; `off` never (JSON: "overlap").
@@ -89,8 +90,9 @@ pub struct Args {
     /// Include the transform after every update (JSON: "trajectory").
     #[arg(long)]
     trajectory: bool,
-    /// Refine the PointNetLK result: `icp` runs ICP from it; "transform" is then the refined
-    /// one and the JSON gives each stage under "stages".
+    /// Refine the PointNetLK result: `icp` runs ICP from it (on a whole shape, also from its
+    /// half turns, in case a nearly symmetric shape ended turned over); "transform" is then
+    /// the refined one and the JSON gives each stage under "stages".
     #[arg(long, value_name = "icp")]
     refine: Option<Refine>,
     /// The refinement's ICP error.
