@@ -69,17 +69,17 @@ pub fn half_turns(g: &Se3, source_centroid: &Vector3<f64>, template: &[[f32; 3]]
 
 /// The best of ICP from each of `starts` ([`half_turns`] of the result): each gets
 /// [`SCREEN_ITERATIONS`] iterations on [`SCREEN_POINTS`] source points, and the
-/// highest-scoring goes on to the problem's own limit on every point where it scores above
+/// highest-scoring goes on to the problem's own limits on every point where it scores above
 /// `above` (the result's confidence: a bathtub's turned-back pose scored 0.65–0.66 there
 /// against 0.57, the turns of right results 0.56–0.57 against 0.65). `None` where none goes
 /// on; else the run and its fit.
 pub fn best_half_turn(
     problem: &IcpProblem,
     starts: &[Se3],
-    max_distance: Option<f64>,
     scorer: &FitScorer,
     above: f64,
 ) -> Result<Option<(IcpResult, Fit)>, GeomError> {
+    let max_distance = problem.config().max_distance;
     let fewer = problem.source().at_most(SCREEN_POINTS, SCREEN_SEED)?;
     let screening = if fewer.len() < problem.source().len() {
         Some(IcpProblem::new(
@@ -108,26 +108,31 @@ pub fn best_half_turn(
     Ok(Some((r, fit)))
 }
 
-/// `result` (a run of `problem`, source → template), or where the best of its
-/// [`half_turns`] scores [`MARGIN`] higher under `scorer`, that run.
-pub fn turned_back_if_better(
+/// The best of `result`'s [`half_turns`] (a run of `problem`, source → template) where it
+/// scores [`MARGIN`] higher under `scorer`.
+fn better_half_turn(
     problem: &IcpProblem,
-    result: IcpResult,
-    max_distance: Option<f64>,
+    result: &IcpResult,
     scorer: &FitScorer,
-) -> Result<IcpResult, GeomError> {
+) -> Result<Option<IcpResult>, GeomError> {
     let turns = half_turns(
         &result.transform,
         &problem.source().centroid()?.into(),
         problem.template().points(),
     );
     let own = scorer.fit(&result.transform).confidence;
-    Ok(
-        match best_half_turn(problem, &turns, max_distance, scorer, own)? {
-            Some((turned, fit)) if fit.confidence > own + MARGIN => turned,
-            _ => result,
-        },
-    )
+    Ok(best_half_turn(problem, &turns, scorer, own)?
+        .and_then(|(turned, fit)| (fit.confidence > own + MARGIN).then_some(turned)))
+}
+
+/// `result` (a run of `problem`, source → template), or where the best of its
+/// [`half_turns`] scores [`MARGIN`] higher under `scorer`, that run.
+pub fn turned_back_if_better(
+    problem: &IcpProblem,
+    result: IcpResult,
+    scorer: &FitScorer,
+) -> Result<IcpResult, GeomError> {
+    Ok(better_half_turn(problem, &result, scorer)?.unwrap_or(result))
 }
 
 /// Points per cloud at most of [`turned_over`] (seeded subsamples of denser clouds).
@@ -154,7 +159,6 @@ pub fn turned_over(
         ..IcpConfig::default()
     };
     let problem = IcpProblem::new(&s, &t, &cfg)?;
-    let r = problem.run(g, &[None])?;
-    let turned = turned_back_if_better(&problem, r, None, scorer)?;
-    Ok((turned.transform != r.transform).then_some(turned.transform))
+    let r = problem.run(g, &[cfg.max_distance])?;
+    Ok(better_half_turn(&problem, &r, scorer)?.map(|turned| turned.transform))
 }

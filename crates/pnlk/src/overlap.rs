@@ -161,15 +161,18 @@ pub fn align_overlap(
     };
     let distances = schedule(CAPTURE_EXTENT * extent, TIGHT_SPACINGS * spacing);
     let problem = IcpProblem::new(&s, &t, &cfg)?;
-    let (s_screen, t_screen) = (
-        s.at_most(SCREEN_POINTS, seed.wrapping_add(203))?,
-        t.at_most(SCREEN_POINTS, seed.wrapping_add(204))?,
-    );
-    let smaller = s_screen.len() < s.len() || t_screen.len() < t.len();
-    let screening = if smaller {
-        Some(IcpProblem::new(&s_screen, &t_screen, &cfg)?)
+    // The screened starts' own, smaller problem, where there are any and the clouds are larger.
+    let fewer = if !screened.is_empty() && (s.len() > SCREEN_POINTS || t.len() > SCREEN_POINTS) {
+        Some((
+            s.at_most(SCREEN_POINTS, seed.wrapping_add(203))?,
+            t.at_most(SCREEN_POINTS, seed.wrapping_add(204))?,
+        ))
     } else {
         None
+    };
+    let screening = match &fewer {
+        Some((s, t)) => Some(IcpProblem::new(s, t, &cfg)?),
+        None => None,
     };
     let screening = screening.as_ref().unwrap_or(&problem);
     let mut captured: Vec<Se3> = Vec::with_capacity(starts.len() + screened.len());

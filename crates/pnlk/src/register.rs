@@ -544,7 +544,7 @@ pub fn refine(
     let scorer = FitScorer::new(source, template, opts.seed)?;
     if coarse.overlap.is_none() {
         // A whole shape: the result turned over may lie better ([`crate::half_turn`]).
-        refinement = turned_back_if_better(&problem, refinement, icp_cfg.max_distance, &scorer)?;
+        refinement = turned_back_if_better(&problem, refinement, &scorer)?;
     }
     // After the overlap stage, ICP (often run without a distance limit) can pull the overlap
     // apart: its result must then score better than the stage's to replace it.

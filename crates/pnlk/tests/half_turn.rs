@@ -43,7 +43,7 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     assert!(wrong.inlier_fraction > 0.8, "{wrong:?}");
     let starts = half_turns(&turned, &c, template.points());
     assert_eq!(starts.len(), pnlk::half_turn::AXES);
-    let (back, fit) = best_half_turn(&problem, &starts, None, &scorer, wrong.confidence)
+    let (back, fit) = best_half_turn(&problem, &starts, &scorer, wrong.confidence)
         .unwrap()
         .expect("the turned-back pose scores higher");
     let e = PoseError::between(&back.transform, &truth);
@@ -53,7 +53,7 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
         "{fit:?} against {wrong:?}"
     );
     let r = problem.run(&(spin * truth), &[None]).unwrap();
-    let chosen = turned_back_if_better(&problem, r, None, &scorer).unwrap();
+    let chosen = turned_back_if_better(&problem, r, &scorer).unwrap();
     assert!(PoseError::between(&chosen.transform, &truth).within(1.0, 0.01));
     // From the right result no half turn scores higher: it stays as it is.
     let r = problem.run(&truth, &[None]).unwrap();
@@ -61,18 +61,18 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     let starts = half_turns(&right, &c, template.points());
     let own = scorer.fit(&right).confidence;
     assert!(
-        best_half_turn(&problem, &starts, None, &scorer, own)
+        best_half_turn(&problem, &starts, &scorer, own)
             .unwrap()
             .is_none()
     );
     assert_eq!(
-        turned_back_if_better(&problem, r, None, &scorer)
+        turned_back_if_better(&problem, r, &scorer)
             .unwrap()
             .transform,
         right
     );
     // No start, no run.
-    let none = best_half_turn(&problem, &[], None, &scorer, f64::NEG_INFINITY).unwrap();
+    let none = best_half_turn(&problem, &[], &scorer, f64::NEG_INFINITY).unwrap();
     assert!(none.is_none());
 }
 

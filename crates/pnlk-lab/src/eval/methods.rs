@@ -156,8 +156,7 @@ impl Method<'_> {
             let cfg = icp_cfg(method);
             let problem = IcpProblem::new(source, template, &cfg)?;
             let r = problem.run(&c.transform, &[cfg.max_distance])?;
-            let transform =
-                turned_back_if_better(&problem, r, cfg.max_distance, &scorer)?.transform;
+            let transform = turned_back_if_better(&problem, r, &scorer)?.transform;
             Ok(Estimate {
                 transform,
                 seconds: c.seconds + start.elapsed().as_secs_f64(),
