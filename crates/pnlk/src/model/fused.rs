@@ -270,65 +270,97 @@ impl FusedPointNet {
 }
 
 impl FusedPointNet {
-    /// The tangents of the outputs of `pts` (forward-mode differentiation): `∂y/∂p`,
-    /// `3·pts.len() × K`, row `3i + d` the derivative of point i's outputs along axis d. The
-    /// tangents go through the same GEMMs as the values, masked by the ReLUs the values switch
-    /// on: three rows per point where finite differences would need six forwards of the whole
-    /// cloud.
-    fn tangents(&self, pts: &[[f32; 3]]) -> Vec<f32> {
+    /// The values and tangents (forward-mode differentiation) of `pts` at the input of the
+    /// last layer: `(h, t)`, h `pts.len() × cin`, t `3·pts.len() × cin`, row `3i + d` the
+    /// derivative of point i's values along axis d. The tangents go through the same GEMMs
+    /// as the values, masked by the ReLUs the values switch on: three rows per point where
+    /// finite differences would need six forwards of the whole cloud. The last layer is left
+    /// to the caller, which needs only the channels each point sets (a full 1024-wide tangent
+    /// GEMM cost about a forward, and its fresh memory, cleared by the OS on first touch, as
+    /// much again in a one-shot `pnlk register`).
+    fn hidden_tangents(&self, pts: &[[f32; 3]]) -> (Vec<f32>, Vec<f32>) {
         let m = pts.len();
-        let mut h: Vec<f32> = pts.iter().flatten().copied().collect();
-        let mut t = vec![0f32; 3 * m * 3];
-        for i in 0..m {
+        let width = self.max_hidden.max(3);
+        // Two buffers each for values and tangents, swapped layer by layer (one allocation
+        // each, not one per layer: fresh memory is what a one-shot run pays for).
+        let mut h = vec![0f32; m * width];
+        let mut z = vec![0f32; m * width];
+        let mut t = vec![0f32; 3 * m * width];
+        let mut tz = vec![0f32; 3 * m * width];
+        for (i, p) in pts.iter().enumerate() {
+            h[3 * i..3 * i + 3].copy_from_slice(p);
             for d in 0..3 {
                 t[(3 * i + d) * 3 + d] = 1.0;
             }
         }
-        for l in &self.layers {
-            let mut z: Vec<f32> = (0..m).flat_map(|_| l.bias.iter().copied()).collect();
-            let mut tz = vec![0f32; 3 * m * l.cout];
+        let mut cin = 3;
+        for l in &self.layers[..self.layers.len() - 1] {
+            debug_assert_eq!(l.cin, cin);
+            let cout = l.cout;
+            for row in z[..m * cout].chunks_exact_mut(cout) {
+                row.copy_from_slice(&l.bias);
+            }
             // SAFETY: z is m × cout, h m × cin, tz 3m × cout, t 3m × cin, wt cin × cout,
-            // all row-major and densely packed.
+            // all row-major and densely packed within buffers of m·width and 3m·width.
             unsafe {
                 gemm_rows(
                     m,
-                    l.cout,
-                    l.cin,
+                    cout,
+                    cin,
                     z.as_mut_ptr(),
-                    l.cout,
+                    cout,
                     h.as_ptr(),
-                    l.cin,
+                    cin,
                     l.wt.as_ptr(),
-                    l.cout,
+                    cout,
                     true,
                 );
                 gemm_rows(
                     3 * m,
-                    l.cout,
-                    l.cin,
+                    cout,
+                    cin,
                     tz.as_mut_ptr(),
-                    l.cout,
+                    cout,
                     t.as_ptr(),
-                    l.cin,
+                    cin,
                     l.wt.as_ptr(),
-                    l.cout,
+                    cout,
                     false,
                 );
             }
             for i in 0..m {
-                for o in 0..l.cout {
-                    if z[i * l.cout + o] <= 0.0 {
-                        z[i * l.cout + o] = 0.0;
+                for o in 0..cout {
+                    if z[i * cout + o] <= 0.0 {
+                        z[i * cout + o] = 0.0;
                         for d in 0..3 {
-                            tz[(3 * i + d) * l.cout + o] = 0.0;
+                            tz[(3 * i + d) * cout + o] = 0.0;
                         }
                     }
                 }
             }
-            h = z;
-            t = tz;
+            std::mem::swap(&mut h, &mut z);
+            std::mem::swap(&mut t, &mut tz);
+            cin = cout;
         }
-        t
+        h.truncate(m * cin);
+        t.truncate(3 * m * cin);
+        (h, t)
+    }
+
+    /// Channel `c` of the last layer at the point whose hidden values are `h` (cin) and
+    /// tangents `t` (3 × cin): its tangent along x, y and z, zero where its ReLU is off.
+    fn last_tangent(&self, c: usize, h: &[f32], t: &[f32]) -> [f64; 3] {
+        let l = self.layers.last().expect("at least one layer");
+        let col = |x: &[f32]| -> f64 {
+            x.iter()
+                .enumerate()
+                .map(|(i, &v)| v as f64 * l.wt[i * l.cout + c] as f64)
+                .sum()
+        };
+        if l.bias[c] as f64 + col(h) <= 0.0 {
+            return [0.0; 3];
+        }
+        [0, 1, 2].map(|d| col(&t[d * l.cin..(d + 1) * l.cin]))
     }
 
     /// Max-pooled features of many clouds and, per cloud and channel, the index of the point
@@ -436,16 +468,35 @@ impl FeatureExtractor for FusedPointNet {
         // The arg-max points in one group per thread (of at least 32, so each group's GEMMs
         // are worth their start-up), each group's tangents in GEMMs.
         let group = unique.len().div_ceil(rayon::current_num_threads()).max(32);
-        let groups: Vec<Vec<f32>> = unique
-            .par_chunks(group)
-            .map(|g| self.tangents(&g.iter().map(|&i| points[i]).collect::<Vec<_>>()))
+        // Each channel's row in `unique`; each group's channels are finished on the thread
+        // that made its tangents (so their buffers are freed where they were made, and reused).
+        let slot: Vec<usize> = arg
+            .iter()
+            .map(|a| unique.binary_search(a).unwrap_or(0))
+            .collect();
+        let cin = self.layers.last().expect("at least one layer").cin;
+        let lows: Vec<usize> = (0..unique.len()).step_by(group).collect();
+        let tangents: Vec<Vec<(usize, [f64; 3])>> = lows
+            .par_iter()
+            .map(|&lo| {
+                let hi = (lo + group).min(unique.len());
+                let pts: Vec<[f32; 3]> = unique[lo..hi].iter().map(|&i| points[i]).collect();
+                let (h, t) = self.hidden_tangents(&pts);
+                (0..k)
+                    .filter(|&c| (lo..hi).contains(&slot[c]))
+                    .map(|c| {
+                        let r = slot[c] - lo;
+                        let (h, t) = (
+                            &h[r * cin..(r + 1) * cin],
+                            &t[3 * r * cin..3 * (r + 1) * cin],
+                        );
+                        (c, self.last_tangent(c, h, t))
+                    })
+                    .collect()
+            })
             .collect();
         let mut j = vec![0f64; k * 6];
-        for c in 0..k {
-            let u = unique.binary_search(&arg[c]).unwrap_or(0);
-            let t = &groups[u / group];
-            let r = u % group;
-            let g = [0, 1, 2].map(|d| t[(3 * r + d) * k + c] as f64);
+        for &(c, g) in tangents.iter().flatten() {
             let p = points[arg[c]].map(|v| v as f64);
             // g · (−[p]×): the row vector g × p... written out: −(g · hat(p)) = p × g.
             j[c * 6] = p[1] * g[2] - p[2] * g[1];
