@@ -185,7 +185,13 @@ fn bench_json_has_the_documented_keys() {
         assert!(v["cold_register_minor_faults"].as_u64().unwrap() > 0);
     }
     assert!(v["forward_ms"]["1000"].as_f64().unwrap() > 0.0);
-    assert_eq!(v["forward_ms_fp32"], v["forward_ms"]);
+    // The forward in the default precision, and in f32 (the same row where that is f32).
+    assert!(v["forward_ms_fp32"]["1000"].as_f64().unwrap() > 0.0);
+    match v["precision"].as_str().unwrap() {
+        "f32" => assert!(v["register_default_ms_fp32"].is_null()),
+        "bf16" => assert!(v["register_searched_ms_fp32"]["1000"].as_f64().unwrap() > 0.0),
+        p => panic!("precision {p}"),
+    }
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
         assert!(v["fma_peak_gflops"].as_f64().unwrap() > 0.0);

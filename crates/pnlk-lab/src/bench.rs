@@ -10,7 +10,7 @@
 
 use pnlk::icp::IcpMethod;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
-use pnlk::model::{FeatureExtractor, FusedPointNet};
+use pnlk::model::{FeatureExtractor, FusedPointNet, Precision};
 use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
 use std::time::Instant;
@@ -299,11 +299,19 @@ pub struct BenchResult {
     pub register_ms: Vec<(usize, f64)>,
     /// The same for a pair 150° apart ([`bench_far_pair`]), which the default loop searches.
     pub register_searched_ms: f64,
+    /// The arithmetic of the network timed (`"bf16"` or `"f32"`); the reference loop's rows
+    /// are always f32.
+    pub precision: &'static str,
+    /// Where the network is bf16: the default loop's two rows (30°, 150°) in f32, same pairs.
+    pub register_default_f32_ms: Option<(f64, f64)>,
     /// The effective GFLOP/s of each registration row (17 forwards).
     pub register_gflops: Vec<f64>,
-    /// One forward of 1000 points, ms, and its GFLOP/s.
+    /// One forward of 1000 points, ms, and its GFLOP/s (in the network's precision; for bf16
+    /// the f32 multiply-adds it replaces, per second).
     pub forward_ms: f64,
     pub forward_gflops: f64,
+    /// The same forward in f32.
+    pub forward_f32_ms: f64,
     /// The CPU's measured fp32 FMA rate on every thread ([`fma_peak_gflops`]).
     pub fma_peak_gflops: Option<f64>,
     /// 32 pairs of 1000 points registered as one batch, ms.
@@ -329,6 +337,7 @@ pub fn run(
     model: &str,
     mut tick: impl FnMut(),
 ) -> BenchResult {
+    let f32_net = net.clone().with_precision(Precision::F32);
     let (s, t) = bench_pair(1000, 1);
     let faults = minor_faults();
     let start = Instant::now();
@@ -347,6 +356,14 @@ pub fn run(
     let register_searched_ms =
         median_ms(cfg.repeats, || register_default_once(net, &far_s, &far_t));
     tick();
+    let register_default_f32_ms = (net.precision() != Precision::F32).then(|| {
+        let near = median_ms(cfg.repeats, || register_default_once(&f32_net, &s, &t));
+        let far = median_ms(cfg.repeats, || {
+            register_default_once(&f32_net, &far_s, &far_t)
+        });
+        (near, far)
+    });
+    tick();
     let mut register_ms = Vec::new();
     let mut register_gflops = Vec::new();
     for &n in &cfg.sizes {
@@ -356,13 +373,14 @@ pub fn run(
         } else {
             cfg.repeats
         };
-        let ms = median_ms(reps, || register_once(net, &s, &t));
+        let ms = median_ms(reps, || register_once(&f32_net, &s, &t));
         register_ms.push((n, ms));
         register_gflops.push(17.0 * forward_flops(net, n) / ms / 1e6);
         tick();
     }
     let cloud = bench_cloud(1000, 2);
     let forward_ms = median_ms(cfg.repeats * 3, || forward_once(net, &cloud));
+    let forward_f32_ms = median_ms(cfg.repeats * 3, || forward_once(&f32_net, &cloud));
     let fma_peak_gflops = fma_peak_gflops();
     tick();
     let pairs: Vec<_> = (0..32).map(|i| bench_pair(1000, 10 + i)).collect();
@@ -402,10 +420,13 @@ pub fn run(
         cold_register,
         register_default_ms,
         register_searched_ms,
+        precision: net.precision().name(),
+        register_default_f32_ms,
         register_ms,
         register_gflops,
         forward_ms,
         forward_gflops: forward_flops(net, 1000) / forward_ms / 1e6,
+        forward_f32_ms,
         fma_peak_gflops,
         batch32_ms,
         icp,
@@ -441,15 +462,31 @@ impl BenchResult {
     /// One line per measurement.
     pub fn text(&self) -> String {
         let mut s = String::new();
+        let p = self.precision;
+        let f32_row = |ms: f64, of: f64| {
+            format!(
+                "register N=   1000: {ms:9.2} ms  (the same in f32: {:.2}× as long)\n",
+                ms / of
+            )
+        };
         for &(n, ms) in &self.register_default_ms {
             s += &format!(
-                "register N={n:>7}: {ms:9.2} ms  (the default loop, as `pnlk register`)\n"
+                "register N={n:>7}: {ms:9.2} ms  (the default loop, as `pnlk register`; {p})\n"
             );
         }
+        if let (Some((near, _)), Some(&(_, ms))) = (
+            self.register_default_f32_ms,
+            self.register_default_ms.first(),
+        ) {
+            s += &f32_row(near, ms);
+        }
         s += &format!(
-            "register N=   1000: {:9.2} ms  (the default loop, a pair 150° apart: searched)\n",
+            "register N=   1000: {:9.2} ms  (the default loop, a pair 150° apart: searched; {p})\n",
             self.register_searched_ms
         );
+        if let Some((_, far)) = self.register_default_f32_ms {
+            s += &f32_row(far, self.register_searched_ms);
+        }
         s += &format!(
             "first registration in the process: {:.2} ms{}\n",
             self.cold_register.ms,
@@ -459,7 +496,7 @@ impl BenchResult {
         );
         for (&(n, ms), g) in self.register_ms.iter().zip(&self.register_gflops) {
             s += &format!(
-                "register N={n:>7}: {ms:9.2} ms  (the reference loop, 10 updates; {g:.1} GFLOP/s effective)\n"
+                "register N={n:>7}: {ms:9.2} ms  (the reference loop, 10 updates, f32; {g:.1} GFLOP/s effective)\n"
             );
         }
         for r in &self.icp {
@@ -482,9 +519,18 @@ impl BenchResult {
             );
         }
         s += &format!(
-            "forward  N=   1000: {:9.3} ms  ({:.1} GFLOP/s)\n",
-            self.forward_ms, self.forward_gflops
+            "forward  N=   1000: {:9.3} ms  ({p}; {:.1} GFLOP/s{})\n",
+            self.forward_ms,
+            self.forward_gflops,
+            if p == "f32" { "" } else { " of the f32 work" }
         );
+        if p != "f32" {
+            s += &format!(
+                "forward  N=   1000: {:9.3} ms  (f32: {:.2}× as long)\n",
+                self.forward_f32_ms,
+                self.forward_f32_ms / self.forward_ms
+            );
+        }
         if let Some(peak) = self.fma_peak_gflops {
             s += &format!("fp32 FMA peak (all threads): {peak:.1} GFLOP/s\n");
         }
@@ -531,7 +577,10 @@ impl BenchResult {
             "cold_register_ms": self.cold_register.ms,
             "cold_register_minor_faults": self.cold_register.minor_faults,
             "forward_ms": { "1000": self.forward_ms },
-            "forward_ms_fp32": { "1000": self.forward_ms },
+            "forward_ms_fp32": { "1000": self.forward_f32_ms },
+            "precision": self.precision,
+            "register_default_ms_fp32": self.register_default_f32_ms.map(|(near, _)| json!({ "1000": near })),
+            "register_searched_ms_fp32": self.register_default_f32_ms.map(|(_, far)| json!({ "1000": far })),
             "forward_gflops": { "1000": self.forward_gflops },
             "fma_peak_gflops": self.fma_peak_gflops,
             "register_floor_ratio": { "1000": self.register_floor_ratio() },

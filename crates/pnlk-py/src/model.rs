@@ -95,6 +95,13 @@ impl Model {
         self.loaded.weights.config.pooling.to_string()
     }
 
+    /// The arithmetic of the network's last layer: "bf16" where the CPU has AVX512-BF16
+    /// (about twice as fast), else "f32".
+    #[getter]
+    fn precision(&self) -> &'static str {
+        self.net.precision().name()
+    }
+
     /// The layout the file's tensors were in (pnlk, learning3d, original…).
     #[getter]
     fn layout(&self) -> &'static str {

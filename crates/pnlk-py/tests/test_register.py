@@ -152,6 +152,7 @@ def test_results_and_models_pickle(pair, tmp_path):
     assert len(back.trajectory) == r.iterations + 1
     model = pickle.loads(pickle.dumps(pnlk.Model.builtin()))
     assert model.pooling == "max"
+    assert model.precision == pnlk.Model.builtin().precision in ("bf16", "f32")
     again = pnlk.register(source, template, model=model, refine="icp")
     assert np.array_equal(again.transform, r.transform)
     # A model file written from a model loads back as the same network.

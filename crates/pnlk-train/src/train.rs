@@ -9,7 +9,7 @@ use crate::run::{RunFiles, TrainError, atomic, write_log};
 use crate::settings::{EngineKind, PointNetMode, TrainLkSettings};
 use burn::prelude::*;
 use pnlk::lk::{LkConfig, prepare_template, register_batch};
-use pnlk::model::{FusedPointNet, PointNetWeights};
+use pnlk::model::{FusedPointNet, PointNetWeights, Precision};
 use pnlk_data::modelnet::{HALF1, ModelNetSet, PointSource, Split};
 use pnlk_data::procedural::{Family, ProceduralSet};
 use pnlk_data::{Dataset, Sample, Spread};
@@ -105,7 +105,8 @@ fn validate(
     max_angle: f64,
     (lk, partial): (LkConfig, (bool, bool)),
 ) -> Result<(Summary, usize), TrainError> {
-    let net = FusedPointNet::new(weights)?;
+    // f32, so that a run validates the same on every CPU (and as before bf16 existed).
+    let net = FusedPointNet::new(weights)?.with_precision(Precision::F32);
     let lk = LkConfig {
         max_iterations: 10,
         ..lk

@@ -5,7 +5,9 @@
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use pnlk::lk::{JacobianKind, LkConfig, register_points};
-use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk::model::{
+    FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision,
+};
 use pnlk_geom::{Se3, Twist, rng, shapes};
 use pnlk_train::{BurnFeatures, PointNet, PointNetModelConfig};
 use std::path::Path;
@@ -38,7 +40,9 @@ fn check(w: &PointNetWeights, what: &str) {
     let device = Device::flex();
     let model = PointNet::from_weights(w, &device).unwrap();
     let burn = BurnFeatures { model, device };
-    let fused = FusedPointNet::new(w).unwrap();
+    let fused = FusedPointNet::new(w)
+        .unwrap()
+        .with_precision(Precision::F32);
     let pts = cloud(700, 3);
     let e = rel(&burn.features(&[&pts]), &fused.features(&[&pts]));
     assert!(
@@ -142,7 +146,9 @@ fn mask_keeps_points_out_of_the_pooling_and_weights_round_trip() {
             })
             .collect();
         assert_ne!(visible[0].len(), visible[1].len());
-        let fused = FusedPointNet::new(&w).unwrap();
+        let fused = FusedPointNet::new(&w)
+            .unwrap()
+            .with_precision(Precision::F32);
         let e = rel(&masked, &fused.features(&[&visible[0], &visible[1]]));
         assert!(
             e < 1e-5,

@@ -5,7 +5,7 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use pnlk::lk::{LkConfig, register_points};
-use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision};
 use pnlk_geom::{Se3, Twist, rng, shapes};
 use pnlk_train::lk::{TrainLkConfig, lk_forward, lk_loss};
 use pnlk_train::{PointNet, PointNetModelConfig, se3};
@@ -104,7 +104,9 @@ fn the_burn_loop_computes_what_the_inference_loop_does() {
     };
     let out = lk_forward(&model, batch(&p0, &device), batch(&p1, &device), &cfg);
     let g = to_vec(out.g);
-    let fused = FusedPointNet::new(&w).unwrap();
+    let fused = FusedPointNet::new(&w)
+        .unwrap()
+        .with_precision(Precision::F32);
     let r = register_points(
         &fused,
         &p1,

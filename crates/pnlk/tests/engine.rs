@@ -5,7 +5,9 @@ use pnlk::lk::{
     JacobianKind, LkConfig, LkStatus, prepare_template, register_batch, register_batch_pruned,
     register_points,
 };
-use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
+use pnlk::model::{
+    FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision,
+};
 use pnlk::register::{RegisterOptions, register};
 use pnlk_geom::{PointCloud, Se3, Twist, rng, shapes};
 
@@ -99,9 +101,21 @@ fn cloud(n: usize, seed: u64) -> PointCloud {
 
 #[test]
 fn fused_forward_matches_the_plain_computation() {
-    for pooling in [Pooling::Max, Pooling::Avg] {
+    // bf16 (where the CPU has it, max pooling only) rounds the last layer's inputs and
+    // weights to 8 mantissa bits: held to 1% of the largest feature instead of 1e-5.
+    let mut cases = vec![
+        (Pooling::Max, Precision::F32, 1e-5),
+        (Pooling::Avg, Precision::F32, 1e-5),
+    ];
+    if Precision::fastest() == Precision::Bf16 {
+        cases.push((Pooling::Max, Precision::Bf16, 1e-2));
+    } else {
+        eprintln!("bf16 case skipped: this CPU has no AVX512-BF16");
+    }
+    for (pooling, precision, tol) in cases {
         let w = weights(pooling, 3);
-        let net = FusedPointNet::new(&w).unwrap();
+        let net = FusedPointNet::new(&w).unwrap().with_precision(precision);
+        assert_eq!(net.precision(), precision);
         let big = cloud(2000, 4);
         let clouds: Vec<PointCloud> = [1usize, 127, 128, 300, 1000]
             .iter()
@@ -119,8 +133,8 @@ fn fused_forward_matches_the_plain_computation() {
                 .fold(0.0, f64::max);
             let scale = want.iter().fold(0.0f64, |a, b| a.max(b.abs()));
             assert!(
-                err <= 1e-5 * scale.max(1.0),
-                "{pooling:?}, {} points: max error {err:e}",
+                err <= tol * scale.max(1.0),
+                "{pooling:?} {precision:?}, {} points: max error {err:e}",
                 c.len()
             );
         }
@@ -497,4 +511,65 @@ fn masked_features_pool_the_visible_points_and_name_bad_masks() {
         .to_string();
     assert!(e.contains("10 values for 300 points"), "{e}");
     assert!(masked_features(&net, &[&a, &b], &[&ma]).is_err());
+}
+
+/// With the built-in model, bf16 moves a feature far less than an independent resampling of
+/// the same shape does (the noise the LK loop lives with: 4–5% as far on these pairs), and
+/// registers pairs as f32 does (within 0.1° / 0.001 here).
+#[test]
+fn bf16_features_move_less_than_resampling_and_register_as_f32_does() {
+    if Precision::fastest() != Precision::Bf16 {
+        eprintln!("skipped: this CPU has no AVX512-BF16");
+        return;
+    }
+    let w = pnlk::builtin::model().unwrap().weights;
+    let f32_net = FusedPointNet::new(&w)
+        .unwrap()
+        .with_precision(Precision::F32);
+    let bf16_net = FusedPointNet::new(&w)
+        .unwrap()
+        .with_precision(Precision::Bf16);
+    let dist = |a: &[f32], b: &[f32]| -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| ((x - y) as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let mut worst_ratio = 0.0f64;
+    for seed in 0..6u64 {
+        let t = cloud(1000, 100 + seed);
+        let s = cloud(1000, 200 + seed);
+        let (ft, fs) = (
+            f32_net.features(&[t.points()]),
+            f32_net.features(&[s.points()]),
+        );
+        let bt = bf16_net.features(&[t.points()]);
+        worst_ratio = worst_ratio.max(dist(&ft, &bt) / dist(&ft, &fs));
+        let g = Se3::exp(&Twist::new(0.3, -0.2, 0.25, 0.05, 0.1, -0.08));
+        let moved = s.transformed(&g);
+        let opts = RegisterOptions::default();
+        let a = register(&f32_net, &moved, &t, &opts).unwrap();
+        let b = register(&bf16_net, &moved, &t, &opts).unwrap();
+        for (name, r) in [("f32", &a), ("bf16", &b)] {
+            let e = r.transform.compose(&g);
+            assert!(
+                e.angle_deg() < 2.0 && e.translation.norm() < 0.04,
+                "{name}, pair {seed}: {:.2}° / {:.4} from the truth",
+                e.angle_deg(),
+                e.translation.norm()
+            );
+        }
+        let d = a.transform.inverse().compose(&b.transform);
+        assert!(
+            d.angle_deg() < 0.3 && d.translation.norm() < 0.003,
+            "pair {seed}: bf16 ends {:.2}° / {:.4} from f32",
+            d.angle_deg(),
+            d.translation.norm()
+        );
+    }
+    assert!(
+        worst_ratio < 0.1,
+        "bf16 moved a template's features {worst_ratio:.2}× as far as a resampling"
+    );
 }

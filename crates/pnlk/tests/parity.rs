@@ -4,7 +4,7 @@
 
 use pnlk::checkpoint::{Layout, load_model, model_bytes, parse_model};
 use pnlk::lk::{LkConfig, prepare_template, register_points};
-use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, Pooling};
+use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, Pooling, Precision};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -57,7 +57,10 @@ fn net(dir: &Path, pooling: Pooling) -> FusedPointNet {
         (m.layout, m.container),
         (Layout::Learning3d, "torch-legacy")
     );
-    FusedPointNet::new(&m.weights).unwrap()
+    // f32: the reference's arithmetic (bf16, where the CPU has it, is the default).
+    FusedPointNet::new(&m.weights)
+        .unwrap()
+        .with_precision(Precision::F32)
 }
 
 #[test]

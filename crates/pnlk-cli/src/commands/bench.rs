@@ -3,7 +3,6 @@
 use super::model_args::ModelArgs;
 use super::print_json;
 use crate::progress;
-use pnlk::model::FusedPointNet;
 use pnlk_lab::bench::{BenchConfig, TrainStepTime, median_ms, peak_rss_mb};
 use pnlk_train::settings::EngineKind;
 
@@ -62,7 +61,7 @@ fn train_step(engine: EngineKind, repeats: usize) -> anyhow::Result<TrainStepTim
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let net = FusedPointNet::new(&a.model.load()?.weights)?;
+    let net = a.model.net(&a.model.load()?.weights)?;
     let name = a
         .model
         .model

@@ -19,6 +19,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let m = ModelArgs {
         model: Some(a.input.clone()),
         pooling: a.pooling,
+        precision: Default::default(),
     }
     .load()?;
     pnlk::checkpoint::save_model(&a.output, &m.weights)?;

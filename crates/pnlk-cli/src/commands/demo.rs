@@ -3,7 +3,7 @@
 use super::LoopArgs;
 use super::model_args::ModelArgs;
 use crate::progress;
-use pnlk::model::{FeatureExtractor, FusedPointNet};
+use pnlk::model::FeatureExtractor;
 use pnlk_lab::demo::{self, DemoConfig};
 use std::path::PathBuf;
 
@@ -71,11 +71,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let shared = PathBuf::from("../shared");
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let reference_path = shared.join("fixtures/learning3d_exp_pnlk_best_model.t7");
     let reference = if reference_path.is_file() {
         let m = pnlk::checkpoint::load_model(&reference_path, &Default::default())?;
-        Some(FusedPointNet::new(&m.weights)?)
+        Some(a.model.net(&m.weights)?)
     } else {
         None
     };

@@ -283,7 +283,7 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
         anyhow::bail!("--step must be > 0, --max-angle in [0, 180] and --trials ≥ 1");
     }
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let methods = methods(&a.methods, &net, &a.model.name(), c.lk.lk());
     let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
     let cfg = AngleConfig {
@@ -317,6 +317,8 @@ pub struct ModelList {
     /// PointNetLK rows; default: the built-in one (`eval partial`: both built-in ones).
     #[arg(long = "model", value_name = "PATH")]
     models: Vec<PathBuf>,
+    #[command(flatten)]
+    precision: super::model_args::PrecisionArg,
 }
 
 /// The models named (the built-in one when none is): each one's name, pooling and network.
@@ -342,10 +344,11 @@ fn load_models_or(
             let args = ModelArgs {
                 model: p,
                 pooling: Default::default(),
+                precision: list.precision,
             };
             let m = args.load()?;
             let pooling = m.weights.config.pooling;
-            Ok((args.name(), pooling, FusedPointNet::new(&m.weights)?))
+            Ok((args.name(), pooling, args.net(&m.weights)?))
         })
         .collect()
 }
@@ -379,7 +382,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
 
 fn time(a: TimeArgs) -> anyhow::Result<EvalReport> {
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let cfg = time::TimeConfig {
         sizes: a.sizes.clone(),
         max_brute_force: a.max_brute_force,
@@ -394,7 +397,7 @@ fn time(a: TimeArgs) -> anyhow::Result<EvalReport> {
 fn cost(a: CostArgs) -> anyhow::Result<EvalReport> {
     let c = &a.common;
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let rotated = cost::shape(a.rotated.as_deref(), a.points, c.seed, 1)?;
     let fixed = cost::shape(a.fixed.as_deref(), a.points, c.seed, 2)?;
     let name = |p: &Option<PathBuf>, default: &str| {
@@ -431,7 +434,7 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
         );
     }
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let methods = methods(&a.methods, &net, &a.model.name(), c.lk.lk());
     let cfg = scans::ScansConfig {
         errors_deg: a.errors.clone(),
@@ -457,7 +460,7 @@ fn views(a: ViewsArgs) -> anyhow::Result<EvalReport> {
     use pnlk_lab::eval::views::{ViewsConfig, report};
     let c = &a.common;
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let methods = methods(&a.methods, &net, &a.model.name(), c.lk.lk());
     let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
     let defaults = ViewsConfig::default();

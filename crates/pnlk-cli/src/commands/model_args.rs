@@ -3,7 +3,7 @@
 use anyhow::Context;
 use pnlk::builtin::{DEFAULT_NAME, PARTIAL_NAME};
 use pnlk::checkpoint::{LoadedModel, load_model};
-use pnlk::model::{PointNetConfig, Pooling};
+use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision};
 use std::path::PathBuf;
 
 /// The model flags shared by `register`, `convert` and `bench`.
@@ -19,6 +19,43 @@ pub struct ModelArgs {
     /// Pooling of a reference checkpoint, which does not record it (pnlk models carry theirs).
     #[arg(long, default_value = "max", value_parser = super::spelled::<Pooling>())]
     pub pooling: Pooling,
+    #[command(flatten)]
+    pub precision: PrecisionArg,
+}
+
+/// `--precision`, shared by every command that runs a PointNet.
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
+pub struct PrecisionArg {
+    /// The arithmetic of the network's last layer (89% of a forward): `bf16` rounds its
+    /// inputs and weights to bfloat16 and sums in f32, about twice as fast, where the CPU has
+    /// AVX512-BF16; `f32` is the reference's arithmetic; `auto` takes bf16 where the CPU has
+    /// it, else f32 (see docs/registration.md for what it changes).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub precision: PrecisionChoice,
+}
+
+#[derive(Debug, Clone, Copy, Default, clap::ValueEnum)]
+pub enum PrecisionChoice {
+    #[default]
+    Auto,
+    F32,
+    Bf16,
+}
+
+impl PrecisionArg {
+    /// The network of `weights` in the precision asked for; an error where bf16 is asked
+    /// for on a CPU without AVX512-BF16.
+    pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
+        let precision = match self.precision {
+            PrecisionChoice::Auto => Precision::fastest(),
+            PrecisionChoice::F32 => Precision::F32,
+            PrecisionChoice::Bf16 if !pnlk::model::bf16::supported() => anyhow::bail!(
+                "--precision bf16: this CPU has no AVX512-BF16 (use --precision auto or f32)"
+            ),
+            PrecisionChoice::Bf16 => Precision::Bf16,
+        };
+        Ok(FusedPointNet::new(weights)?.with_precision(precision))
+    }
 }
 
 impl ModelArgs {
@@ -27,6 +64,11 @@ impl ModelArgs {
         self.model
             .as_ref()
             .map_or_else(|| DEFAULT_NAME.to_string(), |p| p.display().to_string())
+    }
+
+    /// The network of a model this loaded, in the precision asked for.
+    pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
+        self.precision.net(weights)
     }
 
     /// Loads the model given, or the built-in one.

@@ -4,7 +4,6 @@ use super::model_args::ModelArgs;
 use super::{LoadArgs, LoopArgs, ScanArgs, print_json, print_scan, scan_json};
 use pnlk::icp::{IcpConfig, IcpMethod};
 use pnlk::lk::LkConfig;
-use pnlk::model::FusedPointNet;
 use pnlk::overlap::OverlapMode;
 use pnlk::register::{RegisterOptions, register, register_refined};
 use pnlk::search::{SearchConfig, SearchMode};
@@ -127,7 +126,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let source = a.load.load(&a.source)?.cloud;
     let template = a.load.load(&a.template)?.cloud;
     let model = a.model.load()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let opts = RegisterOptions {
         lk: LkConfig {
             max_iterations: a.max_iter,
@@ -209,6 +208,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "points": a.points,
             "model": model.layout.name(),
             "pooling": model.weights.config.pooling,
+            "precision": net.precision().name(),
         });
         v["overlap"] = r.overlap.as_ref().map_or(serde_json::Value::Null, |o| {
             json!({
@@ -332,7 +332,7 @@ fn scan(a: Args) -> anyhow::Result<()> {
     let scan = a.load.load(&a.source)?.cloud;
     let model_cloud = ScanArgs::model(&a.load.load(&a.template)?, a.seed)?;
     let model = a.model.load_for_scans()?;
-    let net = FusedPointNet::new(&model.weights)?;
+    let net = a.model.net(&model.weights)?;
     let lk = LkConfig {
         xtol: a.xtol,
         delta: a.delta,

@@ -6,7 +6,7 @@
 
 use super::mlp::{Mlp, MlpGrads};
 use nalgebra::{DMatrix, DVector, Matrix4, Vector6};
-use pnlk::model::{FusedPointNet, Pooling};
+use pnlk::model::{FusedPointNet, Pooling, Precision};
 use pnlk_geom::{Se3, Twist};
 
 /// One training pair: a template, a source, and `igt` with source = igt · template.
@@ -225,7 +225,8 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
     if b == 0 {
         return Err(StepError::EmptyBatch);
     }
-    let net = FusedPointNet::new(&mlp.to_weights())?;
+    // f32: the reverse pass differentiates the f32 forward.
+    let net = FusedPointNet::new(&mlp.to_weights())?.with_precision(Precision::F32);
     let k = mlp.config.dim();
     let (q0, m0): (Vec<_>, Vec<_>) = pairs.iter().map(|p| centred(p.template)).unzip();
     let (q1, m1): (Vec<_>, Vec<_>) = pairs.iter().map(|p| centred(p.source)).unzip();

@@ -7,6 +7,7 @@
 //! parallel (rayon); the partition depends only on N, so results do not depend on the number
 //! of threads.
 
+use super::bf16::PackedBf16;
 use super::{FeatureExtractor, PointNetConfig, PointNetWeights, Pooling, kernels};
 use gemm::Parallelism;
 use rayon::prelude::*;
@@ -25,11 +26,42 @@ struct Dense {
     bias: Vec<f32>,
 }
 
+/// How a forward multiplies in the last layer (the other layers are always f32).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    /// f32 throughout: the reference's arithmetic (the parity tests hold it to 1e-6).
+    F32,
+    /// The last layer's inputs and weights rounded to bf16, products summed in f32
+    /// (`model::bf16`), about twice as fast; only where the CPU has AVX512-BF16.
+    Bf16,
+}
+
+impl Precision {
+    /// The fastest this CPU runs: bf16 where it has AVX512-BF16, else f32.
+    pub fn fastest() -> Self {
+        if super::bf16::supported() {
+            Precision::Bf16
+        } else {
+            Precision::F32
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+}
+
 /// PointNet φ evaluated by the fused CPU kernels (inference only, BatchNorm in eval mode).
+#[derive(Clone)]
 pub struct FusedPointNet {
     config: PointNetConfig,
     layers: Vec<Dense>,
     max_hidden: usize,
+    /// The last layer in bf16, where [`Precision::Bf16`] is in use (max pooling only).
+    last_bf16: Option<PackedBf16>,
 }
 
 struct Scratch {
@@ -37,6 +69,7 @@ struct Scratch {
     b: Vec<f32>,
     c: Vec<f32>,
     colmax: Vec<f32>,
+    packed: Vec<u32>,
 }
 
 impl FusedPointNet {
@@ -68,7 +101,30 @@ impl FusedPointNet {
             config: w.config.clone(),
             layers,
             max_hidden,
-        })
+            last_bf16: None,
+        }
+        .with_precision(Precision::fastest()))
+    }
+
+    /// The same network computing in `precision` (f32 where bf16 is asked for on a CPU
+    /// without AVX512-BF16, or for an average-pooling model: see [`Self::precision`]).
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        let last = self.layers.last().expect("at least one layer");
+        self.last_bf16 = (precision == Precision::Bf16
+            && super::bf16::supported()
+            && self.config.pooling == Pooling::Max
+            && self.layers.len() > 1)
+            .then(|| PackedBf16::new(&last.wt, last.cin, last.cout));
+        self
+    }
+
+    /// The precision a forward computes in.
+    pub fn precision(&self) -> Precision {
+        if self.last_bf16.is_some() {
+            Precision::Bf16
+        } else {
+            Precision::F32
+        }
     }
 
     /// Loads a model file (pnlk's own, or a reference checkpoint with max pooling) and
@@ -89,7 +145,7 @@ impl FusedPointNet {
     fn with_scratch<R>(&self, f: impl FnOnce(&mut Scratch) -> R) -> R {
         thread_local! {
             static SCRATCH: std::cell::RefCell<Scratch> =
-                const { std::cell::RefCell::new(Scratch { a: Vec::new(), b: Vec::new(), c: Vec::new(), colmax: Vec::new() }) };
+                const { std::cell::RefCell::new(Scratch { a: Vec::new(), b: Vec::new(), c: Vec::new(), colmax: Vec::new(), packed: Vec::new() }) };
         }
         SCRATCH.with(|cell| {
             let mut guard = cell.borrow_mut();
@@ -99,11 +155,19 @@ impl FusedPointNet {
                 (&mut s.a, h),
                 (&mut s.b, h),
                 (&mut s.c, TILE * CHUNK),
-                (&mut s.colmax, CHUNK),
+                (
+                    &mut s.colmax,
+                    CHUNK.max(self.last_bf16.as_ref().map_or(0, |p| p.padded_cout())),
+                ),
             ] {
                 if buf.len() < n {
                     buf.resize(n, 0.0);
                 }
+            }
+            if let Some(p) = &self.last_bf16
+                && s.packed.len() < TILE * p.pairs()
+            {
+                s.packed.resize(TILE * p.pairs(), 0);
             }
             f(s)
         })
@@ -172,6 +236,17 @@ impl FusedPointNet {
         // Last layer, in chunks of output channels, with ReLU and pooling fused.
         let l = &self.layers[n_layers - 1];
         let x = &s.a[..t * l.cin];
+        if let (Some(p), None) = (&self.last_bf16, arg.as_ref()) {
+            let xp = &mut s.packed[..t * p.pairs()];
+            p.pack_inputs(x, l.cin, xp);
+            let m = &mut s.colmax[..p.padded_cout()];
+            m.fill(f32::NEG_INFINITY);
+            p.max_rows(xp, m);
+            for ((a, v), b) in acc.iter_mut().zip(m.iter()).zip(&l.bias) {
+                *a = a.max(v + b);
+            }
+            return;
+        }
         let mut c0 = 0;
         while c0 < l.cout {
             let w = CHUNK.min(l.cout - c0);
@@ -417,7 +492,9 @@ impl FusedPointNet {
             config,
             layers,
             max_hidden: self.max_hidden,
+            last_bf16: None,
         }
+        .with_precision(self.precision())
     }
 
     /// The folded layers `(W out×in row-major, b)`, as the kernels use them.
@@ -458,6 +535,11 @@ impl FeatureExtractor for FusedPointNet {
         // f0 from the forward itself, so the loop's residuals are measured against the same
         // values its own forwards give.
         let (f0, arg) = self.forward_argmax(&[points]);
+        // The arg-max forward is f32; in bf16 the values come from the loop's own forward.
+        let f0 = match self.precision() {
+            Precision::F32 => f0,
+            Precision::Bf16 => self.forward(&[points]),
+        };
         let arg: Vec<usize> = arg
             .iter()
             .map(|&a| if a == u32::MAX { 0 } else { a as usize })

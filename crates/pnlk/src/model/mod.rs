@@ -1,13 +1,14 @@
 //! The PointNet feature extractor φ: its description, its weights, and the fused CPU path that
 //! evaluates it.
 
+pub mod bf16;
 mod config;
 mod fused;
 pub mod kernels;
 mod weights;
 
 pub use config::{PointNetConfig, Pooling};
-pub use fused::FusedPointNet;
+pub use fused::{FusedPointNet, Precision};
 pub use weights::{BatchNorm, Layer, PointNetWeights, transpose};
 
 /// Weights or a config that do not describe a usable PointNet (wrong sizes, NaN, bad widths).
