@@ -87,6 +87,12 @@ impl PackedBf16 {
 
     /// Rounds the rows of `x` (`t × cin`, f32) to bf16 pairs in `out` (`t × pairs`).
     pub fn pack_inputs(&self, x: &[f32], cin: usize, out: &mut [u32]) {
+        #[cfg(target_arch = "x86_64")]
+        if cin % 32 == 0 && supported() {
+            // SAFETY: the CPU has the features; the loop stays within both slices.
+            unsafe { pack_avx512(x, cin, self.pairs, out) };
+            return;
+        }
         let t = x.len() / cin;
         for (row, o) in x
             .chunks_exact(cin)
@@ -113,6 +119,27 @@ impl PackedBf16 {
         // kernel reads (checked above and by construction of `data`).
         unsafe {
             max_rows_avx512(self, xp, colmax)
+        }
+    }
+}
+
+/// [`PackedBf16::pack_inputs`] 32 values at a time (`vcvtne2ps2bf16`: to nearest even, as
+/// [`to_bf16`], with denormals flushed, as `vdpbf16ps` treats them anyway).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512bf16")]
+unsafe fn pack_avx512(x: &[f32], cin: usize, pairs: usize, out: &mut [u32]) {
+    for (row, o) in x.chunks_exact(cin).zip(out.chunks_exact_mut(pairs)) {
+        for (src, dst) in row.chunks_exact(32).zip(o.chunks_exact_mut(16)) {
+            // SAFETY: src holds 32 f32 and dst 16 u32.
+            unsafe {
+                let lo = _mm512_loadu_ps(src.as_ptr());
+                let hi = _mm512_loadu_ps(src.as_ptr().add(16));
+                let v = _mm512_cvtne2ps_pbh(hi, lo);
+                _mm512_storeu_si512(
+                    dst.as_mut_ptr() as *mut __m512i,
+                    std::mem::transmute::<__m512bh, __m512i>(v),
+                );
+            }
         }
     }
 }
@@ -235,5 +262,26 @@ mod tests {
             );
         }
         assert!(colmax[cout..].iter().all(|&v| v == 0.0), "padding is 0");
+    }
+
+    /// The vector packing (32 inputs at a time) rounds as the scalar one.
+    #[test]
+    fn vector_packing_matches_scalar_rounding() {
+        if !supported() {
+            eprintln!("skipped: this CPU has no AVX512-BF16");
+            return;
+        }
+        let (t, cin) = (5, 64);
+        let x: Vec<f32> = (0..t * cin)
+            .map(|i| ((i as f32) * 0.7311).sin() * 3.0 + 1.0 / 512.0)
+            .collect();
+        let w = PackedBf16::new(&vec![0.0; cin * 8], cin, 8);
+        let mut got = vec![0u32; t * w.pairs()];
+        w.pack_inputs(&x, cin, &mut got);
+        let want: Vec<u32> = x
+            .chunks_exact(2)
+            .map(|p| to_bf16(p[0]) as u32 | (to_bf16(p[1]) as u32) << 16)
+            .collect();
+        assert_eq!(got, want);
     }
 }
