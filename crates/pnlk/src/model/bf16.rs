@@ -4,10 +4,11 @@
 //! a forward's. Written here rather than taken from a crate: the `gemm` crate has no bf16
 //! kernel, and fusing the max into the kernel means the layer's output is never stored.
 //!
-//! The rounding moves a feature by about 0.1–0.4% of its value, far below what independent
-//! sampling of two clouds moves it (the LK loop's residuals at the answer are that sampling
-//! noise), and it is the same for the template and every source, so the loop compares like
-//! with like. Used only where the CPU has AVX512-BF16 ([`supported`]); elsewhere the f32 GEMM.
+//! The rounding moves the built-in model's features 4–5% as far as an independent resampling
+//! of the same shape does (tests/engine.rs; that sampling noise is what the LK loop's residual
+//! at the answer is made of), and the template and every source go through the same kernel,
+//! so the loop compares like with like. Used only where the CPU has AVX512-BF16
+//! ([`supported`]); elsewhere the f32 GEMM.
 
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
@@ -88,7 +89,7 @@ impl PackedBf16 {
     /// Rounds the rows of `x` (`t × cin`, f32) to bf16 pairs in `out` (`t × pairs`).
     pub fn pack_inputs(&self, x: &[f32], cin: usize, out: &mut [u32]) {
         #[cfg(target_arch = "x86_64")]
-        if cin % 32 == 0 && supported() {
+        if cin.is_multiple_of(32) && supported() {
             // SAFETY: the CPU has the features; the loop stays within both slices.
             unsafe { pack_avx512(x, cin, self.pairs, out) };
             return;
