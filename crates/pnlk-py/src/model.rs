@@ -4,7 +4,7 @@
 
 use crate::errors;
 use pnlk::checkpoint::{LoadedModel, model_bytes, parse_model};
-use pnlk::model::{FusedPointNet, PointNetConfig, Pooling};
+use pnlk::model::{FusedPointNet, PointNetConfig, Pooling, Precision};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 use std::path::PathBuf;
@@ -20,8 +20,27 @@ pub struct Model {
 }
 
 impl Model {
-    fn new(loaded: LoadedModel, name: String) -> PyResult<Self> {
-        let net = FusedPointNet::new(&loaded.weights).map_err(errors::model)?;
+    fn new(loaded: LoadedModel, name: String, precision: &str) -> PyResult<Self> {
+        let precision = match precision {
+            "auto" => Precision::fastest(),
+            "f32" => Precision::F32,
+            "bf16" if pnlk::model::bf16::supported() => Precision::Bf16,
+            "bf16" => {
+                return Err(errors::setting(
+                    "precision",
+                    "bf16: this CPU has no AVX512-BF16 (use \"auto\" or \"f32\")",
+                ));
+            }
+            other => {
+                return Err(errors::setting(
+                    "precision",
+                    format!("{other:?} is not \"auto\", \"f32\" or \"bf16\""),
+                ));
+            }
+        };
+        let net = FusedPointNet::new(&loaded.weights)
+            .map_err(errors::model)?
+            .with_precision(precision);
         Ok(Self { net, loaded, name })
     }
 
@@ -35,9 +54,11 @@ impl Model {
 impl Model {
     /// A model built into pnlk: `"built-in"` (trained by `pnlk train lk` on procedural
     /// shapes) or `"partial"` (that one fine-tuned on partial views, for `scan=True`).
+    /// `precision`: "auto" (bf16 where the CPU has AVX512-BF16, else f32), "f32" or "bf16",
+    /// the arithmetic of the network's last layer (the CLI's `--precision`).
     #[staticmethod]
-    #[pyo3(signature = (name = "built-in"))]
-    fn builtin(name: &str) -> PyResult<Self> {
+    #[pyo3(signature = (name = "built-in", precision = "auto"))]
+    fn builtin(name: &str, precision: &str) -> PyResult<Self> {
         let loaded = pnlk::builtin::by_name(name)
             .ok_or_else(|| {
                 errors::setting(
@@ -50,14 +71,14 @@ impl Model {
                 )
             })?
             .map_err(errors::checkpoint)?;
-        Self::new(loaded, name.into())
+        Self::new(loaded, name.into(), precision)
     }
 
     /// Reads a model file. `pooling` applies to reference checkpoints, which do not record
     /// it ("max" or "avg"); pnlk's own files carry theirs.
     #[staticmethod]
-    #[pyo3(signature = (path, pooling = "max"))]
-    fn load(path: PathBuf, pooling: &str) -> PyResult<Self> {
+    #[pyo3(signature = (path, pooling = "max", precision = "auto"))]
+    fn load(path: PathBuf, pooling: &str, precision: &str) -> PyResult<Self> {
         let pooling: Pooling = pooling
             .parse()
             .map_err(|_| errors::setting("pooling", format!("{pooling:?} is not max or avg")))?;
@@ -66,15 +87,15 @@ impl Model {
             ..PointNetConfig::default()
         };
         let loaded = pnlk::checkpoint::load_model(&path, &base).map_err(errors::checkpoint)?;
-        Self::new(loaded, path.display().to_string())
+        Self::new(loaded, path.display().to_string(), precision)
     }
 
     /// A model from the bytes of a pnlk model file (what `to_bytes` and pickling give).
     #[staticmethod]
-    #[pyo3(signature = (data, name = "bytes".to_string()))]
-    fn from_bytes(data: &[u8], name: String) -> PyResult<Self> {
+    #[pyo3(signature = (data, name = "bytes".to_string(), precision = "auto"))]
+    fn from_bytes(data: &[u8], name: String, precision: &str) -> PyResult<Self> {
         let loaded = parse_model(data, &PointNetConfig::default()).map_err(errors::checkpoint)?;
-        Self::new(loaded, name)
+        Self::new(loaded, name, precision)
     }
 
     /// The model as the bytes of a pnlk model file (safetensors).
@@ -120,7 +141,13 @@ impl Model {
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
         let py = slf.py();
         let make = py.get_type::<Model>().getattr("from_bytes")?;
-        let args = (slf.get().to_bytes(py)?, slf.get().name.clone());
+        // An f32 model stays f32; a bf16 one is "auto" (bf16 again where the worker's CPU
+        // has it).
+        let precision = match slf.get().net.precision() {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "auto",
+        };
+        let args = (slf.get().to_bytes(py)?, slf.get().name.clone(), precision);
         (make, args).into_pyobject(py)
     }
 }

@@ -153,6 +153,14 @@ def test_results_and_models_pickle(pair, tmp_path):
     model = pickle.loads(pickle.dumps(pnlk.Model.builtin()))
     assert model.pooling == "max"
     assert model.precision == pnlk.Model.builtin().precision in ("bf16", "f32")
+    # f32 on request, kept through pickling; it registers as the default does, within
+    # bf16's rounding (tests/engine.rs holds the two to 0.3° / 0.003 on other pairs).
+    exact = pickle.loads(pickle.dumps(pnlk.Model.builtin(precision="f32")))
+    assert exact.precision == "f32"
+    rot, trans = pose_error(pnlk.register(source, template, model=exact).transform, r.stages["lk"].transform)
+    assert rot < 0.5 and trans < 0.005 * np.ptp(template, axis=0).max(), (rot, trans)
+    with pytest.raises(ValueError, match="precision"):
+        pnlk.Model.builtin(precision="f16")
     again = pnlk.register(source, template, model=model, refine="icp")
     assert np.array_equal(again.transform, r.transform)
     # A model file written from a model loads back as the same network.
