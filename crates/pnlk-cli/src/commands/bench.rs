@@ -12,10 +12,12 @@ use pnlk_train::settings::EngineKind;
 untimed warm-up runs, on this machine as it is (other load counts). The first registration of the process \
 is reported apart, with its page faults: what a one-shot `pnlk register` pays on top. `register (the default \
 loop)`: `pnlk register`'s loop, options and feature points on a 1000-point pair 30° apart, and on one \
-150° apart, which it searches over orientations (`--search auto`). `register (the \
+150° apart, which it searches over orientations (`--search auto`), in the network's precision \
+(--precision; where that is bf16, the same two rows and the forward in f32 follow). `register (the \
 reference loop)`: template preparation (6-forward Jacobian) plus 10 updates with early stop off, 17 forwards \
-in all, N points per cloud, and its time over its FLOP floor at the measured fp32 FMA peak (independent \
-FMA chains in AVX-512 or AVX2 registers on every thread). Without --model the built-in model is timed."
+in all, N points per cloud, always in f32, and its time over its FLOP floor at the measured fp32 FMA peak \
+(independent FMA chains in AVX-512 or AVX2 registers on every thread). Without --model the built-in model \
+is timed."
 )]
 pub struct Args {
     /// Print one JSON object.
