@@ -303,11 +303,16 @@ fn angle(a: AngleArgs) -> anyhow::Result<EvalReport> {
         &groups,
         &methods,
         (&cfg, angle::Axis::Angle),
-        &c.info(a.model.name()),
+        &c.info(precise(a.model.name(), &net)),
         tick,
     )?;
     bar.finish_and_clear();
     Ok(report)
+}
+
+/// A model's name with the arithmetic its network runs in, for the report: "built-in (bf16)".
+fn precise(name: String, net: &FusedPointNet) -> String {
+    format!("{name} ({})", net.precision().name())
 }
 
 /// Several models, each a set of rows.
@@ -372,7 +377,7 @@ fn noise(a: NoiseArgs) -> anyhow::Result<EvalReport> {
         seed: c.seed,
         ..AngleConfig::default()
     };
-    let names: Vec<&str> = nets.iter().map(|n| n.0.as_str()).collect();
+    let names: Vec<String> = nets.iter().map(|n| precise(n.0.clone(), &n.1)).collect();
     let info = c.info(names.join(", "));
     let (bar, tick) = progress::counter("noise");
     let report = angle::report(&groups, &methods, (&cfg, angle::Axis::Noise), &info, tick)?;
@@ -451,7 +456,13 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
         ..Default::default()
     };
     let (bar, tick) = progress::counter("pairs");
-    let report = scans::report(&conf, &methods, &cfg, &c.info(a.model.name()), tick)?;
+    let report = scans::report(
+        &conf,
+        &methods,
+        &cfg,
+        &c.info(precise(a.model.name(), &net)),
+        tick,
+    )?;
     bar.finish_and_clear();
     Ok(report)
 }
@@ -478,7 +489,13 @@ fn views(a: ViewsArgs) -> anyhow::Result<EvalReport> {
         ..defaults
     };
     let (bar, tick) = progress::counter("pairs");
-    let report = report(&groups, &methods, &cfg, &c.info(a.model.name()), tick)?;
+    let report = report(
+        &groups,
+        &methods,
+        &cfg,
+        &c.info(precise(a.model.name(), &net)),
+        tick,
+    )?;
     bar.finish_and_clear();
     Ok(report)
 }
@@ -523,7 +540,7 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
         seed: c.seed,
         ..PartialConfig::default()
     };
-    let names: Vec<&str> = nets.iter().map(|n| n.0.as_str()).collect();
+    let names: Vec<String> = nets.iter().map(|n| precise(n.0.clone(), &n.1)).collect();
     let (bar, tick) = progress::counter("pairs");
     let report =
         pnlk_lab::eval::partial::report(&groups, &methods, &cfg, &c.info(names.join(", ")), tick)?;
