@@ -4,7 +4,7 @@
 
 use crate::errors;
 use pnlk::checkpoint::{LoadedModel, model_bytes, parse_model};
-use pnlk::model::{FusedPointNet, PointNetConfig, Pooling, Precision};
+use pnlk::model::{FusedPointNet, PointNetConfig, Pooling, Precision, PrecisionSetting};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 use std::path::PathBuf;
@@ -21,23 +21,16 @@ pub struct Model {
 
 impl Model {
     fn new(loaded: LoadedModel, name: String, precision: &str) -> PyResult<Self> {
-        let precision = match precision {
-            "auto" => Precision::fastest(),
-            "f32" => Precision::F32,
-            "bf16" if pnlk::model::bf16::supported() => Precision::Bf16,
-            "bf16" => {
-                return Err(errors::setting(
+        let precision = precision
+            .parse::<PrecisionSetting>()
+            .map_err(|_| {
+                errors::setting(
                     "precision",
-                    "bf16: this CPU has no AVX512-BF16 (use \"auto\" or \"f32\")",
-                ));
-            }
-            other => {
-                return Err(errors::setting(
-                    "precision",
-                    format!("{other:?} is not \"auto\", \"f32\" or \"bf16\""),
-                ));
-            }
-        };
+                    format!("{precision:?} is not \"auto\", \"f32\" or \"bf16\""),
+                )
+            })?
+            .resolve()
+            .map_err(|e| errors::setting("precision", e))?;
         let net = FusedPointNet::new(&loaded.weights)
             .map_err(errors::model)?
             .with_precision(precision);

@@ -573,3 +573,18 @@ fn bf16_features_move_less_than_resampling_and_register_as_f32_does() {
         "bf16 moved a template's features {worst_ratio:.2}× as far as a resampling"
     );
 }
+
+#[test]
+fn precision_settings_resolve_on_this_cpu() {
+    use pnlk::model::PrecisionSetting;
+    let parse = |s: &str| s.parse::<PrecisionSetting>().unwrap().resolve();
+    assert_eq!(parse("auto"), Ok(Precision::fastest()));
+    assert_eq!(parse("f32"), Ok(Precision::F32));
+    let bf16 = parse("bf16");
+    if Precision::fastest() == Precision::Bf16 {
+        assert_eq!(bf16, Ok(Precision::Bf16));
+    } else {
+        assert!(bf16.unwrap_err().to_string().contains("AVX512-BF16"));
+    }
+    assert!("f16".parse::<PrecisionSetting>().is_err());
+}

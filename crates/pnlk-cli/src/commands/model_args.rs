@@ -3,7 +3,7 @@
 use anyhow::Context;
 use pnlk::builtin::{DEFAULT_NAME, PARTIAL_NAME};
 use pnlk::checkpoint::{LoadedModel, load_model};
-use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision};
+use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling, PrecisionSetting};
 use std::path::PathBuf;
 
 /// The model flags shared by `register`, `convert` and `bench`.
@@ -30,30 +30,18 @@ pub struct PrecisionArg {
     /// inputs and weights to bfloat16 and sums in f32, about twice as fast, where the CPU has
     /// AVX512-BF16; `f32` is the reference's arithmetic; `auto` takes bf16 where the CPU has
     /// it, else f32 (see docs/registration.md for what it changes).
-    #[arg(long, value_enum, default_value = "auto")]
-    pub precision: PrecisionChoice,
-}
-
-#[derive(Debug, Clone, Copy, Default, clap::ValueEnum)]
-pub enum PrecisionChoice {
-    #[default]
-    Auto,
-    F32,
-    Bf16,
+    #[arg(long, default_value = "auto", value_parser = super::spelled::<PrecisionSetting>())]
+    pub precision: PrecisionSetting,
 }
 
 impl PrecisionArg {
     /// The network of `weights` in the precision asked for; an error where bf16 is asked
     /// for on a CPU without AVX512-BF16.
     pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
-        let precision = match self.precision {
-            PrecisionChoice::Auto => Precision::fastest(),
-            PrecisionChoice::F32 => Precision::F32,
-            PrecisionChoice::Bf16 if !pnlk::model::bf16::supported() => anyhow::bail!(
-                "--precision bf16: this CPU has no AVX512-BF16 (use --precision auto or f32)"
-            ),
-            PrecisionChoice::Bf16 => Precision::Bf16,
-        };
+        let precision = self
+            .precision
+            .resolve()
+            .context("--precision bf16 (use --precision auto or f32)")?;
         Ok(FusedPointNet::new(weights)?.with_precision(precision))
     }
 }

@@ -54,6 +54,44 @@ impl Precision {
     }
 }
 
+/// The precision a user asks for (the CLI's `--precision`, Python's `precision=`): `auto` is
+/// [`Precision::fastest`].
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    strum::Display,
+    strum::EnumString,
+    strum::VariantNames,
+)]
+#[strum(serialize_all = "lowercase")]
+pub enum PrecisionSetting {
+    #[default]
+    Auto,
+    F32,
+    Bf16,
+}
+
+/// bf16 asked for on a CPU without AVX512-BF16.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("bf16: this CPU has no AVX512-BF16 (ask for auto or f32)")]
+pub struct Bf16Unsupported;
+
+impl PrecisionSetting {
+    /// The precision this asks for on this CPU.
+    pub fn resolve(self) -> Result<Precision, Bf16Unsupported> {
+        match self {
+            PrecisionSetting::Auto => Ok(Precision::fastest()),
+            PrecisionSetting::F32 => Ok(Precision::F32),
+            PrecisionSetting::Bf16 if super::bf16::supported() => Ok(Precision::Bf16),
+            PrecisionSetting::Bf16 => Err(Bf16Unsupported),
+        }
+    }
+}
+
 /// PointNet φ evaluated by the fused CPU kernels (inference only, BatchNorm in eval mode).
 #[derive(Clone)]
 pub struct FusedPointNet {

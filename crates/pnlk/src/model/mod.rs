@@ -8,7 +8,7 @@ pub mod kernels;
 mod weights;
 
 pub use config::{PointNetConfig, Pooling};
-pub use fused::{FusedPointNet, Precision};
+pub use fused::{Bf16Unsupported, FusedPointNet, Precision, PrecisionSetting};
 pub use weights::{BatchNorm, Layer, PointNetWeights, transpose};
 
 /// Weights or a config that do not describe a usable PointNet (wrong sizes, NaN, bad widths).
