@@ -9,8 +9,8 @@ environment (it is not a dependency of pnlk):
     python3 -m venv /tmp/o3d && /tmp/o3d/bin/pip install open3d
     /tmp/o3d/bin/python scripts/compare_global.py MESH [MESH ...]
 
-For each mesh, angle and trial: the template is 1000 points sampled from the surface, the
-source 1000 points of an independent 10 000-point sample, turned by the angle about a random
+For each mesh, angle and trial: the template is 1000 points sampled from the surface (both
+samples moved so that its centroid is the origin), the source 1000 points of an independent 10 000-point sample, turned by the angle about a random
 axis and shifted by U[0, 0.3]³ × the template's extent (`pnlk perturb`). Success: rotation
 error < 5° and translation error < 0.01 of the template's extent; and, judging symmetric
 shapes fairly, ADD-S < 0.02 of the extent (as `pnlk eval`). pnlk's time is the
@@ -107,6 +107,15 @@ def main():
         run("sample", mesh, "-n", "10000", "--out", dense, "--seed", str(a.seed + 1))
         t_pts = np.asarray(o3d.io.read_point_cloud(tpl).points)
         extent = float((t_pts.max(0) - t_pts.min(0)).max())
+        # Both samples moved so that the template's centroid is the origin, as `pnlk eval`
+        # centres its shapes: a mesh stored far from its origin (ModelNet's stool lies 1.4
+        # extents away) would otherwise turn a 1° rotation error into a translation error of
+        # 0.024 of the extent, though the points lie as close (its ADD-S 0.003).
+        centre = t_pts.mean(0)
+        for f in (tpl, dense):
+            c = o3d.io.read_point_cloud(f)
+            c.translate(-centre)
+            o3d.io.write_point_cloud(f, c)
         for ang in angles:
             for k in range(a.trials):
                 src = os.path.join(tmp, "s.ply")

@@ -3,7 +3,11 @@
 //! known transform, registered by every method.
 
 use super::methods::{Budget, Kind, Method};
-use super::output::{EvalReport, Grid, add_s_cell, distinct, markdown_table, success_cell};
+use super::output::{
+    EvalReport, Grid, SYMMETRY_AWARE_TITLE, add_s_cell, distinct, markdown_table, success_cell,
+    symmetry_aware_cell,
+};
+use super::symmetry::symmetric_shapes;
 use super::{CellSummary, Protocol, RunInfo, Trial, relative_add_s};
 use crate::LabError;
 use pnlk::icp::IcpMethod;
@@ -233,6 +237,7 @@ pub fn run(
         if g.clouds.is_empty() {
             continue;
         }
+        let symmetric = symmetric_shapes(&g.clouds, cfg.seed)?;
         for (ai, &angle) in cfg.angles.iter().enumerate() {
             for (ni, &noise) in cfg.noise.iter().enumerate() {
                 for t in 0..cfg.trials_of(g) {
@@ -286,6 +291,7 @@ pub fn run(
                                 seconds: estimate.seconds,
                                 confidence: Some(estimate.confidence),
                                 add_s: Some(add_s),
+                                symmetric: Some(symmetric[t % g.clouds.len()]),
                             });
                         }
                         done += 1;
@@ -355,6 +361,13 @@ pub fn report(
                 "### {title}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
                 pnlk_geom::metrics::ADD_S_SUCCESS,
                 markdown_table(&sub, name, row, add_s_cell)
+            ));
+        }
+        if sub.iter().any(|c| c.symmetry_aware_success_rate.is_some()) {
+            tables.push_str(&format!(
+                "### {title}: {}\n\n{}\n",
+                SYMMETRY_AWARE_TITLE,
+                markdown_table(&sub, name, row, symmetry_aware_cell)
             ));
         }
     }

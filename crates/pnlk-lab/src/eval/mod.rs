@@ -14,6 +14,7 @@ pub mod methods;
 pub mod output;
 pub mod partial;
 pub mod scans;
+pub mod symmetry;
 pub mod time;
 pub mod views;
 
@@ -71,6 +72,9 @@ pub struct Trial {
     /// The symmetry-aware error ADD-S ([`pnlk_geom::metrics::add_s`]) as a share of the
     /// template's largest extent, where the experiment measures it.
     pub add_s: Option<f64>,
+    /// Whether the shape has a rotational symmetry ([`symmetry::self_symmetry`]), where the
+    /// experiment knows the shape.
+    pub symmetric: Option<bool>,
 }
 
 impl Trial {
@@ -82,6 +86,15 @@ impl Trial {
     /// Success by ADD-S (below [`ADD_S_SUCCESS`]), where it was measured.
     pub fn add_s_success(&self) -> Option<bool> {
         self.add_s.map(|v| v < ADD_S_SUCCESS)
+    }
+
+    /// Success as global registration is judged: by ADD-S where the shape is symmetric, else
+    /// by the rotation and translation thresholds; where symmetry and ADD-S were measured.
+    pub fn symmetry_aware_success(&self, thresholds: (f64, f64)) -> Option<bool> {
+        match self.symmetric? {
+            true => self.add_s_success(),
+            false => Some(self.error().within(thresholds.0, thresholds.1)),
+        }
     }
 }
 
@@ -176,6 +189,11 @@ pub struct CellSummary {
     /// median ADD-S (as that share), where measured.
     pub add_s_success_rate: Option<f64>,
     pub median_add_s: Option<f64>,
+    /// Success with symmetric shapes judged by ADD-S and the others by the thresholds
+    /// ([`Trial::symmetry_aware_success`]), and the symmetric shapes' share of the trials,
+    /// where measured.
+    pub symmetry_aware_success_rate: Option<f64>,
+    pub symmetric_share: Option<f64>,
 }
 
 /// Summarises trials per (group, method, protocol, angle, noise), in first-seen order;
@@ -210,6 +228,12 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
             let summary = Summary::of(&errs, thresholds);
             let n = cell.len().max(1) as f64;
             let add_s: Option<Vec<f64>> = cell.iter().map(|t| t.add_s).collect();
+            let aware: Option<Vec<bool>> = cell
+                .iter()
+                .map(|t| t.symmetry_aware_success(thresholds))
+                .collect();
+            let symmetric: Option<Vec<bool>> = cell.iter().map(|t| t.symmetric).collect();
+            let share = |v: Vec<bool>| v.iter().filter(|&&x| x).count() as f64 / n;
             let (mut e2, mut e1, mut t2, mut t1) = (0.0, 0.0, 0.0, 0.0);
             for t in &cell {
                 let a = euler_deg(&t.estimate.rotation);
@@ -244,6 +268,8 @@ pub fn summarise(trials: &[Trial], thresholds: (f64, f64)) -> Vec<CellSummary> {
                     .as_ref()
                     .map(|v| v.iter().filter(|&&x| x < ADD_S_SUCCESS).count() as f64 / n),
                 median_add_s: add_s.as_ref().map(|v| pnlk_geom::metrics::median(v)),
+                symmetry_aware_success_rate: aware.map(share),
+                symmetric_share: symmetric.map(share),
             }
         })
         .collect()
@@ -311,6 +337,7 @@ mod tests {
             seconds: 0.5,
             confidence: None,
             add_s: Some(deg / 100.0),
+            symmetric: Some(false),
         };
         let s = summarise(
             &[mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)],
@@ -329,6 +356,26 @@ mod tests {
         // ADD-S 0.01, 0.03, 0.1, 0.02: one below 0.02; median 0.025.
         assert!((c.add_s_success_rate.unwrap() - 0.25).abs() < 1e-12);
         assert!((c.median_add_s.unwrap() - 0.025).abs() < 1e-12);
+        // All asymmetric: as the thresholds.
+        assert!((c.symmetry_aware_success_rate.unwrap() - 0.5).abs() < 1e-12);
+        assert_eq!(c.symmetric_share, Some(0.0));
+        // Three symmetric: judged by ADD-S (0.01 passes, 0.1 fails, 0.015 passes though the
+        // translation misses); the fourth by the thresholds (passes).
+        let mut trials = [mk(1.0, 0.0), mk(3.0, 0.005), mk(10.0, 0.0), mk(2.0, 0.02)];
+        trials[3].add_s = Some(0.015);
+        for i in [0, 2, 3] {
+            trials[i].symmetric = Some(true);
+        }
+        let c = &summarise(&trials, (5.0, 0.01))[0];
+        assert!((c.success_rate - 0.5).abs() < 1e-12);
+        assert!((c.symmetry_aware_success_rate.unwrap() - 0.75).abs() < 1e-12);
+        assert!((c.symmetric_share.unwrap() - 0.75).abs() < 1e-12);
+        // Unknown symmetry: not measured.
+        trials[1].symmetric = None;
+        assert_eq!(
+            summarise(&trials, (5.0, 0.01))[0].symmetry_aware_success_rate,
+            None
+        );
     }
 
     #[test]

@@ -98,6 +98,8 @@ struct TrialRow<'a> {
     confidence: Option<f64>,
     add_s: Option<f64>,
     add_s_success: Option<u8>,
+    symmetric: Option<u8>,
+    symmetry_aware_success: Option<u8>,
 }
 
 /// The per-trial CSV.
@@ -120,6 +122,8 @@ pub fn trials_csv(trials: &[Trial], thresholds: (f64, f64)) -> Result<Vec<u8>, L
                 confidence: t.confidence,
                 add_s: t.add_s,
                 add_s_success: t.add_s_success().map(u8::from),
+                symmetric: t.symmetric.map(u8::from),
+                symmetry_aware_success: t.symmetry_aware_success(thresholds).map(u8::from),
             }
         }),
     )
@@ -303,6 +307,15 @@ pub fn add_s_cell(x: &CellSummary) -> String {
     }
 }
 
+/// A table cell: the success rate with symmetric shapes judged by ADD-S, and the share of
+/// the trials on symmetric shapes.
+pub fn symmetry_aware_cell(x: &CellSummary) -> String {
+    match (x.symmetry_aware_success_rate, x.symmetric_share) {
+        (Some(r), Some(s)) => format!("{:.0}% ({:.0}% symmetric)", 100.0 * r, 100.0 * s),
+        _ => "–".into(),
+    }
+}
+
 /// A table cell: the success rate and the median rotation error.
 pub fn success_cell(x: &CellSummary) -> String {
     format!(
@@ -440,13 +453,30 @@ pub fn success_tables_by_group(cells: &[CellSummary], row_label: &str) -> String
         let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
         tables.push_str(&format!(
             "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(
-                &sub,
-                row_label,
-                |x| format!("{:.0}°", x.angle_deg),
-                success_cell
-            )
+            markdown_table(&sub, row_label, angle_row, success_cell)
         ));
+        if sub.iter().any(|c| c.add_s_success_rate.is_some()) {
+            tables.push_str(&format!(
+                "### {g}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
+                pnlk_geom::metrics::ADD_S_SUCCESS,
+                markdown_table(&sub, row_label, angle_row, add_s_cell)
+            ));
+        }
+        if sub.iter().any(|c| c.symmetry_aware_success_rate.is_some()) {
+            tables.push_str(&format!(
+                "### {g}: {SYMMETRY_AWARE_TITLE}\n\n{}\n",
+                markdown_table(&sub, row_label, angle_row, symmetry_aware_cell)
+            ));
+        }
     }
     tables
 }
+
+fn angle_row(x: &CellSummary) -> String {
+    format!("{:.0}°", x.angle_deg)
+}
+
+/// The heading of the symmetry-aware success tables.
+pub const SYMMETRY_AWARE_TITLE: &str = "success with symmetric shapes judged by ADD-S, the others \
+    by the thresholds (share of trials on symmetric shapes: a rotation of 10° or more lays them on \
+    themselves with ADD-S < 0.02)";

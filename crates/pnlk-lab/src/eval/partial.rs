@@ -5,6 +5,7 @@
 //! scan-to-model with visibility passes ([`pnlk::scan`]), told where the sensor was.
 
 use super::output::{EvalReport, Grid, success_tables_by_group};
+use super::symmetry::symmetric_shapes;
 use super::{Protocol, RunInfo, Trial, object_add_s};
 use crate::LabError;
 use crate::eval::angle::Group;
@@ -147,6 +148,7 @@ pub fn report(
     let total = shaped.len() * cfg.angles.len() * cfg.trials;
     let (mut done, mut trials) = (0, Vec::new());
     for (gi, g) in shaped.iter().enumerate() {
+        let symmetric = symmetric_shapes(&g.clouds, cfg.seed)?;
         for (ai, &angle) in cfg.angles.iter().enumerate() {
             for t in 0..cfg.trials {
                 let seed = cfg.seed ^ ((gi as u64) << 40) ^ ((ai as u64) << 20) ^ t as u64;
@@ -185,6 +187,7 @@ pub fn report(
                         seconds,
                         confidence: Some(scorer.fit(&estimate).confidence),
                         add_s: Some(add_s),
+                        symmetric: Some(symmetric[t % g.clouds.len()]),
                     });
                 }
                 done += 1;

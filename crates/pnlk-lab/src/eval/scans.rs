@@ -165,6 +165,7 @@ pub fn run(
                         seconds: estimate.seconds,
                         confidence: Some(estimate.confidence),
                         add_s: Some(add_s),
+                        symmetric: None,
                     });
                 }
                 done += 1;

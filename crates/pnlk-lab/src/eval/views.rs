@@ -143,6 +143,7 @@ pub fn run(
                         seconds: e.seconds,
                         confidence: Some(e.confidence),
                         add_s: Some(add_s),
+                        symmetric: None,
                     });
                 }
                 done += 1;
