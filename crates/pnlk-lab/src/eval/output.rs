@@ -478,5 +478,5 @@ fn angle_row(x: &CellSummary) -> String {
 
 /// The heading of the symmetry-aware success tables.
 pub const SYMMETRY_AWARE_TITLE: &str = "success with symmetric shapes judged by ADD-S, the others \
-    by the thresholds (share of trials on symmetric shapes: a rotation of 10° or more lays them on \
-    themselves with ADD-S < 0.02)";
+    by the thresholds (share of trials on symmetric shapes: a rotation of 10° or more lays them \
+    on themselves as closely as the identity does)";
