@@ -3,10 +3,7 @@
 //! known transform, registered by every method.
 
 use super::methods::{Budget, Kind, Method};
-use super::output::{
-    EvalReport, Grid, SYMMETRY_AWARE_TITLE, add_s_cell, distinct, markdown_table, success_cell,
-    symmetry_aware_cell,
-};
+use super::output::{EvalReport, Grid, distinct, group_tables};
 use super::symmetry::symmetric_shapes;
 use super::{CellSummary, Protocol, RunInfo, Trial, relative_add_s};
 use crate::LabError;
@@ -352,24 +349,7 @@ pub fn report(
             }),
             Axis::Noise => (g.clone(), |x| format!("{}", x.noise)),
         };
-        tables.push_str(&format!(
-            "## {title}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(&sub, name, row, success_cell)
-        ));
-        if sub.iter().any(|c| c.add_s_success_rate.is_some()) {
-            tables.push_str(&format!(
-                "### {title}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
-                pnlk_geom::metrics::ADD_S_SUCCESS,
-                markdown_table(&sub, name, row, add_s_cell)
-            ));
-        }
-        if sub.iter().any(|c| c.symmetry_aware_success_rate.is_some()) {
-            tables.push_str(&format!(
-                "### {title}: {}\n\n{}\n",
-                SYMMETRY_AWARE_TITLE,
-                markdown_table(&sub, name, row, symmetry_aware_cell)
-            ));
-        }
+        tables.push_str(&group_tables(&sub, &title, name, row));
     }
     let text = match axis {
         Axis::Angle => format!(

@@ -451,23 +451,35 @@ pub fn success_tables_by_group(cells: &[CellSummary], row_label: &str) -> String
     let mut tables = String::new();
     for g in distinct(cells.iter().map(|x| x.group.clone())) {
         let sub: Vec<CellSummary> = cells.iter().filter(|x| x.group == g).cloned().collect();
+        tables.push_str(&group_tables(&sub, &g, row_label, angle_row));
+    }
+    tables
+}
+
+/// A group's tables: success at the thresholds, then where measured success by ADD-S and the
+/// symmetry-aware success; rows by `row` under the heading `row_label`.
+pub fn group_tables(
+    sub: &[CellSummary],
+    title: &str,
+    row_label: &str,
+    row: fn(&CellSummary) -> String,
+) -> String {
+    let mut tables = format!(
+        "## {title}: success rate (median rotation error)\n\n{}\n",
+        markdown_table(sub, row_label, row, success_cell)
+    );
+    if sub.iter().any(|c| c.add_s_success_rate.is_some()) {
         tables.push_str(&format!(
-            "## {g}: success rate (median rotation error)\n\n{}\n",
-            markdown_table(&sub, row_label, angle_row, success_cell)
+            "### {title}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
+            pnlk_geom::metrics::ADD_S_SUCCESS,
+            markdown_table(sub, row_label, row, add_s_cell)
         ));
-        if sub.iter().any(|c| c.add_s_success_rate.is_some()) {
-            tables.push_str(&format!(
-                "### {g}: success by ADD-S < {} (median ADD-S)\n\n{}\n",
-                pnlk_geom::metrics::ADD_S_SUCCESS,
-                markdown_table(&sub, row_label, angle_row, add_s_cell)
-            ));
-        }
-        if sub.iter().any(|c| c.symmetry_aware_success_rate.is_some()) {
-            tables.push_str(&format!(
-                "### {g}: {SYMMETRY_AWARE_TITLE}\n\n{}\n",
-                markdown_table(&sub, row_label, angle_row, symmetry_aware_cell)
-            ));
-        }
+    }
+    if sub.iter().any(|c| c.symmetry_aware_success_rate.is_some()) {
+        tables.push_str(&format!(
+            "### {title}: {SYMMETRY_AWARE_TITLE}\n\n{}\n",
+            markdown_table(sub, row_label, row, symmetry_aware_cell)
+        ));
     }
     tables
 }
