@@ -49,6 +49,7 @@ fn eval_angle_writes_trials_summaries_plots_and_a_report() {
         "success-seen-resample.png",
         "success-seen-resample.svg",
         "success-unseen-exact.png",
+        "success-symmetry-aware-seen-resample.png",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
@@ -71,6 +72,14 @@ fn eval_angle_writes_trials_summaries_plots_and_a_report() {
             .iter()
             .all(|c| (0.0..=1.0).contains(&c["success_rate"].as_f64().unwrap()))
     );
+    // Two trials per cell: the seen families' first two shapes (a box, a cylinder) are
+    // symmetric, the unseen families' (a chair, a vehicle) are not.
+    for c in cells {
+        let share = c["symmetric_share"].as_f64().unwrap();
+        let expected = if c["group"] == "seen" { 1.0 } else { 0.0 };
+        assert_eq!(share, expected, "{c}");
+        assert!((0.0..=1.0).contains(&c["symmetry_aware_success_rate"].as_f64().unwrap()));
+    }
     let png = std::fs::read(out.join("success-seen-resample.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG"));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();

@@ -272,30 +272,43 @@ pub fn success_charts(
     .collect()
 }
 
-/// Success by ADD-S against `x`, one chart per group and protocol, where ADD-S was measured.
+/// Success by ADD-S and the symmetry-aware success against `x`, one chart each per group and
+/// protocol, where measured.
 fn add_s_charts(
     cells: &[CellSummary],
     x_label: &str,
     x: impl Fn(&CellSummary) -> f64 + Copy,
 ) -> Vec<(String, Chart)> {
-    let measured: Vec<CellSummary> = cells
-        .iter()
-        .filter(|c| c.add_s_success_rate.is_some())
-        .cloned()
-        .collect();
-    let title = format!(
+    let add_s_title = format!(
         "Success by ADD-S (< {} of the template's extent; symmetric solutions count)",
         pnlk_geom::metrics::ADD_S_SUCCESS
     );
-    charts_by_group(&measured, &title, x_label, "success rate (%)", x, |c| {
-        100.0 * c.add_s_success_rate.unwrap_or(0.0)
-    })
-    .into_iter()
-    .map(|(s, mut ch)| {
-        ch.y_range = Some((0.0, 100.0));
-        (format!("success-add-s-{s}"), ch)
-    })
-    .collect()
+    let charts: [(&str, String, fn(&CellSummary) -> Option<f64>); 2] = [
+        ("add-s", add_s_title, |c| c.add_s_success_rate),
+        (
+            "symmetry-aware",
+            "Success, symmetric shapes by ADD-S, the others by the thresholds".into(),
+            |c| c.symmetry_aware_success_rate,
+        ),
+    ];
+    charts
+        .into_iter()
+        .flat_map(|(name, title, rate)| {
+            let measured: Vec<CellSummary> = cells
+                .iter()
+                .filter(|c| rate(c).is_some())
+                .cloned()
+                .collect();
+            charts_by_group(&measured, &title, x_label, "success rate (%)", x, |c| {
+                100.0 * rate(c).unwrap_or(0.0)
+            })
+            .into_iter()
+            .map(move |(s, mut ch)| {
+                ch.y_range = Some((0.0, 100.0));
+                (format!("success-{name}-{s}"), ch)
+            })
+        })
+        .collect()
 }
 
 /// A table cell: the success rate by ADD-S and the median ADD-S (as a share of the
