@@ -45,6 +45,12 @@ enum Command {
     Sample(commands::sample::Args),
     /// Run one of the paper's experiments (angle, noise, time, cost, scans): CSV, JSON, plots
     /// and a Markdown report in --out.
+    ///
+    /// Success is judged three ways where measured: rotation and translation errors below the
+    /// thresholds (5° / 0.01 of the unit box); ADD-S below 0.02 of the extent (symmetric
+    /// solutions forgiven); and, in `angle` and `partial`, symmetry-aware: shapes that a
+    /// rotation of 10° or more lays on themselves (bottles, boxes) by ADD-S, the others by the
+    /// thresholds.
     #[command(subcommand)]
     Eval(commands::eval::Experiment),
     /// Register pairs made from built-in shapes (and ../shared/data when present) and print

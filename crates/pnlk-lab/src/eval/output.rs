@@ -272,6 +272,9 @@ pub fn success_charts(
     .collect()
 }
 
+/// A cell's success rate by one measure, where measured.
+type Rate = fn(&CellSummary) -> Option<f64>;
+
 /// Success by ADD-S and the symmetry-aware success against `x`, one chart each per group and
 /// protocol, where measured.
 fn add_s_charts(
@@ -283,7 +286,7 @@ fn add_s_charts(
         "Success by ADD-S (< {} of the template's extent; symmetric solutions count)",
         pnlk_geom::metrics::ADD_S_SUCCESS
     );
-    let charts: [(&str, String, fn(&CellSummary) -> Option<f64>); 2] = [
+    let charts: [(&str, String, Rate); 2] = [
         ("add-s", add_s_title, |c| c.add_s_success_rate),
         (
             "symmetry-aware",
