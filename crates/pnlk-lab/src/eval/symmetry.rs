@@ -4,10 +4,9 @@
 //!
 //! A shape counts as symmetric when a rotation at least [`MIN_SYMMETRY_DEG`] from the
 //! identity lays a sample of it on a disjoint sample of it as closely (ADD-S, within
-//! [`SYMMETRY_MARGIN`]) as the identity does: a bottle about its axis, a round stool, a box
-//! turned end for end; not a bed or a vehicle turned end for end, which ADD-S < 0.02 may still
-//! forgive. Found by point-to-plane ICP from the turned starts of an SO(3) grid, the best fit
-//! kept.
+//! [`SYMMETRY_MARGIN`]) as the identity does: a bottle about its axis, a box turned end for
+//! end; not the procedural vehicle turned end for end, which ADD-S < 0.02 may still forgive.
+//! Found by point-to-plane ICP from the turned starts of an SO(3) grid, the best fit kept.
 
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
 use pnlk_geom::metrics::{ADD_S_SUCCESS, add_s_to};
@@ -21,11 +20,11 @@ pub const MIN_SYMMETRY_DEG: f64 = 10.0;
 /// How far above the floor (the sample's ADD-S against the disjoint reference at the
 /// identity, 0.005–0.015 by the shape's area) a self-map's ADD-S may lie, as a share of the
 /// shape's extent: exact symmetries (boxes, cylinders, tori, bottles) lie within 0.0005 of
-/// it, near ones (a vehicle, a bed turned end for end) 0.004–0.014 above.
+/// it, near ones (a vehicle, some ModelNet meshes turned end for end) 0.004–0.014 above.
 pub const SYMMETRY_MARGIN: f64 = 0.002;
 
 /// Starts of the self-registration: a grid this dense leaves no rotation more than about
-/// 35° from a start, within point-to-point ICP's basin on a shape onto itself.
+/// 35° from a start, within ICP's basin on a shape onto itself.
 const STARTS: usize = 72;
 
 /// Points of the sample laid on the dense shape.
@@ -44,8 +43,9 @@ pub struct SelfSymmetry {
 }
 
 /// The best-fitting rotation at least [`MIN_SYMMETRY_DEG`] from the identity that lays
-/// `dense` (a dense surface sample) on itself, where its ADD-S is below [`ADD_S_SUCCESS`]:
-/// `None` for a shape ADD-S judges as asymmetric.
+/// `dense` (a dense surface sample) on itself, where its ADD-S lies within
+/// [`SYMMETRY_MARGIN`] of the identity's (and below [`ADD_S_SUCCESS`]): `None` for an
+/// asymmetric shape.
 pub fn self_symmetry(dense: &PointCloud, seed: u64) -> Result<Option<SelfSymmetry>, GeomError> {
     dense.validate()?;
     let extent = dense.bounding_box().map_or(0.0, |b| b.max_extent() as f64);
