@@ -10,8 +10,9 @@ environment (it is not a dependency of pnlk):
     /tmp/o3d/bin/python scripts/compare_global.py MESH [MESH ...]
 
 For each mesh, angle and trial: the template is 1000 points sampled from the surface (both
-samples moved so that its centroid is the origin), the source 1000 points of an independent 10 000-point sample, turned by the angle about a random
-axis and shifted by U[0, 0.3]³ × the template's extent (`pnlk perturb`). Success: rotation
+samples moved so that its centroid is the origin), the source 1000 points of an independent
+10 000-point sample, turned by the angle about a random axis and shifted by U[0, 0.3]³ × the
+template's extent (`pnlk perturb`). Success: rotation
 error < 5° and translation error < 0.01 of the template's extent; and, judging symmetric
 shapes fairly, ADD-S < 0.02 of the extent (as `pnlk eval`). pnlk's time is the
 library's own (`elapsed_ms` of its JSON: no process start, no file reading); Open3D's is

@@ -325,7 +325,7 @@ pub fn add_s_cell(x: &CellSummary) -> String {
 
 /// A table cell: the success rate with symmetric shapes judged by ADD-S, and the share of
 /// the trials on symmetric shapes.
-pub fn symmetry_aware_cell(x: &CellSummary) -> String {
+fn symmetry_aware_cell(x: &CellSummary) -> String {
     match (x.symmetry_aware_success_rate, x.symmetric_share) {
         (Some(r), Some(s)) => format!("{:.0}% ({:.0}% symmetric)", 100.0 * r, 100.0 * s),
         _ => "–".into(),
@@ -505,6 +505,6 @@ fn angle_row(x: &CellSummary) -> String {
 }
 
 /// The heading of the symmetry-aware success tables.
-pub const SYMMETRY_AWARE_TITLE: &str = "success with symmetric shapes judged by ADD-S, the others \
+const SYMMETRY_AWARE_TITLE: &str = "success with symmetric shapes judged by ADD-S, the others \
     by the thresholds (share of trials on symmetric shapes: a rotation of 10° or more lays them \
     on themselves as closely as the identity does)";

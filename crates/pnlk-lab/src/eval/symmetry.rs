@@ -9,7 +9,8 @@
 //! Found by point-to-plane ICP from the turned starts of an SO(3) grid, the best fit kept.
 
 use pnlk::icp::{IcpConfig, IcpMethod, icp};
-use pnlk_geom::metrics::{ADD_S_SUCCESS, add_s_to};
+use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
+use pnlk_geom::metrics::ADD_S_SUCCESS;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use rayon::prelude::*;
 
@@ -65,12 +66,15 @@ pub fn self_symmetry(dense: &PointCloud, seed: u64) -> Result<Option<SelfSymmetr
     // Normals once, not in each of the starts' ICP.
     let normals = pnlk_geom::normals::estimate_normals(reference.points(), 20)?;
     let reference = PointCloud::with_normals(reference.points().to_vec(), normals)?;
-    let floor = add_s_to(
-        sample.points(),
-        reference.points(),
-        &Se3::identity(),
-        &Se3::identity(),
-    )? / extent;
+    // ADD-S of the sample moved by `g` against the reference (the truth: the identity), on one
+    // tree for every start.
+    let tree = NearestNeighbors::new(reference.points())?;
+    let add_s = |g: &Se3| {
+        let moved: Vec<[f32; 3]> = sample.points().iter().map(|p| g.apply_f32(*p)).collect();
+        let d = nearest_distances(&tree, &moved);
+        d.iter().map(|&v| v as f64).sum::<f64>() / d.len().max(1) as f64 / extent
+    };
+    let floor = add_s(&Se3::identity());
     let c = nalgebra::Vector3::from(dense.centroid()?);
     let about_centroid =
         |r: nalgebra::Matrix3<f64>| Se3::new(nalgebra::Matrix3::identity(), c) * Se3::new(r, -c);
@@ -89,9 +93,10 @@ pub fn self_symmetry(dense: &PointCloud, seed: u64) -> Result<Option<SelfSymmetr
             if angle_deg < MIN_SYMMETRY_DEG {
                 return None;
             }
-            let add_s =
-                add_s_to(sample.points(), reference.points(), &g, &Se3::identity()).ok()? / extent;
-            Some(SelfSymmetry { angle_deg, add_s })
+            Some(SelfSymmetry {
+                angle_deg,
+                add_s: add_s(&g),
+            })
         })
         .collect();
     Ok(fits
