@@ -112,11 +112,12 @@ fn searched_steps_reach_large_angles_that_plain_steps_do_not() {
 }
 
 #[test]
-fn noise_weights_give_a_left_inverse_and_more_successes() {
+fn noise_and_robust_weights_give_a_left_inverse_and_more_successes() {
     use pnlk::lk::{FeatureWeights, LkConfig, prepare_template, register_batch};
     let net = FusedPointNet::new(&pnlk::builtin::model().unwrap().weights).unwrap();
     let set = pnlk_lab::demo::unseen_set(4, 1).unwrap();
-    let (mut equal, mut noise) = (0, 0);
+    let (mut equal, mut noise, mut robust) = (0, 0, 0);
+    let mut errors: [Vec<f64>; 2] = Default::default();
     let mut n = 0;
     for (i, cloud) in set.clouds.iter().enumerate() {
         for (a, angle) in [0.0, 20.0].into_iter().enumerate() {
@@ -126,6 +127,7 @@ fn noise_weights_give_a_left_inverse_and_more_successes() {
                 for (weights, out) in [
                     (FeatureWeights::Equal, &mut equal),
                     (FeatureWeights::SamplingNoise, &mut noise),
+                    (FeatureWeights::Robust, &mut robust),
                 ] {
                     let cfg = LkConfig {
                         max_iterations: 10,
@@ -134,10 +136,7 @@ fn noise_weights_give_a_left_inverse_and_more_successes() {
                     };
                     let t = prepare_template(&net, template.points(), &cfg).unwrap();
                     assert!(t.channel_weights.iter().all(|w| *w > 0.0 && w.is_finite()));
-                    assert_eq!(
-                        t.pinv_weighted.is_some(),
-                        weights == FeatureWeights::SamplingNoise
-                    );
+                    assert_eq!(t.pinv_weighted.is_some(), weights != FeatureWeights::Equal);
                     // P = (JᵀWJ)⁻¹JᵀW is a left inverse of J whatever W is.
                     let (j, k) = (&t.jacobian, t.features.len());
                     for p in [t.pinv.as_ref(), t.pinv_weighted.as_ref()]
@@ -156,19 +155,33 @@ fn noise_weights_give_a_left_inverse_and_more_successes() {
                     let r = register_batch(&net, &[(&t, pair.source.points())], &cfg)
                         .unwrap()
                         .remove(0);
-                    *out +=
-                        PoseError::between(&r.transform, &pair.truth).within(5.0, 0.01) as usize;
+                    let e = PoseError::between(&r.transform, &pair.truth);
+                    *out += e.within(5.0, 0.01) as usize;
+                    if weights != FeatureWeights::Equal {
+                        errors[(weights == FeatureWeights::Robust) as usize].push(e.translation);
+                    }
                 }
                 n += 1;
             }
         }
     }
+    let [noise_t, robust_t] = errors.map(|mut e| {
+        e.sort_by(f64::total_cmp);
+        e[e.len() / 2]
+    });
     println!(
-        "within 5° and 0.01 from 0° and 20°, of {n} pairs: equal weights {equal}, noise weights {noise}"
+        "within 5° and 0.01 from 0° and 20°, of {n} pairs: equal weights {equal}, noise weights \
+         {noise}, robust {robust}; median translation error noise {noise_t:.4}, robust {robust_t:.4}"
     );
     assert!(
         noise >= equal + n / 20,
         "noise weights {noise}, equal {equal} of {n}"
+    );
+    // Cauchy's reweighting on top: at least as many solved, and more precise.
+    assert!(robust >= noise, "robust {robust}, noise {noise} of {n}");
+    assert!(
+        robust_t < noise_t,
+        "median translation error robust {robust_t}, noise {noise_t}"
     );
 }
 

@@ -24,8 +24,11 @@
 //! - The channel weights ([`FeatureWeights`]): the references solve with `P = (JᵀJ)⁻¹Jᵀ`; once
 //!   the updates are small, pnlk switches to `P = (JᵀWJ)⁻¹JᵀW` with W the inverse of each
 //!   channel's variance under resampling (estimated on random halves of the template), so
-//!   channels whose max-pooled value jumps with the sampling weigh less. Independently sampled
-//!   clouds register more precisely; far from the answer the equal weights keep their basin.
+//!   channels whose max-pooled value jumps with the sampling weigh less, and each channel's
+//!   weight is scaled per pair by Cauchy's weight of its residual (iteratively reweighted),
+//!   so a channel that jumped in this pair's sampling weighs little too. Independently
+//!   sampled clouds register more precisely; far from the answer the equal weights keep
+//!   their basin.
 //! - The directions ([`Directions`], carried out by [`crate::register::register`]): the
 //!   template is registered onto the source too, and the two estimates combined; where the
 //!   first way's result is solved, the second way starts from it.
@@ -59,8 +62,8 @@ pub enum StepRule {
     /// Try `Δξ`, `2·Δξ` and `4·Δξ` (one batched forward) and keep the one with the smallest
     /// feature residual; three forwards per update instead of one. Once an update is smaller
     /// than [`REFINE_BELOW`], take `Δξ` alone (one forward), keep it only if it lowers the
-    /// residual (weighted as the solve is), and stop when it does not: near the answer the
-    /// longer steps hardly ever won.
+    /// residual (weighted as the solve is), and stop when it does not or when the update is
+    /// smaller than [`SETTLE_BELOW`]: near the answer the longer steps hardly ever won.
     #[default]
     Search,
     /// `Δξ` as it is (the references).
@@ -84,16 +87,29 @@ impl StepRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
 #[strum(serialize_all = "lowercase")]
 pub enum FeatureWeights {
+    /// [`FeatureWeights::SamplingNoise`], each channel's weight further scaled, per pair and
+    /// update, by Cauchy's `1 / (1 + (z / (c·s))²)` of its weighted residual z (s the median
+    /// |z| × 1.4826 when refining begins, c = [`CAUCHY_C`]; iteratively reweighted least
+    /// squares): a channel whose max-pooled value jumped in this pair's sampling (its arg-max
+    /// point sampled in one cloud and not in the other) weighs little, wherever it lies on
+    /// the template. A 6 × 6 solve per update; no extra forward.
+    #[default]
+    Robust,
     /// Equal weights until an update is smaller than [`REFINE_BELOW`], then
     /// `W = diag(1 / (σ²_c + 0.3·mean σ²))`, σ²_c the variance of channel c over random halves
     /// of the template (the unions of half of its [`NOISE_PARTS`] random parts): one extra
     /// forward, once per template.
-    #[default]
     #[strum(serialize = "noise")]
     SamplingNoise,
     /// Every channel alike (the references).
     Equal,
 }
+
+/// Cauchy's tuning constant for [`FeatureWeights::Robust`], in units of the residuals'
+/// robust scale. 2.385 (95% efficiency under Gaussian noise) gave median errors of 0.0036 /
+/// 0.49° on ModelNet pairs within 60°; 0.8–1.6 gave 0.0034–0.0036 / 0.46° (equal to each other
+/// within the noise of 120 pairs), against 0.0040 / 0.56° unweighted by it.
+pub const CAUCHY_C: f64 = 1.2;
 
 /// Which ways [`crate::register::register`] solves a pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Display, EnumString, VariantNames)]
@@ -127,6 +143,12 @@ pub const AGREE_DEG: f64 = 5.0;
 /// descent only from the start loses pairs from large angles, whose residual rises before it
 /// falls.
 pub const REFINE_BELOW: f64 = 0.02;
+
+/// `|Δξ|` below which a refining update of [`StepRule::Search`] ends the loop as converged
+/// (about 0.02° or 0.0003 of the unit box): the reweighted solve of [`FeatureWeights::Robust`]
+/// otherwise creeps on by ever smaller steps. On ModelNet pairs to 180° (`--search auto`)
+/// it took the median time from 117 to 106 ms with the same median errors (0.0035 / 0.45°).
+pub const SETTLE_BELOW: f64 = 3e-4;
 
 /// The seeded random parts (eighths) of the template whose unions by half are the halves on
 /// which [`FeatureWeights::SamplingNoise`] measures each channel's variance: the 70 halves of
@@ -347,7 +369,9 @@ pub fn prepare_template<F: FeatureExtractor + ?Sized>(
     };
     let pinv = pseudo_inverse(&jacobian, k);
     let noise = match cfg.weights {
-        FeatureWeights::SamplingNoise if pinv.is_some() => sampling_noise_weights(net, &q0),
+        FeatureWeights::SamplingNoise | FeatureWeights::Robust if pinv.is_some() => {
+            sampling_noise_weights(net, &q0)
+        }
         _ => None,
     };
     let pinv_weighted = noise
@@ -511,6 +535,8 @@ struct Active<'a> {
     trajectory: Vec<Se3>,
     /// An update has been smaller than [`REFINE_BELOW`]: solve with the channel weights.
     refining: bool,
+    /// [`FeatureWeights::Robust`]'s residual scale s, fixed when refining begins.
+    scale: Option<f64>,
 }
 
 impl Active<'_> {
@@ -523,18 +549,60 @@ impl Active<'_> {
         self.refining && self.template.pinv_weighted.is_some()
     }
 
-    /// `|r|` in the norm the solve minimises: weighted by the channel weights when refining.
+    /// `|r|` in the norm the solve minimises: weighted by the channel weights when refining,
+    /// and through Cauchy's ρ once the robust scale is set.
     fn norm(&self, r: &[f64]) -> f64 {
-        if self.weighted() {
-            let w = &self.template.channel_weights;
-            r.iter().zip(w).map(|(v, w)| v * v * w).sum::<f64>().sqrt()
-        } else {
-            r.iter().map(|v| v * v).sum::<f64>().sqrt()
+        if !self.weighted() {
+            return r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        }
+        let w = &self.template.channel_weights;
+        match self.scale {
+            Some(s) => {
+                let c2 = (CAUCHY_C * s).powi(2);
+                r.iter()
+                    .zip(w)
+                    .map(|(v, w)| c2 * (v * v * w / c2).ln_1p())
+                    .sum::<f64>()
+                    .sqrt()
+            }
+            None => r.iter().zip(w).map(|(v, w)| v * v * w).sum::<f64>().sqrt(),
         }
     }
 
-    /// The Gauss–Newton step `Δξ = −P·r`.
+    /// Sets [`FeatureWeights::Robust`]'s scale from the current residual, once refining.
+    fn set_scale(&mut self, weights: FeatureWeights) {
+        if weights != FeatureWeights::Robust || !self.weighted() || self.scale.is_some() {
+            return;
+        }
+        let w = &self.template.channel_weights;
+        let mut z: Vec<f64> = self
+            .r
+            .iter()
+            .zip(w)
+            .map(|(v, w)| (v * v * w).sqrt())
+            .collect();
+        z.sort_by(f64::total_cmp);
+        let s = 1.4826 * z[z.len() / 2];
+        self.scale = (s > 0.0 && s.is_finite()).then_some(s);
+    }
+
+    /// The Gauss–Newton step `Δξ = −P·r` (reweighted by Cauchy's weights once the robust
+    /// scale is set).
     fn step(&self, k: usize) -> Option<Twist> {
+        if let (Some(s), true) = (self.scale, self.weighted()) {
+            let c2 = (CAUCHY_C * s).powi(2);
+            let (j, w) = (&self.template.jacobian, &self.template.channel_weights);
+            let mut h = Matrix6::<f64>::zeros();
+            let mut b = Vector6::<f64>::zeros();
+            for c in 0..k {
+                let z2 = self.r[c] * self.r[c] * w[c];
+                let d = w[c] / (1.0 + z2 / c2);
+                let row = Vector6::from_row_slice(&j[c * 6..c * 6 + 6]);
+                h += row * row.transpose() * d;
+                b += row * (d * self.r[c]);
+            }
+            return h.cholesky().map(|ch| -ch.solve(&b));
+        }
         let p = match &self.template.pinv_weighted {
             Some(p) if self.weighted() => p,
             _ => self.template.pinv.as_ref()?,
@@ -612,6 +680,7 @@ pub fn register_batch_pruned<F: FeatureExtractor + ?Sized>(
                 status: singular.then_some(LkStatus::SingularJacobian),
                 trajectory: Vec::new(),
                 refining: false,
+                scale: None,
             })
         })
         .collect::<Result<_, GeomError>>()?;
@@ -634,9 +703,11 @@ pub fn register_batch_pruned<F: FeatureExtractor + ?Sized>(
             if a.status.is_some() || dropped[i] {
                 continue;
             }
+            a.set_scale(cfg.weights);
             match a.step(k) {
                 Some(dx) if dx.iter().all(|v| v.is_finite()) => {
-                    if dx.norm() < cfg.xtol {
+                    let settle = a.refining && cfg.steps == StepRule::Search;
+                    if dx.norm() < cfg.xtol || (settle && dx.norm() < SETTLE_BELOW) {
                         a.status = Some(LkStatus::Converged);
                     } else {
                         a.refining |= dx.norm() < REFINE_BELOW;

@@ -54,10 +54,12 @@ pub struct LoopArgs {
     /// it does not); `plain` takes it as it is (the references).
     #[arg(long, default_value = "search", value_parser = spelled::<StepRule>())]
     pub lk_steps: StepRule,
-    /// PointNetLK's channel weights: `noise` weighs each feature channel, once the updates are
-    /// small, by the inverse of its variance over random halves of the template; `equal` weighs
-    /// all alike (the references).
-    #[arg(long, default_value = "noise", value_parser = spelled::<FeatureWeights>())]
+    /// PointNetLK's channel weights, once the updates are small: `noise` weighs each feature
+    /// channel by the inverse of its variance over random halves of the template; `robust`
+    /// also scales each channel's weight, per pair, by Cauchy's weight of its residual, so a
+    /// channel whose value jumped in this pair's sampling weighs little; `equal` weighs all
+    /// alike (the references).
+    #[arg(long, default_value = "robust", value_parser = spelled::<FeatureWeights>())]
     pub lk_weights: FeatureWeights,
     /// PointNetLK's directions: `both` also registers the template onto the source, from the
     /// start, and takes the midpoint of the two estimates where they agree within 5°,
