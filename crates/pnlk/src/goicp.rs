@@ -23,6 +23,11 @@
 //!   spacing about 0.025). A shape with a continuous symmetry (a pot, a bottle) has a whole
 //!   circle of best rotations, which the bounds must cut finely all along: such pairs run
 //!   into `max_nodes`.
+//! - **After the search**: ICP from the centres of the open rotation cubes of lowest bound
+//!   (a pose within ε of the best, a nearly symmetric shape turned over, may still be
+//!   better), then point-to-plane ICP on all the source's points from the result (and from
+//!   any of those in another basin, the closest fit kept): the point-to-point optimum of 500
+//!   points lies off the truth by a fraction of a point spacing.
 //! - **Distances** come from a distance transform: the closest-template-point distance at the
 //!   centre of each cell of a grid over the template's box (grown by a quarter of its extent),
 //!   looked up at the nearest cell; outside the grid, the distance to the grid is added. A
@@ -30,9 +35,10 @@
 //!   of up to about a cell diagonal in each bound, as in the paper's implementation. The
 //!   reported `rmse` is measured by exact nearest neighbours.
 
-use crate::icp::{IcpConfig, IcpMethod, icp};
+use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult, icp};
 use nalgebra::{Matrix3, Vector3};
 use pnlk_geom::knn::NearestNeighbors;
+use pnlk_geom::metrics::PoseError;
 use pnlk_geom::{GeomError, PointCloud, Se3, rng};
 use rand::seq::index::sample;
 use rayon::prelude::*;
@@ -42,6 +48,13 @@ use std::time::{Duration, Instant};
 
 /// The translation domain's half width, × the template's largest extent.
 pub const TRANSLATION_RANGE: f64 = 0.5;
+
+/// The open cubes of lowest bound from whose centres ICP runs once the search has ended.
+const OPEN_CUBES_CHECKED: usize = 64;
+
+/// How far (degrees) an open cube's ICP result must lie from the search's to count as
+/// another basin.
+const OTHER_BASIN_DEG: f64 = 10.0;
 
 /// Settings of [`goicp`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -527,16 +540,68 @@ pub fn goicp(
             }
         }
     }
-    // The final error by exact neighbours (the search's came from the grid).
-    let mut sq: Vec<f64> = problem
-        .data
-        .iter()
-        .map(|x| {
-            let p = pose.rotation * x + pose.translation;
-            tree.nearest(&[p.x as f32, p.y as f32, p.z as f32]).1 as f64
+    // The (trimmed) sum of squares by exact neighbours (the search's came from the grid).
+    let exact_error = |g: &Se3| {
+        let mut sq: Vec<f64> = problem
+            .data
+            .iter()
+            .map(|x| {
+                let p = g.rotation * x + g.translation;
+                tree.nearest(&[p.x as f32, p.y as f32, p.z as f32]).1 as f64
+            })
+            .collect();
+        problem.trimmed_sum(&mut sq)
+    };
+    let mut exact = exact_error(&pose);
+    // Point-to-plane ICP on all the source's points polishes the result: on independent
+    // samples point-to-point ICP's optimum lies off the truth by about a point spacing.
+    let all = cloud(&normalised(
+        source.points(),
+        &cs,
+        scale,
+        crate::register::REFINE_POINTS,
+        cfg.seed,
+    ));
+    let polish = IcpProblem::new(
+        &all,
+        &t_cloud,
+        &IcpConfig {
+            method: IcpMethod::PointToPlane,
+            ..icp_cfg
+        },
+    )?;
+    let mut polished = polish.run(&pose, &[None])?;
+    // The cubes still open lie within ε of the best: a pose there may be better by less than
+    // ε (a nearly symmetric shape turned over is as close as that). ICP from the centres of
+    // the lowest-bounded ones; a result in another basin (beyond OTHER_BASIN_DEG) is polished
+    // too and replaces the first where it lies closer. Within the basin the differences are
+    // the samples' noise (taking the lowest point-to-point error there cost precision).
+    let exhausted = heap.is_empty();
+    let mut open: Vec<Node> = heap.into_iter().filter(|n| n.lower < best).collect();
+    open.sort_by(|a, b| a.lower.total_cmp(&b.lower));
+    open.truncate(OPEN_CUBES_CHECKED);
+    let tried: Vec<Result<Option<IcpResult>, GeomError>> = open
+        .par_iter()
+        .map(|n| {
+            let c = n.centre;
+            let r = Se3::exp(&pnlk_geom::Twist::new(c.x, c.y, c.z, 0.0, 0.0, 0.0)).rotation;
+            let g = refine(Se3::new(r, pose.translation))?.1;
+            let apart = PoseError::between(&g, &pose).rotation_deg > OTHER_BASIN_DEG;
+            apart.then(|| polish.run(&g, &[None])).transpose()
         })
         .collect();
-    let exact = problem.trimmed_sum(&mut sq);
+    icp_runs += 1 + tried.len();
+    for t in tried {
+        if let Some(t) = t?.filter(|t| t.rmse < polished.rmse) {
+            polished = t;
+        }
+    }
+    // Kept where it stays within ε of the best error (a guard against a polish that
+    // wandered).
+    let e = exact_error(&polished.transform);
+    if e.is_finite() && e < exact + problem.sse_threshold {
+        (exact, pose) = (e, polished.transform);
+    }
     // Back to the clouds' frame: y = k(R(x − cs)/k + t) + ct.
     let transform = Se3::new(
         pose.rotation,
@@ -544,7 +609,7 @@ pub fn goicp(
     );
     Ok(GoIcpResult {
         transform,
-        converged: converged || heap.is_empty(),
+        converged: converged || exhausted,
         rmse: (exact / kept as f64).sqrt() * scale,
         rotation_nodes: nodes,
         icp_runs,

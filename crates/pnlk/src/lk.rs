@@ -601,7 +601,11 @@ impl Active<'_> {
                 h += row * row.transpose() * d;
                 b += row * (d * self.r[c]);
             }
-            return h.cholesky().map(|ch| -ch.solve(&b));
+            // A singular reweighted system (hardly possible: every weight is positive) falls
+            // back on the noise weights' solve.
+            if let Some(ch) = h.cholesky() {
+                return Some(-ch.solve(&b));
+            }
         }
         let p = match &self.template.pinv_weighted {
             Some(p) if self.weighted() => p,

@@ -157,6 +157,20 @@ mod goicp {
     }
 
     #[test]
+    fn go_icp_is_precise_on_independent_samples() {
+        // Two independent samples: point-to-point ICP's optimum lies off the truth by about a
+        // point spacing; the point-to-plane polish on all the source's points brings it in.
+        let shape = dense(21);
+        let template = shape.resample(1000, &mut rng(22)).unwrap();
+        let axis = nalgebra::Vector3::new(0.3, -0.8, 0.5).normalize() * 150f64.to_radians();
+        let (source, truth) = moved(&shape, [axis.x, axis.y, axis.z], [0.1, 0.2, -0.1], 23);
+        let r = goicp(&source, &template, &small()).unwrap();
+        let e = PoseError::between(&r.transform, &truth);
+        // Without the polish: 0.54° (0.0028); with it 0.23° (0.0035).
+        assert!(e.within(0.4, 0.005), "{e:?}");
+    }
+
+    #[test]
     fn go_icp_with_trimming_aligns_a_source_with_outliers() {
         let shape = dense(14);
         let template = shape.resample(800, &mut rng(15)).unwrap();
