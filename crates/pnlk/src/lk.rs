@@ -189,7 +189,7 @@ impl Default for LkConfig {
             delta: 0.01,
             jacobian: JacobianKind::Auto,
             steps: StepRule::Search,
-            weights: FeatureWeights::SamplingNoise,
+            weights: FeatureWeights::Robust,
             directions: Directions::Auto,
             record_trajectory: false,
         }
@@ -209,7 +209,7 @@ impl LkConfig {
         }
     }
 
-    /// `jacobian: auto, steps: search, channel weights: noise, directions: auto`: the
+    /// `jacobian: auto, steps: search, channel weights: robust, directions: auto`: the
     /// departures from the references, for reports.
     pub fn describe(&self) -> String {
         format!(
