@@ -126,7 +126,8 @@ pub struct GoIcpResult {
     pub rmse: f64,
     /// Rotation cubes expanded.
     pub rotation_nodes: usize,
-    /// ICP runs started from improved bounds.
+    /// ICP runs: from improved bounds, from the open cubes after the search, and the
+    /// point-to-plane polishes.
     pub icp_runs: usize,
     /// Wall time.
     pub elapsed: Duration,
@@ -592,8 +593,11 @@ pub fn goicp(
         .collect();
     icp_runs += 1 + tried.len();
     for t in tried {
-        if let Some(t) = t?.filter(|t| t.rmse < polished.rmse) {
-            polished = t;
+        if let Some(t) = t? {
+            icp_runs += 1;
+            if t.rmse < polished.rmse {
+                polished = t;
+            }
         }
     }
     // Kept where it stays within ε of the best error (a guard against a polish that

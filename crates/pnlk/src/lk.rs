@@ -147,7 +147,8 @@ pub const REFINE_BELOW: f64 = 0.02;
 /// `|Δξ|` below which a refining update of [`StepRule::Search`] ends the loop as converged
 /// (about 0.02° or 0.0003 of the unit box): the reweighted solve of [`FeatureWeights::Robust`]
 /// otherwise creeps on by ever smaller steps. On ModelNet pairs to 180° (`--search auto`)
-/// it took the median time from 117 to 106 ms with the same median errors (0.0035 / 0.45°).
+/// it took the median time from 117 to 106 ms (on cores shared with another run) with the
+/// same median errors (0.0035 / 0.45°).
 pub const SETTLE_BELOW: f64 = 3e-4;
 
 /// The seeded random parts (eighths) of the template whose unions by half are the halves on
