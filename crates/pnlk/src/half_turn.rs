@@ -33,6 +33,12 @@ pub const SCREEN_ITERATIONS: usize = 10;
 /// pairs the 13 screens on every point cost about 50 ms, four times the rest of the ICP stage.
 pub const SCREEN_POINTS: usize = 250;
 
+/// Source points of those iterations at most where the result lies loosely ([`LOOSE_MARGIN`]):
+/// on 250 points ICP from the turns may settle short of the truth (a ModelNet bathtub spun end
+/// for end: the best turn 0.564 on 250 or 500 points against 0.658 on its 1000, the result
+/// 0.571), and a loose result is rare enough to pay for every point.
+pub const LOOSE_SCREEN_POINTS: usize = 1000;
+
 /// How much higher than the result's the turned pose's confidence must be to replace it.
 pub const MARGIN: f64 = 0.05;
 
@@ -68,7 +74,7 @@ pub fn half_turns(g: &Se3, source_centroid: &Vector3<f64>, template: &[[f32; 3]]
 }
 
 /// The best of ICP from each of `starts` ([`half_turns`] of the result): each gets
-/// [`SCREEN_ITERATIONS`] iterations on [`SCREEN_POINTS`] source points, and the
+/// [`SCREEN_ITERATIONS`] iterations on at most `points` source points, and the
 /// highest-scoring goes on to the problem's own limits on every point where it scores above
 /// `above` (the result's confidence: a bathtub's turned-back pose scored 0.65–0.66 there
 /// against 0.57, the turns of right results 0.56–0.57 against 0.65). `None` where none goes
@@ -78,9 +84,10 @@ pub fn best_half_turn(
     starts: &[Se3],
     scorer: &FitScorer,
     above: f64,
+    points: usize,
 ) -> Result<Option<(IcpResult, Fit)>, GeomError> {
     let max_distance = problem.config().max_distance;
-    let fewer = problem.source().at_most(SCREEN_POINTS, SCREEN_SEED)?;
+    let fewer = problem.source().at_most(points, SCREEN_SEED)?;
     let screening = if fewer.len() < problem.source().len() {
         Some(IcpProblem::new(
             &fewer,
@@ -109,7 +116,8 @@ pub fn best_half_turn(
 }
 
 /// The best of `result`'s [`half_turns`] (a run of `problem`, source → template) where it
-/// scores [`MARGIN`] higher under `scorer`.
+/// scores [`MARGIN`] higher under `scorer`; screened on [`SCREEN_POINTS`] source points, or
+/// [`LOOSE_SCREEN_POINTS`] where the result lies loosely.
 fn better_half_turn(
     problem: &IcpProblem,
     result: &IcpResult,
@@ -120,8 +128,14 @@ fn better_half_turn(
         &problem.source().centroid()?.into(),
         problem.template().points(),
     );
-    let own = scorer.fit(&result.transform).confidence;
-    Ok(best_half_turn(problem, &turns, scorer, own)?
+    let fit = scorer.fit(&result.transform);
+    let points = if scorer.lies_close(&fit, LOOSE_MARGIN) {
+        SCREEN_POINTS
+    } else {
+        LOOSE_SCREEN_POINTS
+    };
+    let own = fit.confidence;
+    Ok(best_half_turn(problem, &turns, scorer, own, points)?
         .and_then(|(turned, fit)| (fit.confidence > own + MARGIN).then_some(turned)))
 }
 

@@ -5,7 +5,7 @@ use nalgebra::{Matrix3, Vector3};
 use pnlk::fit::FitScorer;
 use pnlk::geom::metrics::PoseError;
 use pnlk::geom::{PointCloud, Se3, Twist, rng, shapes};
-use pnlk::half_turn::{MARGIN, best_half_turn, half_turns, turned_back_if_better};
+use pnlk::half_turn::{MARGIN, SCREEN_POINTS, best_half_turn, half_turns, turned_back_if_better};
 use pnlk::icp::{IcpConfig, IcpMethod, IcpProblem};
 
 /// A long box with a block on one end: a half turn about its vertical axis puts the block
@@ -43,7 +43,7 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     assert!(wrong.inlier_fraction > 0.8, "{wrong:?}");
     let starts = half_turns(&turned, &c, template.points());
     assert_eq!(starts.len(), pnlk::half_turn::AXES);
-    let (back, fit) = best_half_turn(&problem, &starts, &scorer, wrong.confidence)
+    let (back, fit) = best_half_turn(&problem, &starts, &scorer, wrong.confidence, SCREEN_POINTS)
         .unwrap()
         .expect("the turned-back pose scores higher");
     let e = PoseError::between(&back.transform, &truth);
@@ -61,7 +61,7 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
     let starts = half_turns(&right, &c, template.points());
     let own = scorer.fit(&right).confidence;
     assert!(
-        best_half_turn(&problem, &starts, &scorer, own)
+        best_half_turn(&problem, &starts, &scorer, own, SCREEN_POINTS)
             .unwrap()
             .is_none()
     );
@@ -72,7 +72,7 @@ fn a_result_turned_over_is_turned_back_and_a_right_one_is_kept() {
         right
     );
     // No start, no run.
-    let none = best_half_turn(&problem, &[], &scorer, f64::NEG_INFINITY).unwrap();
+    let none = best_half_turn(&problem, &[], &scorer, f64::NEG_INFINITY, SCREEN_POINTS).unwrap();
     assert!(none.is_none());
 }
 
