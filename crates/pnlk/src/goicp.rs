@@ -25,9 +25,9 @@
 //!   into `max_nodes`.
 //! - **After the search**: ICP from the centres of the open rotation cubes of lowest bound
 //!   (a pose within ε of the best, a nearly symmetric shape turned over, may still be
-//!   better), then point-to-plane ICP on all the source's points from the result (and from
-//!   any of those in another basin, the closest fit kept): the point-to-point optimum of 500
-//!   points lies off the truth by a fraction of a point spacing.
+//!   better), then generalized ICP ([`POLISH_METHOD`]) on all the source's points from the
+//!   result (and from any of those in another basin, the closest fit kept): the
+//!   point-to-point optimum of 500 points lies off the truth by a fraction of a point spacing.
 //! - **Distances** come from a distance transform: the closest-template-point distance at the
 //!   centre of each cell of a grid over the template's box (grown by a quarter of its extent),
 //!   looked up at the nearest cell; outside the grid, the distance to the grid is added. A
@@ -55,6 +55,13 @@ const OPEN_CUBES_CHECKED: usize = 64;
 /// How far (degrees) an open cube's ICP result must lie from the search's to count as
 /// another basin.
 const OTHER_BASIN_DEG: f64 = 10.0;
+
+/// The error the polish after the search minimises: plane-to-plane, on both clouds' local
+/// covariances. On the 42 ModelNet pairs of `pnlk eval angle --methods goicp` (0°–180°) it
+/// solved 42 where point-to-plane solved 41 (that one polished from 0.74° to 1.09° off, now
+/// to 0.39°), median errors 0.0019 / 0.28° against 0.0022 / 0.36°; on the bunny, 0.035°
+/// against 0.026° (both about 3e-5 in translation).
+pub const POLISH_METHOD: IcpMethod = IcpMethod::Gicp;
 
 /// Settings of [`goicp`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -127,7 +134,7 @@ pub struct GoIcpResult {
     /// Rotation cubes expanded.
     pub rotation_nodes: usize,
     /// ICP runs: from improved bounds, from the open cubes after the search, and the
-    /// point-to-plane polishes.
+    /// polishes.
     pub icp_runs: usize,
     /// Wall time.
     pub elapsed: Duration,
@@ -554,7 +561,7 @@ pub fn goicp(
         problem.trimmed_sum(&mut sq)
     };
     let mut exact = exact_error(&pose);
-    // Point-to-plane ICP on all the source's points polishes the result: on independent
+    // ICP on all the source's points ([`POLISH_METHOD`]) polishes the result: on independent
     // samples point-to-point ICP's optimum lies off the truth by about a point spacing.
     let all = cloud(&normalised(
         source.points(),
@@ -567,7 +574,7 @@ pub fn goicp(
         &all,
         &t_cloud,
         &IcpConfig {
-            method: IcpMethod::PointToPlane,
+            method: POLISH_METHOD,
             ..icp_cfg
         },
     )?;

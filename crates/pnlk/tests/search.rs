@@ -159,14 +159,15 @@ mod goicp {
     #[test]
     fn go_icp_is_precise_on_independent_samples() {
         // Two independent samples: point-to-point ICP's optimum lies off the truth by about a
-        // point spacing; the point-to-plane polish on all the source's points brings it in.
+        // point spacing; the polish on all the source's points brings it in.
         let shape = dense(21);
         let template = shape.resample(1000, &mut rng(22)).unwrap();
         let axis = nalgebra::Vector3::new(0.3, -0.8, 0.5).normalize() * 150f64.to_radians();
         let (source, truth) = moved(&shape, [axis.x, axis.y, axis.z], [0.1, 0.2, -0.1], 23);
         let r = goicp(&source, &template, &small()).unwrap();
         let e = PoseError::between(&r.transform, &truth);
-        // Without the polish: 0.54° (0.0028); with it 0.23° (0.0035).
+        // Without the polish: 0.54° (0.0028); point-to-plane 0.23° (0.0035); generalized
+        // ICP 0.29° (0.0026).
         assert!(e.within(0.4, 0.005), "{e:?}");
     }
 
