@@ -70,6 +70,79 @@ impl UnitBox {
     }
 }
 
+/// How many dimensions a cloud's points span, by the spread of its covariance: a direction
+/// counts when its variance is at least [`Spread::RELATIVE_VARIANCE`] of the widest one's
+/// (a spread of 10⁻⁴ of the widest), so rounding noise on a plane still reads as a plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Spread {
+    /// All points are one point.
+    Coincident,
+    /// The points lie on a line.
+    Collinear,
+    /// The points lie on a plane.
+    Planar,
+    /// The points span all three dimensions.
+    Solid,
+}
+
+impl Spread {
+    /// The smallest variance, relative to the widest direction's, that counts as a dimension.
+    pub const RELATIVE_VARIANCE: f64 = 1e-8;
+
+    /// The spread of `points`; an error for none.
+    pub fn of(points: &[[f32; 3]]) -> Result<Self, GeomError> {
+        let c = centroid(points)?;
+        // Identical points have an empty box whatever the rounding of their mean.
+        if BoundingBox::of(points).is_some_and(|b| b.max_extent() == 0.0) {
+            return Ok(Spread::Coincident);
+        }
+        let mut cov = nalgebra::Matrix3::<f64>::zeros();
+        for p in points {
+            let d = nalgebra::Vector3::from_fn(|i, _| p[i] as f64 - c[i]);
+            cov += d * d.transpose();
+        }
+        let mut e: Vec<f64> = cov.symmetric_eigenvalues().iter().copied().collect();
+        e.sort_by(|a, b| b.total_cmp(a));
+        let floor = Self::RELATIVE_VARIANCE * e[0];
+        Ok(if e[0].is_nan() || e[0] <= 0.0 {
+            Spread::Coincident
+        } else if e[1] < floor {
+            Spread::Collinear
+        } else if e[2] < floor {
+            Spread::Planar
+        } else {
+            Spread::Solid
+        })
+    }
+
+    /// An error naming `what` (the source, the template, the model) when its points span
+    /// less than `needed`.
+    pub fn require(
+        points: &[[f32; 3]],
+        what: &'static str,
+        needed: Spread,
+    ) -> Result<(), GeomError> {
+        let spread = Self::of(points)?;
+        if spread < needed {
+            Err(GeomError::Degenerate { what, spread })
+        } else {
+            Ok(())
+        }
+    }
+
+    /// What the points do, for an error message.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Spread::Coincident => "all coincide: there is no shape to register",
+            Spread::Collinear => "lie on a line: the rotation about that line cannot be found",
+            Spread::Planar => {
+                "lie on a plane: the turn about its normal and the shift along it cannot be found"
+            }
+            Spread::Solid => "span all three dimensions",
+        }
+    }
+}
+
 /// The mean of `points`, in `f64`; an error for none.
 pub fn centroid(points: &[[f32; 3]]) -> Result<[f64; 3], GeomError> {
     if points.is_empty() {

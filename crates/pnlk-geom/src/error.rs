@@ -25,6 +25,12 @@ pub enum GeomError {
     /// All points coincide, so the cloud has no extent to normalise by.
     #[error("the point cloud has zero extent (all points coincide)")]
     ZeroExtent,
+    /// A cloud's points span too few dimensions for the operation ([`crate::cloud::Spread`]).
+    #[error("the {what}'s points {}", spread.describe())]
+    Degenerate {
+        what: &'static str,
+        spread: crate::cloud::Spread,
+    },
     /// A 4×4 matrix is not a rigid transform.
     #[error("not a rigid transform: {0}")]
     NotRigid(String),

@@ -18,7 +18,7 @@ pub mod se3;
 pub mod shapes;
 pub mod so3;
 
-pub use cloud::{BoundingBox, PointCloud, UnitBox, centroid};
+pub use cloud::{BoundingBox, PointCloud, Spread, UnitBox, centroid};
 pub use error::GeomError;
 pub use knn::NearestNeighbors;
 pub use mesh::TriangleMesh;

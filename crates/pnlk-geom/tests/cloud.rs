@@ -7,7 +7,7 @@ use pnlk_geom::partial::{
     visibility_mask,
 };
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
-use pnlk_geom::{PointCloud, Se3, rng, shapes};
+use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng, shapes};
 use rand::Rng;
 
 fn random_cloud(n: usize, seed: u64) -> PointCloud {
@@ -434,4 +434,56 @@ fn the_depth_buffer_sees_three_faces_of_a_cube_along_its_diagonal() {
         "{near_seen}/{near} near-face points seen"
     );
     assert!(far_seen <= c.len() / 25, "{far_seen} far-face points seen");
+}
+
+#[test]
+fn spread_counts_the_dimensions_a_cloud_spans_and_names_a_degenerate_one() {
+    let mut r = rng(41);
+    let mut jitter = |scale: f32| (r.random::<f32>() - 0.5) * scale;
+    let along = |t: f32| [1.0 + 2.0 * t, -3.0 + t, 0.5 - t];
+    let line: Vec<[f32; 3]> = (0..300).map(|i| along(i as f32 / 300.0)).collect();
+    // A plane tilted off the axes, with rounding-size noise off it.
+    let plane: Vec<[f32; 3]> = (0..300)
+        .map(|i| {
+            let (u, v) = ((i % 20) as f32 / 20.0, (i / 20) as f32 / 15.0);
+            let n = jitter(2e-6);
+            [u + n, v - n, 0.3 * u - 0.2 * v + n]
+        })
+        .collect();
+    // A slab 1% as thick as it is wide is solid.
+    let slab: Vec<[f32; 3]> = (0..300)
+        .map(|i| [(i % 20) as f32 / 20.0, (i / 20) as f32 / 15.0, jitter(0.01)])
+        .collect();
+    let cases = [
+        (vec![[0.1, -1.3, 7.7]; 51], Spread::Coincident),
+        (line, Spread::Collinear),
+        (plane, Spread::Planar),
+        (slab, Spread::Solid),
+        (random_cloud(200, 42).points().to_vec(), Spread::Solid),
+    ];
+    for (points, expected) in &cases {
+        assert_eq!(Spread::of(points).unwrap(), *expected);
+    }
+    assert!(matches!(Spread::of(&[]), Err(GeomError::EmptyCloud)));
+    // `require` names the cloud and what its points do; a solid cloud passes.
+    let e = Spread::require(&cases[1].0, "source", Spread::Planar).unwrap_err();
+    assert_eq!(
+        e,
+        GeomError::Degenerate {
+            what: "source",
+            spread: Spread::Collinear
+        }
+    );
+    assert!(
+        e.to_string()
+            .starts_with("the source's points lie on a line"),
+        "{e}"
+    );
+    assert!(
+        Spread::require(&cases[2].0, "model", Spread::Solid)
+            .unwrap_err()
+            .to_string()
+            .contains("model's points lie on a plane")
+    );
+    assert!(Spread::require(&cases[2].0, "template", Spread::Planar).is_ok());
 }

@@ -48,6 +48,11 @@ def test_nan_names_the_cloud_and_the_point(good):
 def test_degenerate_clouds_are_value_errors(good):
     with pytest.raises(ValueError, match="zero extent"):
         pnlk.register(good, np.ones((50, 3), np.float32))
+    line = np.outer(np.linspace(0, 1, 50), [1, 2, 3]).astype(np.float32)
+    with pytest.raises(ValueError, match="source's points lie on a line"):
+        pnlk.register(line, good)
+    with pytest.raises(ValueError, match="template's points lie on a line"):
+        pnlk.icp(good, line)
 
 
 def test_files_that_cannot_be_read_are_os_errors(good, tmp_path):

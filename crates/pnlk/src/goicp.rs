@@ -39,7 +39,7 @@ use crate::icp::{IcpConfig, IcpMethod, IcpProblem, IcpResult, icp};
 use nalgebra::{Matrix3, Vector3};
 use pnlk_geom::knn::NearestNeighbors;
 use pnlk_geom::metrics::PoseError;
-use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
 use rand::seq::index::sample;
 use rayon::prelude::*;
 use std::cmp::Ordering;
@@ -446,6 +446,10 @@ pub fn goicp(
     if !(scale > 0.0 && scale.is_finite()) {
         return Err(GeomError::ZeroExtent);
     }
+    // A flat template leaves a turn and a shift free: the bounds never close on them, and
+    // the search would run to its node limit for minutes.
+    Spread::require(source.points(), "source", Spread::Planar)?;
+    Spread::require(template.points(), "template", Spread::Solid)?;
     let ct = Vector3::from(template.centroid()?);
     let cs = Vector3::from(source.centroid()?);
     let t_points = normalised(template.points(), &ct, scale, usize::MAX, 0);

@@ -16,7 +16,7 @@ use crate::overlap::{
     turned_starts,
 };
 use crate::search::{SearchConfig, SearchMode, SearchOutcome, screen};
-use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
 use std::time::{Duration, Instant};
 
 /// The fewest points a cloud may have: below this neither the features nor the local planes
@@ -272,6 +272,9 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             .unwrap_or(0.0);
         if !(scale > 0.0 && scale.is_finite()) {
             return Err(GeomError::ZeroExtent);
+        }
+        for (what, c) in [("source", s), ("template", t)] {
+            Spread::require(c.points(), what, Spread::Planar)?;
         }
         let tp = scaled_subsample(t, scale, opts.points, opts.seed)?;
         templates.push(prepare_template(net, &tp, &opts.lk)?);

@@ -17,7 +17,7 @@ use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::FeatureExtractor;
 use crate::search::SearchMode;
 use pnlk_geom::partial::{depth_buffer, seen_from};
-use pnlk_geom::{GeomError, PointCloud, Se3, rng};
+use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
 
@@ -322,28 +322,6 @@ fn scaled(c: &PointCloud, scale: f64, n: usize, seed: u64) -> Result<Vec<[f32; 3
         .collect())
 }
 
-/// An error for a model with no volume: all its points near a plane or a line (the spread
-/// along its thinnest axis below 10⁻⁴ of that along its widest), whose visible side and
-/// pose the scan cannot fix.
-fn flatness(points: &[[f32; 3]]) -> Result<(), GeomError> {
-    let c = centroid(points)?;
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for p in points {
-        let d = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) - c;
-        cov += d * d.transpose();
-    }
-    let e = cov.symmetric_eigenvalues();
-    let (lo, hi) = (e.min(), e.max());
-    if hi > 0.0 && lo >= 1e-8 * hi {
-        Ok(())
-    } else {
-        Err(GeomError::InvalidParameter(
-            "the model is flat (its points lie on a plane or a line): a scan cannot be placed on it"
-                .into(),
-        ))
-    }
-}
-
 fn centroid(points: &[[f32; 3]]) -> Result<nalgebra::Vector3<f64>, GeomError> {
     Ok(pnlk_geom::centroid(points)?.into())
 }
@@ -420,7 +398,9 @@ impl Scene {
         let scale = extent(model)?;
         // The model densely (visibility halves it), the sensor in the same units.
         let model_pts = scaled(model, scale, 4 * opts.points, opts.seed.wrapping_add(1))?;
-        flatness(&model_pts)?;
+        // A flat model's visible side and the scan's pose on it are not fixed.
+        Spread::require(&model_pts, "model", Spread::Solid)?;
+        Spread::require(scan.points(), "scan", Spread::Planar)?;
         let model_box = pnlk_geom::BoundingBox::of(&model_pts).ok_or(GeomError::EmptyCloud)?;
         let tree = pnlk_geom::knn::NearestNeighbors::new(&model_pts)?;
         let spacing = crate::fit::median_spacing(&tree, &model_pts, &mut rng(opts.seed ^ 0x5ACE));

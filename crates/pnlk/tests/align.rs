@@ -1,7 +1,7 @@
 //! `pnlk::align`, the one-call registration with the built-in model: it finds a known pose in
 //! the clouds' own units and names bad input instead of returning NaN.
 
-use pnlk::geom::{GeomError, PointCloud, Se3, Twist, rng, shapes};
+use pnlk::geom::{GeomError, PointCloud, Se3, Spread, Twist, rng, shapes};
 
 fn chair_like(n: usize, seed: u64) -> PointCloud {
     let mesh = shapes::cuboid([0.5, 0.5, 0.08])
@@ -44,6 +44,18 @@ fn align_names_an_empty_or_flat_cloud() {
         matches!(err, pnlk::Error::Geom(GeomError::ZeroExtent)),
         "{err}"
     );
+    // A source of one repeated point or on a line: named, not registered.
+    let line = PointCloud::new((0..100).map(|i| [i as f32 * 0.01, 0.5, 0.2]).collect());
+    for (source, spread) in [(&one_point, Spread::Coincident), (&line, Spread::Collinear)] {
+        let err = pnlk::align(source, &template).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                pnlk::Error::Geom(GeomError::Degenerate { what: "source", spread: s }) if s == spread
+            ),
+            "{err}"
+        );
+    }
 }
 
 #[test]

@@ -278,6 +278,26 @@ fn brute_force_and_kd_tree_agree_and_bad_settings_fail() {
         )
         .is_err()
     );
+    // One point, or points on a line, leave a rotation free: named, for either cloud.
+    let one = PointCloud::new(vec![[0.3, 0.1, 0.2]]);
+    let line = PointCloud::new((0..60).map(|i| [0.0, 0.0, 0.01 * i as f32]).collect());
+    for (source, template, message) in [
+        (&one, &t, "source's points all coincide"),
+        (&s, &line, "template's points lie on a line"),
+    ] {
+        for method in [
+            IcpMethod::PointToPoint,
+            IcpMethod::PointToPlane,
+            IcpMethod::Gicp,
+        ] {
+            let cfg = IcpConfig {
+                method,
+                ..IcpConfig::default()
+            };
+            let e = icp(source, template, &Se3::identity(), &cfg).unwrap_err();
+            assert!(e.to_string().contains(message), "{method:?}: {e}");
+        }
+    }
 }
 
 #[test]

@@ -93,7 +93,16 @@ fn pointnetlk_runs_the_visibility_loop_and_bad_scans_are_named() {
             .collect(),
     );
     let e = register_scan(net, &scan, &flat, (&lk, 1), &mean_depth()).unwrap_err();
-    assert!(e.to_string().contains("flat"), "{e}");
+    assert!(
+        e.to_string().contains("model's points lie on a plane"),
+        "{e}"
+    );
+    // A scan on a line: named, for PointNetLK and ICP alike.
+    let line = PointCloud::new((0..50).map(|i| [0.1, 0.02 * i as f32, 1.0]).collect());
+    let e = register_scan(net, &line, &model, (&lk, 1), &mean_depth()).unwrap_err();
+    assert!(e.to_string().contains("scan's points lie on a line"), "{e}");
+    let e = icp_scan(&line, &model, &IcpConfig::default(), &mean_depth()).unwrap_err();
+    assert!(e.to_string().contains("scan's points lie on a line"), "{e}");
 }
 
 #[test]

@@ -214,5 +214,23 @@ mod goicp {
         let few = PointCloud::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]);
         let err = goicp(&few, &shape, &small()).unwrap_err();
         assert!(err.to_string().contains("at least 20"), "{err}");
+        // A flat template leaves a turn and a shift free (the search would run to its node
+        // limit); a source on a line, the turn about it.
+        let plane = PointCloud::new(
+            (0..400)
+                .map(|i| [(i % 20) as f32 / 20.0, (i / 20) as f32 / 20.0, 0.0])
+                .collect(),
+        );
+        let err = goicp(&shape, &plane, &small()).unwrap_err();
+        assert!(
+            err.to_string().contains("template's points lie on a plane"),
+            "{err}"
+        );
+        let line = PointCloud::new((0..50).map(|i| [0.02 * i as f32, 0.0, 0.0]).collect());
+        let err = goicp(&line, &shape, &small()).unwrap_err();
+        assert!(
+            err.to_string().contains("source's points lie on a line"),
+            "{err}"
+        );
     }
 }

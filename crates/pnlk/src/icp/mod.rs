@@ -15,7 +15,7 @@ pub mod step;
 use correspond::Matcher;
 use nalgebra::Matrix3;
 use pnlk_geom::normals::{estimate_normals_with, plane_covariances_with};
-use pnlk_geom::{GeomError, NearestNeighbors, PointCloud, Se3};
+use pnlk_geom::{GeomError, NearestNeighbors, PointCloud, Se3, Spread};
 use rayon::prelude::*;
 use strum::{Display, EnumString, VariantNames};
 
@@ -153,6 +153,8 @@ impl<'a> IcpProblem<'a> {
     ) -> Result<Self, GeomError> {
         source.validate()?;
         template.validate()?;
+        Spread::require(source.points(), "source", Spread::Planar)?;
+        Spread::require(template.points(), "template", Spread::Planar)?;
         if !(0.0..=0.9).contains(&cfg.trim) {
             return Err(GeomError::InvalidParameter(format!(
                 "trim fraction {} must be within [0, 0.9]",
