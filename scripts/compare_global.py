@@ -89,11 +89,16 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--baseline", metavar="PNLK", help="another pnlk binary (say an older build): its "
                     "--search auto and --search off rows too, on the same pairs")
+    ap.add_argument("--pnlk-args", default="", help="extra flags for this build's pnlk rows (say "
+                    "'--lk-frames 3'; the baseline's rows run without them)")
+    ap.add_argument("--misses", action="store_true", help="print each pair a pnlk row misses by 5° / 0.01 "
+                    "(mesh, angle, trial, rotation and translation errors)")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp()
     angles = [float(x) for x in a.angles.split(",")]
-    runs = [("pnlk --search auto", None, []), ("pnlk --search auto --refine icp", None, ["--refine", "icp"]),
-            ("pnlk --search off", None, ["--search", "off"])]
+    own = a.pnlk_args.split()
+    runs = [("pnlk --search auto", None, own), ("pnlk --search auto --refine icp", None, ["--refine", "icp", *own]),
+            ("pnlk --search off", None, ["--search", "off", *own])]
     if a.baseline:
         runs += [("baseline --search auto", a.baseline, []), ("baseline --search off", a.baseline, ["--search", "off"])]
     methods = [m for m, _, _ in runs] + ["Open3D FPFH + RANSAC + ICP", "Open3D ICP point-to-plane"]
@@ -136,7 +141,12 @@ def main():
 
                 for m, binary, extra in runs:
                     r = json.loads(run("register", src, tpl, "--json", "--overlap", "off", *extra, binary=binary))
-                    judge(m, np.array(r["transform"]), r["elapsed_ms"] / 1e3)
+                    g = np.array(r["transform"])
+                    judge(m, g, r["elapsed_ms"] / 1e3)
+                    if a.misses and not ok[(m, ang)][-1]:
+                        print(f"miss: {m}, {os.path.basename(mesh)} at {ang:.0f}° (trial {k}): "
+                              f"{rotation_deg(g, gt):.2f}°, translation "
+                              f"{np.linalg.norm(g[:3, 3] - gt[:3, 3]) / extent:.4f}", flush=True)
                 s = o3d.io.read_point_cloud(src)
                 t = o3d.io.read_point_cloud(tpl)
                 g, sec = fpfh_ransac_icp(s, t, extent)

@@ -40,6 +40,7 @@ pub struct RegisterArgs {
     pub lk_steps: String,
     pub lk_weights: String,
     pub lk_directions: String,
+    pub lk_frames: usize,
     pub trajectory: bool,
     pub refine: Option<String>,
     pub refine_method: String,
@@ -56,6 +57,13 @@ pub struct RegisterArgs {
 impl RegisterArgs {
     /// The loop (`pnlk register`'s flags of the same names).
     pub fn lk_config(&self) -> PyResult<LkConfig> {
+        let most = pnlk::register::FRAME_TURNS.len() + 1;
+        if !(1..=most).contains(&self.lk_frames) {
+            return Err(errors::setting(
+                "lk_frames",
+                format!("{} frames: it takes 1 to {most}", self.lk_frames),
+            ));
+        }
         Ok(LkConfig {
             max_iterations: self.max_iter,
             xtol: self.xtol,
@@ -64,6 +72,7 @@ impl RegisterArgs {
             steps: spelled::<StepRule>("lk_steps", &self.lk_steps)?,
             weights: spelled::<FeatureWeights>("lk_weights", &self.lk_weights)?,
             directions: spelled::<Directions>("lk_directions", &self.lk_directions)?,
+            frames: self.lk_frames,
             record_trajectory: self.trajectory,
         })
     }
@@ -187,6 +196,7 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("lk_steps", r.lk.steps.to_string())?;
     d.set_item("lk_weights", r.lk.weights.to_string())?;
     d.set_item("lk_directions", r.lk.directions.to_string())?;
+    d.set_item("lk_frames", r.lk.frames)?;
     d.set_item("refine_method", IcpMethod::PointToPlane.to_string())?;
     d.set_item("refine_max_iter", icp.max_iterations)?;
     d.set_item("refine_points", REFINE_POINTS)?;

@@ -11,7 +11,7 @@
 //!    not applied), else `g ← exp(s·Δξ)·g`.
 //! 5. `G = T(m0)·g·T(−m1)` maps the raw source onto the raw template.
 //!
-//! pnlk departs from the references in four ways by default ([`LkConfig::reference`] turns
+//! pnlk departs from the references in five ways by default ([`LkConfig::reference`] turns
 //! them off):
 //! - The Jacobian ([`JacobianKind`]): analytic (PointNetLK Revisited) where the model
 //!   max-pools: one forward and the tangents of the arg-max points instead of six forwards.
@@ -32,6 +32,10 @@
 //! - The directions ([`Directions`], carried out by [`crate::register::register`]): the
 //!   template is registered onto the source too, and the two estimates combined; where the
 //!   first way's result is solved, the second way starts from it.
+//! - The frames ([`LkConfig::frames`], also carried out by [`crate::register::register`]):
+//!   a solved pair is turned into three more frames and solved again from its result in each;
+//!   the network sees the sampling noise differently in each, and the corrections' mean lies
+//!   nearer the truth.
 
 use crate::model::{FeatureExtractor, Pooling};
 use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
@@ -126,9 +130,11 @@ pub enum Directions {
     /// As [`Directions::Both`], except that where the first way's result lays at least
     /// [`crate::fit::SOLVED_INLIER_FRACTION`] of the source points on the template, the
     /// second way starts from it instead of from the start: it then settles in a few updates,
-    /// and still halves the sampling noise. Pairs the first way misses get the second way's
-    /// chance from the start; where [`crate::register::register`]'s orientation search runs,
-    /// after it, and only where it fails too (the search costs less and finds more).
+    /// and still halves the sampling noise (with [`LkConfig::frames`] above 1 the turned
+    /// frames do that instead, and the second way is left out there). Pairs the first way
+    /// misses get the second way's chance from the start; where
+    /// [`crate::register::register`]'s orientation search runs, after it, and only where it
+    /// fails too (the search costs less and finds more).
     #[default]
     Auto,
 }
@@ -160,6 +166,13 @@ pub const NOISE_PARTS: usize = 8;
 /// no channel's weight rests on a variance estimated near zero.
 const NOISE_FLOOR: f64 = 0.3;
 
+/// The frames [`crate::register::register`] solves a registered pair in by default
+/// ([`LkConfig::frames`]): its own and three turned ones. On 147 ModelNet pairs of 1000
+/// independent points (`scripts/compare_global.py --seed 2`) `--search auto` then places
+/// 95–100% per angle by 5° / 0.01 against 81–90% in the pair's own frame; six frames placed
+/// no more, three fewer (95% at 30° and 60°, 90% at 180°). About 1.5× the cost of one.
+pub const DEFAULT_FRAMES: usize = 4;
+
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LkConfig {
@@ -178,6 +191,12 @@ pub struct LkConfig {
     /// Which ways [`crate::register::register`] solves a pair ([`register_batch`] and
     /// [`register_points`] run the loop one way).
     pub directions: Directions,
+    /// Frames in which [`crate::register::register`] solves a pair its loop placed (1: only
+    /// its own, the references; at most 6): the pair turned by each of
+    /// [`crate::register::FRAME_TURNS`] in turn and re-solved from the estimate, the
+    /// corrections averaged. With [`Directions::Auto`] the second way is then left out where
+    /// the first is solved.
+    pub frames: usize,
     /// Keep the transform after every update.
     pub record_trajectory: bool,
 }
@@ -192,6 +211,7 @@ impl Default for LkConfig {
             steps: StepRule::Search,
             weights: FeatureWeights::Robust,
             directions: Directions::Auto,
+            frames: DEFAULT_FRAMES,
             record_trajectory: false,
         }
     }
@@ -206,6 +226,7 @@ impl LkConfig {
             steps: StepRule::Plain,
             weights: FeatureWeights::Equal,
             directions: Directions::One,
+            frames: 1,
             ..Self::default()
         }
     }
@@ -214,8 +235,8 @@ impl LkConfig {
     /// departures from the references, for reports.
     pub fn describe(&self) -> String {
         format!(
-            "jacobian: {}, steps: {}, channel weights: {}, directions: {}",
-            self.jacobian, self.steps, self.weights, self.directions
+            "jacobian: {}, steps: {}, channel weights: {}, directions: {}, frames: {}",
+            self.jacobian, self.steps, self.weights, self.directions, self.frames
         )
     }
 }

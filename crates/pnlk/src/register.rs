@@ -8,7 +8,7 @@
 use crate::fit::{Fit, FitScorer};
 use crate::half_turn::{LOOSE_MARGIN, turned_back_if_better, turned_over};
 use crate::lk::{
-    AGREE_DEG, Directions, LkConfig, LkResult, Template, prepare_template, register_batch,
+    AGREE_DEG, Directions, LkConfig, LkResult, LkStatus, Template, prepare_template, register_batch,
 };
 use crate::model::FeatureExtractor;
 use crate::overlap::{
@@ -17,6 +17,7 @@ use crate::overlap::{
 };
 use crate::search::{SearchConfig, SearchMode, SearchOutcome, screen};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
+use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
 /// The fewest points a cloud may have: below this neither the features nor the local planes
@@ -252,6 +253,13 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
 ) -> Result<Vec<Registration>, GeomError> {
     let start = Instant::now();
     let mut scales = Vec::with_capacity(pairs.len());
+    if !(1..=FRAME_TURNS.len() + 1).contains(&opts.lk.frames) {
+        return Err(GeomError::InvalidParameter(format!(
+            "{} frames: the loop takes 1 to {}",
+            opts.lk.frames,
+            FRAME_TURNS.len() + 1
+        )));
+    }
     let mut templates = Vec::with_capacity(pairs.len());
     let mut templates_points = Vec::with_capacity(pairs.len());
     let mut sources = Vec::with_capacity(pairs.len());
@@ -311,6 +319,10 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 && opts.lk.directions == Directions::Auto
                 && opts.search.mode != SearchMode::Off
             {
+                return None;
+            }
+            if solved && opts.lk.directions == Directions::Auto && opts.lk.frames > 1 {
+                // The turned frames average the sampling noise out instead.
                 return None;
             }
             second_way_start(
@@ -438,6 +450,17 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     }
                 }
             }
+            if opts.lk.frames > 1 && checked.fit.solved() && !checked.kept_start {
+                let g = in_frames(
+                    net,
+                    &templates_points[i],
+                    &sources[i],
+                    &rescale(&lk.transform, scale),
+                    &opts.lk,
+                )?;
+                lk.transform = unscale(&g, scale);
+                checked = scorer.check(&lk.transform, start.as_ref());
+            }
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {
                 // The identity first: the loop's result must score a margin higher to win.
@@ -464,6 +487,74 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
         .into_iter()
         .map(|r| Registration { elapsed, ..r })
         .collect())
+}
+
+/// The turns (rotation vectors, radians) of the frames beyond the pair's own in which
+/// [`LkConfig::frames`] re-solves a registered pair: 80°–160° about axes off every symmetry
+/// plane of the coordinate axes. Turns of the cube group instead (the axes cycled, half
+/// turns) keep box-like shapes axis-aligned, and their frames' errors follow the pair's own.
+pub const FRAME_TURNS: [[f64; 3]; 5] = [
+    [0.4665, 0.9329, 1.3994],
+    [-2.1328, 1.0664, 0.5332],
+    [0.1857, -0.6189, 1.2378],
+    [2.239, 0.7463, -1.4927],
+    [-1.2236, -1.4683, 0.8565],
+];
+
+/// The pair re-solved in turned frames ([`LkConfig::frames`]), from `g` (scaled units): both
+/// clouds turned by each of [`FRAME_TURNS`], the loop run one way from the estimate, each
+/// correction turned back, and the corrections averaged with the estimate's own (zero). The
+/// network is not rotation-invariant, so the sampling noise of the two clouds moves each
+/// frame's answer differently, and the average lies nearer the truth. A frame whose
+/// correction exceeds [`AGREE_DEG`] (a loop that left the basin) is left out.
+fn in_frames<F: FeatureExtractor + ?Sized>(
+    net: &F,
+    template: &[[f32; 3]],
+    source: &[[f32; 3]],
+    g: &Se3,
+    cfg: &LkConfig,
+) -> Result<Se3, GeomError> {
+    let turns: Vec<Se3> = FRAME_TURNS
+        .iter()
+        .take(cfg.frames.saturating_sub(1))
+        .map(|w| Se3::from_rotation_vector_translation(&(*w).into(), &nalgebra::Vector3::zeros()))
+        .collect();
+    let one_way = LkConfig {
+        directions: Directions::One,
+        frames: 1,
+        record_trajectory: false,
+        ..*cfg
+    };
+    let turned = |points: &[[f32; 3]], r: &Se3| -> Vec<[f32; 3]> {
+        points.iter().map(|p| r.apply_f32(*p)).collect()
+    };
+    let moved = turned(source, g);
+    // The frames' templates prepared side by side.
+    let templates = turns
+        .par_iter()
+        .map(|r| prepare_template(net, &turned(template, r), &one_way))
+        .collect::<Result<Vec<_>, _>>()?;
+    let sources: Vec<Vec<[f32; 3]>> = turns.iter().map(|r| turned(&moved, r)).collect();
+    let batch: Vec<(&Template, &[[f32; 3]])> = templates
+        .iter()
+        .zip(&sources)
+        .map(|(t, s)| (t, s.as_slice()))
+        .collect();
+    let results = register_batch(net, &batch, &one_way)?;
+    let mut sum = pnlk_geom::Twist::zeros();
+    let mut n = 1.0;
+    for (r, result) in turns.iter().zip(results) {
+        let correction = r.inverse() * result.transform * *r;
+        let usable = !matches!(
+            result.status,
+            LkStatus::SingularJacobian | LkStatus::NonFinite
+        );
+        if usable && correction.angle_deg() < AGREE_DEG {
+            sum += correction.log();
+            n += 1.0;
+        }
+    }
+    Ok(Se3::exp(&(sum / n)) * *g)
 }
 
 /// One pair's two ways ([`Directions::Both`]): their midpoint where they agree within

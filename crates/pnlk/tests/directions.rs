@@ -1,14 +1,16 @@
-//! The default loop's cheaper parts: `Directions::Auto` (the second way from the first's
-//! result where that is solved, from the start where it is in doubt) and `JacobianKind::Auto`
-//! (analytic on max pooling, finite differences otherwise).
+//! The default loop's departures from the references' one way: `Directions::Auto` (the second
+//! way from the first's result where that is solved, from the start where it is in doubt),
+//! `JacobianKind::Auto` (analytic on max pooling, finite differences otherwise) and the
+//! turned frames (`LkConfig::frames`).
 
 use pnlk::geom::metrics::PoseError;
 use pnlk::geom::{PointCloud, Se3, Twist, rng, shapes};
-use pnlk::lk::{Directions, JacobianKind, LkConfig, prepare_template};
+use pnlk::lk::{DEFAULT_FRAMES, Directions, JacobianKind, LkConfig, prepare_template};
 use pnlk::model::{FeatureExtractor, FusedPointNet, PointNetConfig, PointNetWeights, Pooling};
 use pnlk::overlap::OverlapMode;
 use pnlk::register::{RegisterOptions, register};
 use pnlk::search::{SearchConfig, SearchMode};
+use rand::Rng;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The built-in network, counting the points it is asked to embed.
@@ -44,7 +46,12 @@ fn counting() -> Counting {
 
 /// `n` points of one dense sample of an asymmetric shape in the unit box (`seed`: which).
 fn assembly(n: usize, seed: u64) -> PointCloud {
-    let mut dense = shapes::asymmetric_assembly()
+    sampled(&shapes::asymmetric_assembly(), n, seed)
+}
+
+/// `n` points of one dense sample of `mesh` in the unit box (`seed`: which).
+fn sampled(mesh: &pnlk::geom::TriangleMesh, n: usize, seed: u64) -> PointCloud {
+    let mut dense = mesh
         .sample_surface(10_000, &mut rng(0))
         .unwrap()
         .without_normals();
@@ -52,11 +59,12 @@ fn assembly(n: usize, seed: u64) -> PointCloud {
     dense.resample(n, &mut rng(seed)).unwrap()
 }
 
-/// The plain loop alone, with these directions.
+/// The plain loop alone, with these directions (in the pair's own frame only).
 fn options(directions: Directions) -> RegisterOptions {
     RegisterOptions {
         lk: LkConfig {
             directions,
+            frames: 1,
             ..LkConfig::default()
         },
         overlap: OverlapMode::Off,
@@ -200,4 +208,72 @@ fn a_pair_beyond_the_basin_is_searched_instead_of_getting_the_second_way_from_th
         auto_points < off_points + screening,
         "off {off_points}, auto {auto_points}, screening {screening}"
     );
+}
+
+#[test]
+fn turned_frames_average_out_the_sampling_noise() {
+    // Independent 1000-point samples of a box (flat faces, as ModelNet's bathtubs and beds,
+    // where the noise is largest) 20° and a shift apart: the loop's answer is off by the
+    // features' sampling noise, which each turned frame sees differently.
+    let cuboid = shapes::cuboid([1.0, 0.6, 0.35]);
+    let template = sampled(&cuboid, 1000, 21);
+    let net = pnlk::builtin::network().unwrap();
+    let mut errors = [Vec::new(), Vec::new()];
+    for k in 0..8u64 {
+        let mut r = rng(100 + k);
+        let axis = nalgebra::Vector3::new(
+            r.random::<f64>() - 0.5,
+            r.random::<f64>() - 0.5,
+            r.random::<f64>() - 0.5,
+        )
+        .normalize();
+        let truth = Se3::from_rotation_vector_translation(
+            &(axis * 20f64.to_radians()),
+            &nalgebra::Vector3::new(0.05, -0.02, 0.03),
+        );
+        let source = sampled(&cuboid, 1000, 200 + k).transformed(&truth.inverse());
+        for (i, frames) in [1, DEFAULT_FRAMES].into_iter().enumerate() {
+            let opts = RegisterOptions {
+                lk: LkConfig {
+                    frames,
+                    ..LkConfig::default()
+                },
+                ..options(Directions::Auto)
+            };
+            let reg = register(net, &source, &template, &opts).unwrap();
+            let e = PoseError::between(&reg.transform, &truth);
+            assert!(e.within(3.0, 0.02), "{frames} frames: {e:?}");
+            errors[i].push(e.rotation_deg);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (own, turned) = (mean(&errors[0]), mean(&errors[1]));
+    println!("mean rotation error: own frame {own:.3}°, {DEFAULT_FRAMES} frames {turned:.3}°");
+    assert!(
+        turned < 0.85 * own,
+        "own frame {own:.3}°, {DEFAULT_FRAMES} frames {turned:.3}°"
+    );
+}
+
+#[test]
+fn turned_frames_keep_an_exact_answer_and_refuse_a_count_out_of_range() {
+    // The source an exact moved copy: every frame's answer is the truth, and so is their mean.
+    let template = assembly(1000, 31);
+    let truth = Se3::exp(&Twist::new(0.2, 0.1, -0.25, 0.03, 0.01, 0.02));
+    let source = template.transformed(&truth.inverse());
+    let net = pnlk::builtin::network().unwrap();
+    let r = register(net, &source, &template, &RegisterOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(e.within(0.1, 0.001), "{e:?}");
+    for frames in [0, 7] {
+        let opts = RegisterOptions {
+            lk: LkConfig {
+                frames,
+                ..LkConfig::default()
+            },
+            ..RegisterOptions::default()
+        };
+        let err = register(net, &source, &template, &opts).unwrap_err();
+        assert!(err.to_string().contains("takes 1 to 6"), "{err}");
+    }
 }

@@ -70,6 +70,14 @@ pub struct LoopArgs {
     /// source onto the template only (the references).
     #[arg(long, default_value = "auto", value_parser = spelled::<Directions>())]
     pub lk_directions: Directions,
+    /// PointNetLK's frames: where the result lays the source on the template, the pair is
+    /// turned into this many frames in all (its own and up to 5 turned ones), solved again
+    /// from the result in each, and the corrections averaged (with `--lk-directions auto` in
+    /// place of the second way from the result); the network sees the sampling noise
+    /// differently in each frame, so the average lies nearer the truth. The default, 4,
+    /// costs about 1.5× one; 1: its own frame only (the references).
+    #[arg(long, default_value_t = pnlk::lk::DEFAULT_FRAMES as u64, value_parser = clap::value_parser!(u64).range(1..=6))]
+    pub lk_frames: u64,
 }
 
 impl LoopArgs {
@@ -80,6 +88,7 @@ impl LoopArgs {
             steps: self.lk_steps,
             weights: self.lk_weights,
             directions: self.lk_directions,
+            frames: self.lk_frames as usize,
             ..LkConfig::default()
         }
     }

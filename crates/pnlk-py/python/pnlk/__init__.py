@@ -267,6 +267,7 @@ def register(
     lk_steps: str = _D["lk_steps"],
     lk_weights: str = _D["lk_weights"],
     lk_directions: str = _D["lk_directions"],
+    lk_frames: int = _D["lk_frames"],
     trajectory: bool = False,
     refine_method: str = _D["refine_method"],
     refine_max_iter: int = _D["refine_max_iter"],
@@ -288,8 +289,8 @@ def register(
     ``refine="icp"`` runs ICP (``refine_method``, at most ``refine_max_iter`` iterations,
     pairs within ``refine_max_distance``, ``refine_points`` points per cloud) from the
     PointNetLK result. ``jacobian`` is ``"auto"`` (analytic on max pooling), ``"fd"`` or
-    ``"analytic"``; ``lk_steps``, ``lk_weights`` and ``lk_directions`` are ``pnlk register``'s
-    ``--lk-*`` flags.
+    ``"analytic"``; ``lk_steps``, ``lk_weights``, ``lk_directions`` and ``lk_frames`` are
+    ``pnlk register``'s ``--lk-*`` flags.
 
     ``overlap`` (``"auto"``, ``"on"``, ``"off"``) is ``--overlap``: with ``"auto"``, a pair
     that fewer than 90% of the source points land on after PointNetLK is aligned as a
