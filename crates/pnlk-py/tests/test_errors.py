@@ -84,6 +84,8 @@ def test_files_that_cannot_be_read_are_os_errors(good, tmp_path):
         ({"max_iter": 2.5}, "max_iter"),
         ({"xtol": "small"}, "xtol"),
         ({"sensor": (1, 2)}, "sensor"),
+        ({"lk_frames": 0}, "lk_frames: 0 frames: it takes 1 to 6"),
+        ({"lk_frames": 7}, "lk_frames: 7 frames"),
     ],
 )
 def test_bad_settings_name_the_argument(good, kwargs, message):

@@ -104,7 +104,7 @@ def test_scan_onto_a_model_equals_the_cli(pnlk_bin, tmp_path):
 def test_a_registration_that_would_end_worse_keeps_its_start():
     # The source already lies on the template; a loop with a useless Jacobian walks away.
     source, template = chair(1500, 6), chair(1500, 5)
-    broken = dict(delta=3.0, max_iter=5, lk_steps="plain", points=0)
+    broken = dict(delta=3.0, max_iter=5, lk_steps="plain", lk_frames=1, points=0)
     away = pnlk.register(source, template, keep_start=False, **broken)
     kept = pnlk.register(source, template, **broken)
     assert away.confidence < kept.confidence, (away, kept)

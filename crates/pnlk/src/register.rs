@@ -426,6 +426,23 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 }
                 search = Some(Search { outcome, won });
             }
+            // The turned frames ([`in_frames`]) on a placed result, before the half-turn check
+            // judges how closely it lies, and again on a turned result that replaces it.
+            let frames = |lk: &mut LkResult| -> Result<(), GeomError> {
+                let g = in_frames(
+                    net,
+                    &templates_points[i],
+                    &sources[i],
+                    &rescale(&lk.transform, scale),
+                    &opts.lk,
+                )?;
+                lk.transform = unscale(&g, scale);
+                Ok(())
+            };
+            if opts.lk.frames > 1 && checked.fit.solved() && !checked.kept_start {
+                frames(&mut lk)?;
+                checked = scorer.check(&lk.transform, start.as_ref());
+            }
             if opts.search.mode != SearchMode::Off
                 && checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
                 && !scorer.lies_close(&checked.fit, LOOSE_MARGIN)
@@ -440,7 +457,10 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                         template_points: &templates_points[i],
                     };
                     let found = inputs.run_from(net, &rescale(&g, scale), &opts.lk, |_| true)?;
-                    let found = unscaled(found, scale);
+                    let mut found = unscaled(found, scale);
+                    if opts.lk.frames > 1 && scorer.fit(&found.transform).solved() {
+                        frames(&mut found)?;
+                    }
                     if scorer
                         .check(&lk.transform, Some(&found.transform))
                         .kept_start
@@ -449,17 +469,6 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                         checked = scorer.check(&lk.transform, start.as_ref());
                     }
                 }
-            }
-            if opts.lk.frames > 1 && checked.fit.solved() && !checked.kept_start {
-                let g = in_frames(
-                    net,
-                    &templates_points[i],
-                    &sources[i],
-                    &rescale(&lk.transform, scale),
-                    &opts.lk,
-                )?;
-                lk.transform = unscale(&g, scale);
-                checked = scorer.check(&lk.transform, start.as_ref());
             }
             let mut overlap = None;
             if opts.overlap.applies(&checked.fit) {

@@ -238,7 +238,8 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
     };
     let whole_loop = |visible: &[[f32; 3]], _: &[[f32; 3]], moved: &[[f32; 3]]| {
         let o = crate::register::RegisterOptions {
-            lk: *lk,
+            // The turned frames are not measured on scans yet: the scan's own frame only.
+            lk: LkConfig { frames: 1, ..*lk },
             points: 0,
             overlap: crate::overlap::OverlapMode::Off,
             search: crate::search::SearchConfig {
