@@ -267,6 +267,8 @@ fn both_ways_find_more_basins_from_large_angles() {
                     lk: LkConfig {
                         max_iterations: 10,
                         directions,
+                        // The ways compared in the pair's own frame only.
+                        frames: 1,
                         ..LkConfig::default()
                     },
                     search: pnlk::search::SearchConfig {

@@ -372,6 +372,23 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             let scorer = &scorers[i];
             let start = opts.keep_start.then_some(Se3::identity());
             let mut checked = scorer.check(&lk.transform, start.as_ref());
+            // The turned frames ([`in_frames`]) on a placed result, before the search and the
+            // half-turn check judge how it lies, and again on a result of theirs that wins.
+            let frames = |lk: &mut LkResult| -> Result<(), GeomError> {
+                let g = in_frames(
+                    net,
+                    &templates_points[i],
+                    &sources[i],
+                    &rescale(&lk.transform, scale),
+                    &opts.lk,
+                )?;
+                lk.transform = unscale(&g, scale);
+                Ok(())
+            };
+            if opts.lk.frames > 1 && checked.fit.solved() && !checked.kept_start {
+                frames(&mut lk)?;
+                checked = scorer.check(&lk.transform, start.as_ref());
+            }
             let mut search = None;
             if opts.search.mode.applies(&checked.fit) {
                 let outcome = screen(
@@ -402,7 +419,10 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 .run_from(net, &rescale(&outcome.start, scale), &opts.lk, |g| {
                     scorer.fit(&unscale(g, scale)).solved()
                 })?;
-                let found = unscaled(loop_from_start, scale);
+                let mut found = unscaled(loop_from_start, scale);
+                if opts.lk.frames > 1 && scorer.fit(&found.transform).solved() {
+                    frames(&mut found)?;
+                }
                 // The searched loop replaces the plain one only where it lays the source better
                 // (`check` keeps its second transform only where that scores higher).
                 let mut won = scorer
@@ -425,23 +445,6 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                     checked = scorer.check(&lk.transform, start.as_ref());
                 }
                 search = Some(Search { outcome, won });
-            }
-            // The turned frames ([`in_frames`]) on a placed result, before the half-turn check
-            // judges how closely it lies, and again on a turned result that replaces it.
-            let frames = |lk: &mut LkResult| -> Result<(), GeomError> {
-                let g = in_frames(
-                    net,
-                    &templates_points[i],
-                    &sources[i],
-                    &rescale(&lk.transform, scale),
-                    &opts.lk,
-                )?;
-                lk.transform = unscale(&g, scale);
-                Ok(())
-            };
-            if opts.lk.frames > 1 && checked.fit.solved() && !checked.kept_start {
-                frames(&mut lk)?;
-                checked = scorer.check(&lk.transform, start.as_ref());
             }
             if opts.search.mode != SearchMode::Off
                 && checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
