@@ -57,7 +57,7 @@ pub struct RegisterArgs {
 impl RegisterArgs {
     /// The loop (`pnlk register`'s flags of the same names).
     pub fn lk_config(&self) -> PyResult<LkConfig> {
-        let most = pnlk::register::FRAME_TURNS.len() + 1;
+        let most = pnlk::register::MAX_FRAMES;
         if !(1..=most).contains(&self.lk_frames) {
             return Err(errors::setting(
                 "lk_frames",

@@ -253,11 +253,10 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
 ) -> Result<Vec<Registration>, GeomError> {
     let start = Instant::now();
     let mut scales = Vec::with_capacity(pairs.len());
-    if !(1..=FRAME_TURNS.len() + 1).contains(&opts.lk.frames) {
+    if !(1..=MAX_FRAMES).contains(&opts.lk.frames) {
         return Err(GeomError::InvalidParameter(format!(
-            "{} frames: the loop takes 1 to {}",
-            opts.lk.frames,
-            FRAME_TURNS.len() + 1
+            "{} frames: the loop takes 1 to {MAX_FRAMES}",
+            opts.lk.frames
         )));
     }
     let mut templates = Vec::with_capacity(pairs.len());
@@ -512,6 +511,10 @@ pub const FRAME_TURNS: [[f64; 3]; 5] = [
     [2.239, 0.7463, -1.4927],
     [-1.2236, -1.4683, 0.8565],
 ];
+
+/// The most frames [`LkConfig::frames`] may ask for: the pair's own and each of
+/// [`FRAME_TURNS`].
+pub const MAX_FRAMES: usize = FRAME_TURNS.len() + 1;
 
 /// The pair re-solved in turned frames ([`LkConfig::frames`]), from `g` (scaled units): both
 /// clouds turned by each of [`FRAME_TURNS`], the loop run one way from the estimate, each

@@ -76,7 +76,7 @@ pub struct LoopArgs {
     /// place of the second way from the result); the network sees the sampling noise
     /// differently in each frame, so the average lies nearer the truth. The default, 4,
     /// costs about 1.5× one; 1: its own frame only (the references).
-    #[arg(long, default_value_t = pnlk::lk::DEFAULT_FRAMES as u64, value_parser = clap::value_parser!(u64).range(1..=6))]
+    #[arg(long, default_value_t = pnlk::lk::DEFAULT_FRAMES as u64, value_parser = clap::value_parser!(u64).range(1..=pnlk::register::MAX_FRAMES as u64))]
     pub lk_frames: u64,
 }
 
