@@ -161,7 +161,7 @@ def main():
     print("|---" * (len(angles) + 3) + "|")
     for m in methods:
         cells = [f"{100 * sum(ok[(m, x)]) / len(ok[(m, x)]):.0f}%" for x in angles]
-        print(f"| {m} | " + " | ".join(cells) + f" | {1e3 * statistics.median(secs[m]):.0f} ms | {1e3 * statistics.median(secs_near[m]) if secs_near[m] else float('nan'):.0f} ms |")
+        print(f"| {m} | " + " | ".join(cells) + f" | {1e3 * statistics.median(secs[m]):.1f} ms | {1e3 * statistics.median(secs_near[m]) if secs_near[m] else float('nan'):.1f} ms |")
     print("\nSuccess by ADD-S < 0.02 of the extent (symmetric solutions count):")
     print("| method | " + " | ".join(f"{x:.0f}°" for x in angles) + " |")
     print("|---" * (len(angles) + 1) + "|")

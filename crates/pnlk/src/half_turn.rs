@@ -153,8 +153,9 @@ pub fn turned_back_if_better(
 pub const CHECK_POINTS: usize = 2_000;
 
 /// How much farther than the template's own points from each other (× τ) the inliers of a
-/// whole-shape result must lie for `register` to check it with [`turned_over`]: solved
+/// result must lie for the half-turn check to screen on [`LOOSE_SCREEN_POINTS`]: solved
 /// ModelNet chairs lay theirs 0.01–0.03 τ farther, a bathtub spun end for end 0.07 τ.
+/// (`register` checks from a smaller margin, `crate::register::TURNED_OVER_MARGIN`.)
 pub const LOOSE_MARGIN: f64 = 0.05;
 
 /// For `register`'s search: point-to-plane ICP from `g` (source → template), and where the

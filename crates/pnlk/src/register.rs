@@ -6,7 +6,7 @@
 //! to the full clouds in their own units.
 
 use crate::fit::{Fit, FitScorer};
-use crate::half_turn::{LOOSE_MARGIN, turned_back_if_better, turned_over};
+use crate::half_turn::{turned_back_if_better, turned_over};
 use crate::lk::{
     AGREE_DEG, Directions, LkConfig, LkResult, LkStatus, Template, prepare_template, register_batch,
 };
@@ -445,12 +445,13 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
                 }
                 search = Some(Search { outcome, won });
             }
-            if opts.search.mode != SearchMode::Off
-                && checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
-                && !scorer.lies_close(&checked.fit, LOOSE_MARGIN)
-            {
-                // A whole shape, but loosely: perhaps a nearly symmetric one turned over
-                // ([`crate::half_turn`]); the loop from the turned pose where ICP finds one.
+            // A whole shape, but loosely, or a result the search left unsolved: perhaps a
+            // nearly symmetric shape turned over ([`crate::half_turn`]); the loop from the
+            // turned pose where ICP finds one.
+            let loose_whole = checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
+                && !scorer.lies_close(&checked.fit, TURNED_OVER_MARGIN);
+            let searched_in_vain = search.is_some() && !checked.fit.solved();
+            if opts.search.mode != SearchMode::Off && (loose_whole || searched_in_vain) {
                 if let Some(g) = turned_over(s, t, &checked.transform, scorer, opts.seed)? {
                     let inputs = LoopInputs {
                         template: &templates[i],
@@ -515,6 +516,13 @@ pub const FRAME_TURNS: [[f64; 3]; 5] = [
 /// The most frames [`LkConfig::frames`] may ask for: the pair's own and each of
 /// [`FRAME_TURNS`].
 pub const MAX_FRAMES: usize = FRAME_TURNS.len() + 1;
+
+/// How much farther than the template's own points from each other (× τ) the inliers of a
+/// whole-shape result may lie before `register` checks it for a turned-over pose
+/// ([`turned_over`]; also run where the search left the result unsolved). A ModelNet mesh
+/// spun end for end lay 0.03 τ farther than its own spacing, solved pairs mostly within 0.02
+/// (`pnlk eval angle`, 24 pairs a cell: 1 of 672 turned over with 0.05, none with this).
+pub const TURNED_OVER_MARGIN: f64 = 0.02;
 
 /// The pair re-solved in turned frames ([`LkConfig::frames`]), from `g` (scaled units): both
 /// clouds turned by each of [`FRAME_TURNS`], the loop run one way from the estimate, each

@@ -98,3 +98,21 @@ fn registers_check_finds_the_turned_over_pose_and_leaves_a_right_one() {
             .is_none()
     );
 }
+
+#[test]
+fn register_turns_back_a_tub_started_end_for_end() {
+    use pnlk::register::{RegisterOptions, register};
+    let net = pnlk::builtin::network().unwrap();
+    let template = tub(1000, 5);
+    // The source turned end for end and a little more: the loop from the identity settles
+    // on the turned-over pose, which lays most of the tub on itself.
+    let spin = Se3::new(
+        Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0)),
+        Vector3::zeros(),
+    );
+    let truth = Se3::exp(&Twist::new(0.05, -0.08, 0.1, 0.05, -0.03, 0.02)) * spin;
+    let source = tub(1000, 6).transformed(&truth.inverse());
+    let r = register(net, &source, &template, &RegisterOptions::default()).unwrap();
+    let e = PoseError::between(&r.transform, &truth);
+    assert!(e.within(5.0, 0.01), "{e:?}");
+}
