@@ -451,26 +451,27 @@ pub fn register_many<F: FeatureExtractor + ?Sized>(
             let loose_whole = checked.fit.inlier_fraction >= WHOLE_INLIER_FRACTION
                 && !scorer.lies_close(&checked.fit, TURNED_OVER_MARGIN);
             let searched_in_vain = search.is_some() && !checked.fit.solved();
-            if opts.search.mode != SearchMode::Off && (loose_whole || searched_in_vain) {
-                if let Some(g) = turned_over(s, t, &checked.transform, scorer, opts.seed)? {
-                    let inputs = LoopInputs {
-                        template: &templates[i],
-                        reversed: None,
-                        source: &sources[i],
-                        template_points: &templates_points[i],
-                    };
-                    let found = inputs.run_from(net, &rescale(&g, scale), &opts.lk, |_| true)?;
-                    let mut found = unscaled(found, scale);
-                    if opts.lk.frames > 1 && scorer.fit(&found.transform).solved() {
-                        frames(&mut found)?;
-                    }
-                    if scorer
-                        .check(&lk.transform, Some(&found.transform))
-                        .kept_start
-                    {
-                        lk = found;
-                        checked = scorer.check(&lk.transform, start.as_ref());
-                    }
+            if opts.search.mode != SearchMode::Off
+                && (loose_whole || searched_in_vain)
+                && let Some(g) = turned_over(s, t, &checked.transform, scorer, opts.seed)?
+            {
+                let inputs = LoopInputs {
+                    template: &templates[i],
+                    reversed: None,
+                    source: &sources[i],
+                    template_points: &templates_points[i],
+                };
+                let found = inputs.run_from(net, &rescale(&g, scale), &opts.lk, |_| true)?;
+                let mut found = unscaled(found, scale);
+                if opts.lk.frames > 1 && scorer.fit(&found.transform).solved() {
+                    frames(&mut found)?;
+                }
+                if scorer
+                    .check(&lk.transform, Some(&found.transform))
+                    .kept_start
+                {
+                    lk = found;
+                    checked = scorer.check(&lk.transform, start.as_ref());
                 }
             }
             let mut overlap = None;
