@@ -212,8 +212,9 @@ impl ScanRegistration {
 /// Registers `scan` onto `model` with PointNetLK, `updates` updates of the loop `lk` per
 /// visibility pass, and once the passes end the whole loop `lk` (its directions and turned
 /// frames, as [`crate::register::register`] runs it) between the scan and the model's
-/// visible part. The frames there placed 166 of `pnlk eval partial`'s 240 ModelNet and
-/// unseen-family pairs at 0°–90° against 157 in the scan's own frame, at 1.15× the time.
+/// visible part, up to [`FINISH_ROUNDS`] times. The frames there placed 166 of `pnlk eval
+/// partial`'s 240 ModelNet and unseen-family pairs at 0°–90° against 157 in the scan's own
+/// frame (one round each), at 1.15× the time.
 pub fn register_scan<F: FeatureExtractor + ?Sized>(
     net: &F,
     scan: &PointCloud,
@@ -257,7 +258,7 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
         )?;
         Ok((r.transform, r.lk.residual))
     };
-    scan_loop(scan, model, opts, &step, &whole_loop)
+    scan_loop(scan, model, opts, &step, (&whole_loop, FINISH_ROUNDS))
 }
 
 /// Registers `scan` onto `model` with ICP, `cfg.max_iterations` iterations per visibility
@@ -299,7 +300,7 @@ pub fn icp_scan(
         )?;
         Ok((r.transform, r.rmse))
     };
-    scan_loop(scan, model, opts, &step, &polish)
+    scan_loop(scan, model, opts, &step, (&polish, 1))
 }
 
 fn extent(c: &PointCloud) -> Result<f64, GeomError> {
@@ -335,6 +336,13 @@ type Step<'a> = dyn Fn(&[[f32; 3]], &[[f32; 3]]) -> Result<(Se3, f64), GeomError
 /// The last move once the passes end: `finish(visible model points, whole model, moved scan)`.
 type Finish<'a> =
     dyn Fn(&[[f32; 3]], &[[f32; 3]], &[[f32; 3]]) -> Result<(Se3, f64), GeomError> + 'a;
+
+/// Rounds of [`register_scan`]'s whole loop once the passes end, visibility taken again
+/// before each. In `pnlk eval partial` (the partial model, 240 pairs of the ModelNet meshes
+/// and the unseen families at 0°–90°) PointNetLK alone placed 166 with one round, 172 with
+/// three, 175 with six and with twelve; six cost 1.27× one in median time per pair (1.06× in
+/// the mean: the passes dominate the slow pairs).
+pub const FINISH_ROUNDS: usize = 6;
 
 /// Rotations of the search's grid ([`crate::search::grid`]) tried as starts where the passes
 /// from the start do not lay the scan on the model.
@@ -516,13 +524,15 @@ impl Scene {
 
 /// The visibility loop ([`ScanOptions`]): passes from the start; where they leave the scan
 /// off the model and the search applies, passes from [`SEARCH_GRID`] turned starts too, the
-/// best by geometry kept; then `finish` once on the final visible part.
+/// best by geometry kept; then `finish` on the final visible part, up to `rounds` times
+/// (the visible part taken again after each), while it lays the scan at least as well and
+/// moves it by more than the tolerance.
 fn scan_loop(
     scan: &PointCloud,
     model: &PointCloud,
     opts: &ScanOptions,
     step: &Step,
-    finish: &Finish,
+    (finish, rounds): (&Finish, usize),
 ) -> Result<ScanRegistration, GeomError> {
     use rayon::prelude::*;
     let started = Instant::now();
@@ -579,16 +589,23 @@ fn scan_loop(
             }
         }
     }
-    {
+    for _ in 0..rounds.max(1) {
         let visible = scene.visible(&best.g, scene.points, scene.seed)?;
         let moved: Vec<[f32; 3]> = scene.scan.iter().map(|p| best.g.apply_f32(*p)).collect();
         // The passes' result stands where the last step fails or scores lower.
-        if let Ok((delta, r)) = finish(&visible, &scene.model, &moved) {
-            let g = delta * best.g;
-            if fit(&g).confidence >= best_fit.confidence {
-                best.g = g;
-                best.residual = r;
-            }
+        let Ok((delta, r)) = finish(&visible, &scene.model, &moved) else {
+            break;
+        };
+        let g = delta * best.g;
+        let f = fit(&g);
+        if f.confidence < best_fit.confidence {
+            break;
+        }
+        (best.g, best.residual, best_fit) = (g, r, f);
+        if delta.angle_deg().to_radians() < opts.tolerance
+            && delta.translation.norm() < opts.tolerance
+        {
+            break;
         }
     }
     let result = scene.unscaled(&best.g);
