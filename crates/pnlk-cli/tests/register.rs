@@ -444,6 +444,8 @@ fn scan_to_model_registration_from_the_command_line() {
         v["stages"]["icp"]["residual"].as_f64().unwrap().is_finite(),
         "{out}"
     );
+    // With --scan `auto` precision is f32 (bf16 left real scans far off).
+    assert_eq!(v["precision"], "f32", "{out}");
     // With --scan the default model is the built-in partial-view one.
     let e = PoseError::between(&transform(&out), &truth);
     assert!(

@@ -195,7 +195,7 @@ fn register<'py>(
     let source = source.cloud("source", args.skip_invalid)?;
     if args.scan {
         let model_cloud = template.model_cloud(args.skip_invalid, args.seed)?;
-        return register_scan(py, model.net(), &source, &model_cloud, &args);
+        return register_scan(py, model.net_for_scans(), &source, &model_cloud, &args);
     }
     let template = template.cloud("template", args.skip_invalid)?;
     let opts = args.register_options()?;

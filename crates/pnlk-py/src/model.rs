@@ -15,31 +15,46 @@ use std::path::PathBuf;
 #[pyclass(frozen, module = "pnlk._pnlk", name = "Model")]
 pub struct Model {
     net: FusedPointNet,
+    /// The network for scans where it differs from `net` ([`pnlk::scan::precision`]).
+    scan_net: Option<FusedPointNet>,
     loaded: LoadedModel,
     name: String,
 }
 
 impl Model {
     fn new(loaded: LoadedModel, name: String, precision: &str) -> PyResult<Self> {
-        let precision = precision
-            .parse::<PrecisionSetting>()
-            .map_err(|_| {
-                errors::setting(
-                    "precision",
-                    format!("{precision:?} is not \"auto\", \"f32\" or \"bf16\""),
-                )
-            })?
+        let setting = precision.parse::<PrecisionSetting>().map_err(|_| {
+            errors::setting(
+                "precision",
+                format!("{precision:?} is not \"auto\", \"f32\" or \"bf16\""),
+            )
+        })?;
+        let asked = setting
             .resolve()
             .map_err(|e| errors::setting("precision", e))?;
         let net = FusedPointNet::new(&loaded.weights)
             .map_err(errors::model)?
-            .with_precision(precision);
-        Ok(Self { net, loaded, name })
+            .with_precision(asked);
+        let for_scans =
+            pnlk::scan::precision(setting).map_err(|e| errors::setting("precision", e))?;
+        let scan_net =
+            (for_scans != net.precision()).then(|| net.clone().with_precision(for_scans));
+        Ok(Self {
+            net,
+            scan_net,
+            loaded,
+            name,
+        })
     }
 
     /// The network.
     pub fn net(&self) -> &FusedPointNet {
         &self.net
+    }
+
+    /// The network for scan-to-model registration (`"auto"` is f32 there).
+    pub fn net_for_scans(&self) -> &FusedPointNet {
+        self.scan_net.as_ref().unwrap_or(&self.net)
     }
 }
 

@@ -14,7 +14,7 @@
 use crate::fit::{Fit, FitScorer};
 use crate::icp::{IcpConfig, IcpMethod, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
-use crate::model::FeatureExtractor;
+use crate::model::{Bf16Unsupported, FeatureExtractor, Precision, PrecisionSetting};
 use crate::search::SearchMode;
 use pnlk_geom::partial::{depth_buffer, seen_from};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
@@ -27,6 +27,19 @@ pub const MIN_SCAN_POINTS: usize = 20;
 /// The most points of the scan and of the model's visible part that `register --scan` uses
 /// per pass: visibility is taken again every pass, so more points cost more than they give.
 pub const MAX_POINTS_PER_PASS: usize = 1000;
+
+/// The arithmetic scan-to-model registration asks for where the user asks for `auto`: f32,
+/// whatever the CPU. In bf16 (the last layer's inputs rounded) the partial model left two of
+/// the ten raw Stanford bunny scans far off (ear_back 125°, bun045 20°: `register --scan
+/// --sensor 0,0,1`), against all ten within 4.2° (median 1.3°) in f32; on `pnlk eval
+/// partial`'s synthetic scans both placed 175 of 240, in about the same time (the passes'
+/// visibility and updates cost more than the last layer there).
+pub fn precision(setting: PrecisionSetting) -> Result<Precision, Bf16Unsupported> {
+    match setting {
+        PrecisionSetting::Auto => Ok(Precision::F32),
+        asked => asked.resolve(),
+    }
+}
 
 /// Points sampled on a mesh's surface when it is the model.
 pub const MODEL_SAMPLES: usize = 10_000;

@@ -3,7 +3,10 @@
 use anyhow::Context;
 use pnlk::builtin::{DEFAULT_NAME, PARTIAL_NAME};
 use pnlk::checkpoint::{LoadedModel, load_model};
-use pnlk::model::{FusedPointNet, PointNetConfig, PointNetWeights, Pooling, PrecisionSetting};
+use pnlk::model::{
+    Bf16Unsupported, FusedPointNet, PointNetConfig, PointNetWeights, Pooling, Precision,
+    PrecisionSetting,
+};
 use std::path::PathBuf;
 
 /// The model flags shared by `register`, `convert` and `bench`.
@@ -29,7 +32,7 @@ pub struct PrecisionArg {
     /// The arithmetic of the network's last layer (89% of a forward): `bf16` rounds its
     /// inputs and weights to bfloat16 and sums in f32, about twice as fast, where the CPU has
     /// AVX512-BF16; `f32` is the reference's arithmetic; `auto` takes bf16 where the CPU has
-    /// it, else f32 (see docs/registration.md for what it changes).
+    /// it, else f32, but f32 with --scan (see docs/registration.md for what it changes).
     #[arg(long, default_value = "auto", value_parser = super::spelled::<PrecisionSetting>())]
     pub precision: PrecisionSetting,
 }
@@ -38,10 +41,22 @@ impl PrecisionArg {
     /// The network of `weights` in the precision asked for; an error where bf16 is asked
     /// for on a CPU without AVX512-BF16.
     pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
-        let precision = self
-            .precision
-            .resolve()
-            .context("--precision bf16 (use --precision auto or f32)")?;
+        self.net_by(weights, PrecisionSetting::resolve)
+    }
+
+    /// The network for scan-to-model registration: `auto` there means f32
+    /// ([`pnlk::scan::precision`]).
+    pub fn net_for_scans(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
+        self.net_by(weights, pnlk::scan::precision)
+    }
+
+    fn net_by(
+        &self,
+        weights: &PointNetWeights,
+        resolve: fn(PrecisionSetting) -> Result<Precision, Bf16Unsupported>,
+    ) -> anyhow::Result<FusedPointNet> {
+        let precision =
+            resolve(self.precision).context("--precision bf16 (use --precision auto or f32)")?;
         Ok(FusedPointNet::new(weights)?.with_precision(precision))
     }
 }
@@ -57,6 +72,11 @@ impl ModelArgs {
     /// The network of a model this loaded, in the precision asked for.
     pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
         self.precision.net(weights)
+    }
+
+    /// The same for scan-to-model registration (`auto` is f32 there).
+    pub fn net_for_scans(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
+        self.precision.net_for_scans(weights)
     }
 
     /// Loads the model given, or the built-in one.

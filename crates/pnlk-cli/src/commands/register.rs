@@ -332,7 +332,7 @@ fn scan(a: Args) -> anyhow::Result<()> {
     let scan = a.load.load(&a.source)?.cloud;
     let model_cloud = ScanArgs::model(&a.load.load(&a.template)?, a.seed)?;
     let model = a.model.load_for_scans()?;
-    let net = a.model.net(&model.weights)?;
+    let net = a.model.net_for_scans(&model.weights)?;
     let lk = LkConfig {
         xtol: a.xtol,
         delta: a.delta,
@@ -372,6 +372,7 @@ fn scan(a: Args) -> anyhow::Result<()> {
         let mut v = scan_json(last);
         v["mode"] = json!("scan");
         v["model"] = json!(model.layout.name());
+        v["precision"] = json!(net.precision().name());
         if let Some(r) = &refined {
             v["stages"] = json!({ "lk": scan_json(&coarse), "icp": scan_json(r) });
         }
