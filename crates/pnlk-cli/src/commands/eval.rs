@@ -5,6 +5,7 @@
 use super::model_args::ModelArgs;
 use super::{LoopArgs, spelled};
 use crate::progress;
+use anyhow::Context;
 use pnlk::model::FusedPointNet;
 use pnlk_lab::eval::angle::{AngleConfig, DataSpec};
 use pnlk_lab::eval::methods::{Budget, MethodSpec, methods};
@@ -504,9 +505,15 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
     use pnlk_lab::eval::partial::{PartialConfig, PartialMethod};
     let c = &a.common;
     let defaults = [pnlk::builtin::DEFAULT_NAME, pnlk::builtin::PARTIAL_NAME];
-    let nets: Vec<(String, FusedPointNet)> = load_models_or(&a.models, &defaults)?
+    // The scan-to-model rows in the arithmetic `register --scan` takes (`auto`: f32).
+    let for_scans = pnlk::scan::precision(a.models.precision.precision)
+        .context("--precision bf16 (use --precision auto or f32)")?;
+    let nets: Vec<(String, FusedPointNet, FusedPointNet)> = load_models_or(&a.models, &defaults)?
         .into_iter()
-        .map(|(name, _, net)| (name, net))
+        .map(|(name, _, net)| {
+            let scans = net.clone().with_precision(for_scans);
+            (name, net, scans)
+        })
         .collect();
     let lk = c.lk.lk();
     let mut methods = vec![
@@ -520,15 +527,15 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
             PartialMethod::ScanIcp(pnlk::search::SearchMode::Auto),
         ),
     ];
-    for (name, net) in &nets {
+    for (name, net, scans) in &nets {
         methods.push((format!("PointNetLK ({name})"), PartialMethod::Lk(net, lk)));
         methods.push((
             format!("PointNetLK ({name}) scan-to-model"),
-            PartialMethod::ScanLk(net, lk, false),
+            PartialMethod::ScanLk(scans, lk, false),
         ));
         methods.push((
             format!("PointNetLK ({name}) scan-to-model + ICP"),
-            PartialMethod::ScanLk(net, lk, true),
+            PartialMethod::ScanLk(scans, lk, true),
         ));
     }
     let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
@@ -540,7 +547,17 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
         seed: c.seed,
         ..PartialConfig::default()
     };
-    let names: Vec<String> = nets.iter().map(|n| precise(n.0.clone(), &n.1)).collect();
+    let names: Vec<String> = nets
+        .iter()
+        .map(|(name, net, scans)| {
+            let (two, scan) = (net.precision().name(), scans.precision().name());
+            if two == scan {
+                format!("{name} ({two})")
+            } else {
+                format!("{name} ({two}, scan-to-model {scan})")
+            }
+        })
+        .collect();
     let (bar, tick) = progress::counter("pairs");
     let report =
         pnlk_lab::eval::partial::report(&groups, &methods, &cfg, &c.info(names.join(", ")), tick)?;
