@@ -578,3 +578,27 @@ fn goicp_and_the_search_find_a_pair_turned_by_160_degrees() {
         assert!(err.contains(says), "{err}");
     }
 }
+
+#[test]
+fn raw_bunny_scans_land_on_the_model_from_their_scanner_frames() {
+    let Some(shared) = shared() else { return };
+    let data = shared.join("data/stanford_bunny/data");
+    let model = shared.join("data/stanford_bunny/reconstruction/bun_zipper_res2.ply");
+    let poses = pnlk_io::poses::read_stanford_conf(&data.join("bun.conf")).unwrap();
+    // The two scans that the bf16 last layer left 125° and 20° off (they start 146° and 34°
+    // from their poses); in f32, `auto`'s arithmetic with --scan, both land within 4.2°.
+    for name in ["ear_back.ply", "bun045.ply"] {
+        let truth = poses.iter().find(|p| p.file == name).unwrap().scan_to_world;
+        let out = ok(&[
+            "register",
+            s(&data.join(name)),
+            s(&model),
+            "--scan",
+            "--sensor",
+            "0,0,1",
+            "--json",
+        ]);
+        let e = PoseError::between(&transform(&out), &truth);
+        assert!(e.rotation_deg < 6.0, "{name}: {e:?}: {out}");
+    }
+}
