@@ -316,6 +316,12 @@ pub fn icp_scan(
     scan_loop(scan, model, opts, &step, (&polish, 1))
 }
 
+/// Whether a move `delta` rotates by less than `tolerance` radians and moves by less than
+/// `tolerance` (scaled units): where a pass or a last round stops.
+fn settled(delta: &Se3, tolerance: f64) -> bool {
+    delta.angle_deg().to_radians() < tolerance && delta.translation.norm() < tolerance
+}
+
 fn extent(c: &PointCloud) -> Result<f64, GeomError> {
     c.validate()?;
     let e = c.bounding_box().map_or(0.0, |b| b.max_extent() as f64);
@@ -522,8 +528,7 @@ impl Scene {
             out = Passed {
                 g,
                 passes: pass + 1,
-                converged: delta.angle_deg().to_radians() < tolerance
-                    && delta.translation.norm() < tolerance,
+                converged: settled(&delta, tolerance),
                 visible: visible.len(),
                 residual: r,
             };
@@ -615,9 +620,7 @@ fn scan_loop(
             break;
         }
         (best.g, best.residual, best_fit) = (g, r, f);
-        if delta.angle_deg().to_radians() < opts.tolerance
-            && delta.translation.norm() < opts.tolerance
-        {
+        if settled(&delta, opts.tolerance) {
             break;
         }
     }

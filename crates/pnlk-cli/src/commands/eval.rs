@@ -5,7 +5,6 @@
 use super::model_args::ModelArgs;
 use super::{LoopArgs, spelled};
 use crate::progress;
-use anyhow::Context;
 use pnlk::model::FusedPointNet;
 use pnlk_lab::eval::angle::{AngleConfig, DataSpec};
 use pnlk_lab::eval::methods::{Budget, MethodSpec, methods};
@@ -506,8 +505,7 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
     let c = &a.common;
     let defaults = [pnlk::builtin::DEFAULT_NAME, pnlk::builtin::PARTIAL_NAME];
     // The scan-to-model rows in the arithmetic `register --scan` takes (`auto`: f32).
-    let for_scans = pnlk::scan::precision(a.models.precision.precision)
-        .context("--precision bf16 (use --precision auto or f32)")?;
+    let for_scans = a.models.precision.for_scans()?;
     let nets: Vec<(String, FusedPointNet, FusedPointNet)> = load_models_or(&a.models, &defaults)?
         .into_iter()
         .map(|(name, _, net)| {
@@ -550,11 +548,11 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
     let names: Vec<String> = nets
         .iter()
         .map(|(name, net, scans)| {
-            let (two, scan) = (net.precision().name(), scans.precision().name());
-            if two == scan {
-                format!("{name} ({two})")
+            let two_clouds = precise(name.clone(), net);
+            if scans.precision() == net.precision() {
+                two_clouds
             } else {
-                format!("{name} ({two}, scan-to-model {scan})")
+                format!("{two_clouds}, scan-to-model {}", scans.precision().name())
             }
         })
         .collect();

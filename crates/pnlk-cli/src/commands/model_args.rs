@@ -41,23 +41,25 @@ impl PrecisionArg {
     /// The network of `weights` in the precision asked for; an error where bf16 is asked
     /// for on a CPU without AVX512-BF16.
     pub fn net(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
-        self.net_by(weights, PrecisionSetting::resolve)
-    }
-
-    /// The network for scan-to-model registration: `auto` there means f32
-    /// ([`pnlk::scan::precision`]).
-    pub fn net_for_scans(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
-        self.net_by(weights, pnlk::scan::precision)
-    }
-
-    fn net_by(
-        &self,
-        weights: &PointNetWeights,
-        resolve: fn(PrecisionSetting) -> Result<Precision, Bf16Unsupported>,
-    ) -> anyhow::Result<FusedPointNet> {
-        let precision =
-            resolve(self.precision).context("--precision bf16 (use --precision auto or f32)")?;
+        let precision = self.resolved(PrecisionSetting::resolve)?;
         Ok(FusedPointNet::new(weights)?.with_precision(precision))
+    }
+
+    /// The network for scan-to-model registration: `auto` there means f32.
+    pub fn net_for_scans(&self, weights: &PointNetWeights) -> anyhow::Result<FusedPointNet> {
+        Ok(FusedPointNet::new(weights)?.with_precision(self.for_scans()?))
+    }
+
+    /// The precision scan-to-model registration runs in ([`pnlk::scan::precision`]).
+    pub fn for_scans(&self) -> anyhow::Result<Precision> {
+        self.resolved(pnlk::scan::precision)
+    }
+
+    fn resolved(
+        &self,
+        resolve: fn(PrecisionSetting) -> Result<Precision, Bf16Unsupported>,
+    ) -> anyhow::Result<Precision> {
+        resolve(self.precision).context("--precision bf16 (use --precision auto or f32)")
     }
 }
 
