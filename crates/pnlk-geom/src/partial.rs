@@ -157,6 +157,45 @@ pub fn random_sensor<R: rand::Rng + ?Sized>(centre: [f64; 3], rng: &mut R) -> [f
     }
 }
 
+/// `sensor` and `2k` sensors around it for `n = 1 + 2k` views of one object: `sensor` turned
+/// about `centre` by `±turn_deg` about each of two axes across its line of sight (in the order
+/// +u, +v, −u, −v, then twice the turn, ...), so each lies as far from `centre` and the views
+/// are spread evenly about the first. An error where `sensor` is `centre` or not finite.
+pub fn views_around(
+    sensor: [f64; 3],
+    centre: [f64; 3],
+    n: usize,
+    turn_deg: f64,
+) -> Result<Vec<[f64; 3]>, GeomError> {
+    use nalgebra::{Rotation3, Unit, Vector3};
+    let (s, c) = (Vector3::from(sensor), Vector3::from(centre));
+    let d = s - c;
+    if !d.iter().all(|v| v.is_finite()) || d.norm() < 1e-12 || !turn_deg.is_finite() {
+        return Err(GeomError::InvalidParameter(format!(
+            "views around a sensor at {sensor:?} looking at {centre:?}: the two must be finite and apart"
+        )));
+    }
+    let view = d.normalize();
+    let helper = if view.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = view.cross(&helper).normalize();
+    let axes = [u, view.cross(&u), -u, -view.cross(&u)];
+    Ok((0..n.max(1))
+        .map(|k| {
+            if k == 0 {
+                return sensor;
+            }
+            let ring = (1 + (k - 1) / 4) as f64;
+            let axis = Unit::new_normalize(axes[(k - 1) % 4]);
+            let turned = c + Rotation3::from_axis_angle(&axis, ring * turn_deg.to_radians()) * d;
+            [turned.x, turned.y, turned.z]
+        })
+        .collect())
+}
+
 /// The points of `points` a sensor at `sensor` sees under the paper's model
 /// ([`depth_mask`]).
 pub fn seen_from(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<[f32; 3]>, GeomError> {

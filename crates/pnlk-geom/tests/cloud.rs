@@ -4,7 +4,7 @@ use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, median};
 use pnlk_geom::partial::{
     SENSOR_SHIFT, depth_buffer, depth_mask, hidden_point_removal, hidden_point_removal_with,
-    visibility_mask,
+    views_around, visibility_mask,
 };
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng, shapes};
@@ -486,4 +486,45 @@ fn spread_counts_the_dimensions_a_cloud_spans_and_names_a_degenerate_one() {
             .contains("model's points lie on a plane")
     );
     assert!(Spread::require(&cases[2].0, "template", Spread::Planar).is_ok());
+}
+
+#[test]
+fn views_around_a_sensor_turn_it_evenly_about_the_centre() {
+    let centre = [0.1, -0.2, 0.3];
+    for sensor in [[2.0, 2.0, 2.0], [3.0, 0.0, 0.0], [0.1, -0.2, -2.7]] {
+        let views = views_around(sensor, centre, 9, 3.0).unwrap();
+        assert_eq!(views.len(), 9);
+        assert_eq!(views[0], sensor);
+        let c = Vector3::from(centre);
+        let d0 = Vector3::from(sensor) - c;
+        let mut sum = Vector3::zeros();
+        for (k, v) in views.iter().enumerate() {
+            let d = Vector3::from(*v) - c;
+            assert!((d.norm() - d0.norm()).abs() < 1e-9, "view {k} {v:?}");
+            let expected = if k == 0 {
+                0.0
+            } else if k <= 4 {
+                3.0
+            } else {
+                6.0
+            };
+            assert!(
+                (d.angle(&d0).to_degrees() - expected).abs() < 1e-9,
+                "view {k}"
+            );
+            sum += d.normalize();
+        }
+        // Opposite turns: the views' mean direction is the first view's.
+        assert!(sum.normalize().angle(&d0).to_degrees() < 1e-9);
+        // Two axes, not one: the four first turns do not lie in a plane with the centre.
+        let a = Vector3::from(views[1]) - Vector3::from(views[3]);
+        let b = Vector3::from(views[2]) - Vector3::from(views[4]);
+        assert!(a.normalize().dot(&b.normalize()).abs() < 1e-9);
+    }
+    assert_eq!(
+        views_around([1.0; 3], [0.0; 3], 1, 3.0).unwrap(),
+        vec![[1.0; 3]]
+    );
+    assert!(views_around([0.5; 3], [0.5; 3], 5, 3.0).is_err());
+    assert!(views_around([f64::NAN, 0.0, 0.0], [0.0; 3], 5, 3.0).is_err());
 }

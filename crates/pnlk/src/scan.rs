@@ -16,7 +16,7 @@ use crate::icp::{IcpConfig, IcpMethod, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::{Bf16Unsupported, FeatureExtractor, Precision, PrecisionSetting};
 use crate::search::SearchMode;
-use pnlk_geom::partial::{depth_buffer, seen_from};
+use pnlk_geom::partial::{depth_buffer, seen_from, views_around};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
@@ -271,7 +271,17 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
         )?;
         Ok((r.transform, r.lk.residual))
     };
-    scan_loop(scan, model, opts, &step, (&whole_loop, FINISH_ROUNDS))
+    let views = match opts.visibility {
+        Visibility::MeanDepth => FINISH_VIEWS,
+        Visibility::Surface => 1,
+    };
+    scan_loop(
+        scan,
+        model,
+        opts,
+        &step,
+        (&whole_loop, FINISH_ROUNDS, views),
+    )
 }
 
 /// Registers `scan` onto `model` with ICP, `cfg.max_iterations` iterations per visibility
@@ -313,7 +323,7 @@ pub fn icp_scan(
         )?;
         Ok((r.transform, r.rmse))
     };
-    scan_loop(scan, model, opts, &step, (&polish, 1))
+    scan_loop(scan, model, opts, &step, (&polish, 1, 1))
 }
 
 /// Whether a move `delta` rotates by less than `tolerance` radians and moves by less than
@@ -362,6 +372,21 @@ type Finish<'a> =
 /// three, 175 with six and with twelve; six cost 1.27× one in median time per pair (1.06× in
 /// the mean: the passes dominate the slow pairs).
 pub const FINISH_ROUNDS: usize = 6;
+
+/// Views of the model's visible part that [`register_scan`]'s last loop averages under the
+/// paper's mean-depth visibility ([`Visibility::MeanDepth`]): the sensor where the estimate
+/// puts it and turned [`FINISH_VIEW_TURN_DEG`] each way about two axes across its line of
+/// sight ([`pnlk_geom::partial::views_around`]); the loop's corrections from the five are
+/// averaged. The cut at the mean depth moves with the sample's mean, so the model's visible
+/// part and the scan end at edges that differ by chance; averaging over nearby cuts evens
+/// that out. In `pnlk eval partial` PointNetLK alone placed 188 of the 240 test pairs against
+/// 175 (nine views: 187; turns of 6°: 182; a second draw 182 against 164), at 1.8–3.2× the
+/// median time a pair. With the surface visibility (real scans) it is not used: on the ten
+/// raw bunny scans it left them within 5.0° (median 2.0°) against 4.2° (1.3°) with one view.
+pub const FINISH_VIEWS: usize = 5;
+
+/// How far [`FINISH_VIEWS`]' turned sensors are turned, degrees.
+pub const FINISH_VIEW_TURN_DEG: f64 = 3.0;
 
 /// Rotations of the search's grid ([`crate::search::grid`]) tried as starts where the passes
 /// from the start do not lay the scan on the model.
@@ -453,7 +478,16 @@ impl Scene {
     /// The model's points that the sensor sees with the scan at `g` (at most `cap`, 0: all);
     /// an error where the sensor is inside the model or sees too little of it.
     fn visible(&self, g: &Se3, cap: usize, seed: u64) -> Result<Vec<[f32; 3]>, GeomError> {
-        let at = g.apply(&self.sensor);
+        self.visible_from(g.apply(&self.sensor), cap, seed)
+    }
+
+    /// The model's points that a sensor at `at` (the model's frame, scaled) sees.
+    fn visible_from(
+        &self,
+        at: nalgebra::Vector3<f64>,
+        cap: usize,
+        seed: u64,
+    ) -> Result<Vec<[f32; 3]>, GeomError> {
         let b = &self.model_box;
         if (0..3).all(|i| at[i] > b.min[i] as f64 && at[i] < b.max[i] as f64) {
             return Err(GeomError::InvalidParameter(
@@ -542,15 +576,16 @@ impl Scene {
 
 /// The visibility loop ([`ScanOptions`]): passes from the start; where they leave the scan
 /// off the model and the search applies, passes from [`SEARCH_GRID`] turned starts too, the
-/// best by geometry kept; then `finish` on the final visible part, up to `rounds` times
-/// (the visible part taken again after each), while it lays the scan at least as well and
-/// moves it by more than the tolerance.
+/// best by geometry kept; then `finish` on the final visible part (its corrections averaged
+/// over `views` around the sensor, [`FINISH_VIEWS`]), up to `rounds` times (the visible part
+/// taken again after each), while it lays the scan at least as well and moves it by more
+/// than the tolerance.
 fn scan_loop(
     scan: &PointCloud,
     model: &PointCloud,
     opts: &ScanOptions,
     step: &Step,
-    (finish, rounds): (&Finish, usize),
+    (finish, rounds, views): (&Finish, usize, usize),
 ) -> Result<ScanRegistration, GeomError> {
     use rayon::prelude::*;
     let started = Instant::now();
@@ -607,13 +642,32 @@ fn scan_loop(
             }
         }
     }
+    let centre = centroid(&scene.model)?;
     for _ in 0..rounds.max(1) {
-        let visible = scene.visible(&best.g, scene.points, scene.seed)?;
+        let at = best.g.apply(&scene.sensor);
+        let visible = scene.visible_from(at, scene.points, scene.seed)?;
         let moved: Vec<[f32; 3]> = scene.scan.iter().map(|p| best.g.apply_f32(*p)).collect();
         // The passes' result stands where the last step fails or scores lower.
-        let Ok((delta, r)) = finish(&visible, &scene.model, &moved) else {
+        let Ok((mut delta, r)) = finish(&visible, &scene.model, &moved) else {
             break;
         };
+        if views > 1 {
+            // A turned view that sees too little of the model, or whose loop fails, drops out.
+            let (mut sum, mut n) = (delta.log(), 1.0);
+            for view in views_around(at.into(), centre.into(), views, FINISH_VIEW_TURN_DEG)?
+                .into_iter()
+                .skip(1)
+            {
+                let Ok(seen) = scene.visible_from(view.into(), scene.points, scene.seed) else {
+                    continue;
+                };
+                if let Ok((d, _)) = finish(&seen, &scene.model, &moved) {
+                    sum += d.log();
+                    n += 1.0;
+                }
+            }
+            delta = Se3::exp(&(sum / n));
+        }
         let g = delta * best.g;
         let f = fit(&g);
         if f.confidence < best_fit.confidence {
