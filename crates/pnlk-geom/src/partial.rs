@@ -157,9 +157,22 @@ pub fn random_sensor<R: rand::Rng + ?Sized>(centre: [f64; 3], rng: &mut R) -> [f
     }
 }
 
-/// `sensor` and `2k` sensors around it for `n = 1 + 2k` views of one object: `sensor` turned
-/// about `centre` by `±turn_deg` about each of two axes across its line of sight (in the order
-/// +u, +v, −u, −v, then twice the turn, ...), so each lies as far from `centre` and the views
+/// Two unit vectors `(u, v)` across the unit vector `w`: `w`, `u`, `v` are orthonormal
+/// (`v = w × u`). Any vector off `w` spans the plane across it with `w`.
+fn across(w: &nalgebra::Vector3<f64>) -> (nalgebra::Vector3<f64>, nalgebra::Vector3<f64>) {
+    use nalgebra::Vector3;
+    let off = if w.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = w.cross(&off).normalize();
+    (u, w.cross(&u))
+}
+
+/// `n` views of one object: `sensor`, then `sensor` turned about `centre` by `turn_deg` about
+/// each of two axes across its line of sight and their opposites (+u, +v, −u, −v), then by
+/// twice the turn, and so on; each lies as far from `centre`, and with `n = 1 + 4k` the views
 /// are spread evenly about the first. An error where `sensor` is `centre` or not finite.
 pub fn views_around(
     sensor: [f64; 3],
@@ -175,14 +188,8 @@ pub fn views_around(
             "views around a sensor at {sensor:?} looking at {centre:?}: the two must be finite and apart"
         )));
     }
-    let view = d.normalize();
-    let helper = if view.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = view.cross(&helper).normalize();
-    let axes = [u, view.cross(&u), -u, -view.cross(&u)];
+    let (u, v) = across(&d.normalize());
+    let axes = [u, v, -u, -v];
     Ok((0..n.max(1))
         .map(|k| {
             if k == 0 {
@@ -240,14 +247,7 @@ pub fn depth_buffer(
     let s = Vector3::from(sensor);
     let c: Vector3<f64> = crate::centroid(points)?.into();
     let w = (c - s).normalize();
-    // Any unit vector off the axis spans the image plane with it.
-    let off = if w.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = w.cross(&off).normalize();
-    let v = w.cross(&u);
+    let (u, v) = across(&w);
     let mean_depth = depth.iter().sum::<f64>() / depth.len() as f64;
     let cell = DEPTH_BUFFER_CELL * spacing / mean_depth;
     let tolerance = DEPTH_BUFFER_TOLERANCE * spacing;
