@@ -215,6 +215,41 @@ pub fn seen_from(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<[f32; 3]>,
         .collect())
 }
 
+/// How far a cloud reaches in depth seen from `sensor`: its farthest point's distance from
+/// the sensor less its nearest's (what [`seen_within`] matches).
+pub fn depth_span(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<f64, GeomError> {
+    let depth = distances(points, sensor)?;
+    let (near, far) = depth
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(n, f), &d| (n.min(d), f.max(d)));
+    Ok(far - near)
+}
+
+/// The paper's model matched to a cut already made: the points of `points` no farther from
+/// `sensor` than `span` beyond the nearest of them. A scan cut at its own sample's mean
+/// depth ends at an edge that another sample's mean would put elsewhere; cutting the model
+/// at the scan's [`depth_span`] from its nearest point puts the two edges together whatever
+/// the two samples' means, and wherever the sensor lies along its line of sight.
+pub fn seen_within(
+    points: &[[f32; 3]],
+    sensor: [f64; 3],
+    span: f64,
+) -> Result<Vec<[f32; 3]>, GeomError> {
+    if !(span >= 0.0 && span.is_finite()) {
+        return Err(GeomError::InvalidParameter(format!(
+            "a depth span must be finite and not negative (got {span})"
+        )));
+    }
+    let depth = distances(points, sensor)?;
+    let near = depth.iter().cloned().fold(f64::INFINITY, f64::min);
+    Ok(points
+        .iter()
+        .zip(&depth)
+        .filter(|(_, d)| **d - near <= span)
+        .map(|(p, _)| *p)
+        .collect())
+}
+
 /// [`depth_buffer`]'s cell width, in neighbour spacings at the cloud's mean depth: wide
 /// enough that each cell of a surface facing the sensor holds a point. With these two
 /// settings scan-to-model PointNetLK placed all ten Stanford bunny scans within 8.3° of their

@@ -3,8 +3,8 @@
 use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, median};
 use pnlk_geom::partial::{
-    SENSOR_SHIFT, depth_buffer, depth_mask, hidden_point_removal, hidden_point_removal_with,
-    views_around, visibility_mask,
+    SENSOR_SHIFT, depth_buffer, depth_mask, depth_span, hidden_point_removal,
+    hidden_point_removal_with, seen_from, seen_within, views_around, visibility_mask,
 };
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng, shapes};
@@ -527,4 +527,47 @@ fn views_around_a_sensor_turn_it_evenly_about_the_centre() {
     );
     assert!(views_around([0.5; 3], [0.5; 3], 5, 3.0).is_err());
     assert!(views_around([f64::NAN, 0.0, 0.0], [0.0; 3], 5, 3.0).is_err());
+}
+
+#[test]
+fn a_cut_matched_to_a_scan_ends_where_the_scan_ends() {
+    let sphere = shapes::sphere(0.5, 48, 96);
+    let (a, b) = (
+        sphere.sample_surface(2000, &mut rng(3)).unwrap(),
+        sphere.sample_surface(2000, &mut rng(4)).unwrap(),
+    );
+    let sensor = [0.0, 0.0, 3.0];
+    let far = |pts: &[[f32; 3]], s: [f64; 3]| {
+        pts.iter()
+            .map(|p| {
+                Vector3::new(p[0] as f64 - s[0], p[1] as f64 - s[1], p[2] as f64 - s[2]).norm()
+            })
+            .fold(0.0, f64::max)
+    };
+    // The scan: sample a cut at its mean depth; its span from the nearest point.
+    let scan = seen_from(a.points(), sensor).unwrap();
+    let span = depth_span(&scan, sensor).unwrap();
+    // From distance 3 the sphere's points lie 2.5 to 3.5 away; the mean cut lies near 3.03.
+    assert!(span > 0.4 && span < 0.65, "span {span}");
+    // The other sample cut at that span ends where the scan does and keeps as large a share.
+    let model = seen_within(b.points(), sensor, span).unwrap();
+    assert!((far(&model, sensor) - far(&scan, sensor)).abs() < 0.01);
+    // (Two samples' shares of a cap differ by about 0.016 from sampling alone.)
+    let share = |n: usize| n as f64 / 2000.0;
+    let (m, s) = (share(model.len()), share(scan.len()));
+    assert!((m - s).abs() < 0.05, "{m} against {s}");
+    // A sensor moved along its line of sight keeps nearly the same points.
+    let moved = seen_within(b.points(), [0.0, 0.0, 3.1], span).unwrap();
+    assert!(
+        moved.len().abs_diff(model.len()) < 40,
+        "{} against {}",
+        moved.len(),
+        model.len()
+    );
+    // A span of zero keeps the nearest point; bad spans and clouds are named errors.
+    assert_eq!(seen_within(b.points(), sensor, 0.0).unwrap().len(), 1);
+    assert!(seen_within(b.points(), sensor, -0.1).is_err());
+    assert!(seen_within(b.points(), sensor, f64::NAN).is_err());
+    assert!(seen_within(&[], sensor, 0.5).is_err());
+    assert!(depth_span(&[], sensor).is_err());
 }

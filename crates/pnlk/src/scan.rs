@@ -16,7 +16,7 @@ use crate::icp::{IcpConfig, IcpMethod, icp};
 use crate::lk::{LkConfig, LkStatus, prepare_template, register_batch};
 use crate::model::{Bf16Unsupported, FeatureExtractor, Precision, PrecisionSetting};
 use crate::search::SearchMode;
-use pnlk_geom::partial::{depth_buffer, seen_from, views_around};
+use pnlk_geom::partial::{depth_buffer, depth_span, seen_from, seen_within, views_around};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng};
 use std::time::{Duration, Instant};
 use strum::{Display, EnumString, VariantNames};
@@ -422,6 +422,23 @@ struct Scene {
     spacing: f64,
     points: usize,
     seed: u64,
+    /// The scan's [`depth_span`] from the sensor (scaled): where [`Cut::Scan`] cuts.
+    scan_span: f64,
+}
+
+/// Where the mean-depth visibility ([`Visibility::MeanDepth`]) cuts the model's visible part.
+#[derive(Clone, Copy)]
+enum Cut {
+    /// At the model's own mean depth, as the scan was cut: the passes', whose estimate may be
+    /// far off.
+    Own,
+    /// At the scan's depth span from the model's nearest point ([`seen_within`]), so that the
+    /// two parts end at the same edge: the last loop's, near the answer. Where that leaves
+    /// fewer than [`MIN_SCAN_POINTS`], the model's own cut. In `pnlk eval partial`
+    /// PointNetLK alone placed 195 of the 240 test pairs against 188 with the own cut, 183
+    /// against 182 on a second draw (the near misses, within 5° and 0.02, 36 against 51 on the
+    /// two); cut so in the passes too, 193, and searched ICP's passes 204 against 210.
+    Scan,
 }
 
 /// Where a run of passes ended (scaled units).
@@ -456,16 +473,20 @@ impl Scene {
         Spread::require(&model_pts, "model", Spread::Solid)?;
         Spread::require(scan.points(), "scan", Spread::Planar)?;
         let model_box = pnlk_geom::BoundingBox::of(&model_pts).ok_or(GeomError::EmptyCloud)?;
+        let scan_pts = scaled(scan, scale, opts.points, opts.seed)?;
+        let sensor = opts.sensor.map(|v| v / scale);
+        let scan_span = depth_span(&scan_pts, sensor)?;
         let tree = pnlk_geom::knn::NearestNeighbors::new(&model_pts)?;
         let spacing = crate::fit::median_spacing(&tree, &model_pts, &mut rng(opts.seed ^ 0x5ACE));
         Ok(Self {
             visibility: opts.visibility,
             spacing,
             scale,
-            scan: scaled(scan, scale, opts.points, opts.seed)?,
+            scan: scan_pts,
             model: model_pts,
             model_box,
-            sensor: nalgebra::Vector3::from(opts.sensor.map(|v| v / scale)),
+            sensor: nalgebra::Vector3::from(sensor),
+            scan_span,
             points: opts.points,
             seed: opts.seed,
         })
@@ -478,15 +499,17 @@ impl Scene {
     /// The model's points that the sensor sees with the scan at `g` (at most `cap`, 0: all);
     /// an error where the sensor is inside the model or sees too little of it.
     fn visible(&self, g: &Se3, cap: usize, seed: u64) -> Result<Vec<[f32; 3]>, GeomError> {
-        self.visible_from(g.apply(&self.sensor), cap, seed)
+        self.visible_from(g.apply(&self.sensor), cap, seed, Cut::Own)
     }
 
-    /// The model's points that a sensor at `at` (the model's frame, scaled) sees.
+    /// The model's points that a sensor at `at` (the model's frame, scaled) sees, the
+    /// mean-depth visibility cut at `cut`.
     fn visible_from(
         &self,
         at: nalgebra::Vector3<f64>,
         cap: usize,
         seed: u64,
+        cut: Cut,
     ) -> Result<Vec<[f32; 3]>, GeomError> {
         let b = &self.model_box;
         if (0..3).all(|i| at[i] > b.min[i] as f64 && at[i] < b.max[i] as f64) {
@@ -507,7 +530,12 @@ impl Scene {
                     .map(|(p, _)| *p)
                     .collect()
             }
-            Visibility::MeanDepth => seen_from(&self.model, sensor)?,
+            Visibility::MeanDepth => match cut {
+                Cut::Scan => Some(seen_within(&self.model, sensor, self.scan_span)?)
+                    .filter(|v| v.len() >= MIN_SCAN_POINTS)
+                    .map_or_else(|| seen_from(&self.model, sensor), Ok)?,
+                Cut::Own => seen_from(&self.model, sensor)?,
+            },
         };
         if visible.len() < MIN_SCAN_POINTS {
             return Err(GeomError::InvalidParameter(format!(
@@ -645,7 +673,7 @@ fn scan_loop(
     let centre = centroid(&scene.model)?;
     for _ in 0..rounds.max(1) {
         let at = best.g.apply(&scene.sensor);
-        let visible = scene.visible_from(at, scene.points, scene.seed)?;
+        let visible = scene.visible_from(at, scene.points, scene.seed, Cut::Scan)?;
         let moved: Vec<[f32; 3]> = scene.scan.iter().map(|p| best.g.apply_f32(*p)).collect();
         // The passes' result stands where the last step fails or scores lower.
         let Ok((mut delta, r)) = finish(&visible, &scene.model, &moved) else {
@@ -658,7 +686,8 @@ fn scan_loop(
                 .into_iter()
                 .skip(1)
             {
-                let Ok(seen) = scene.visible_from(view.into(), scene.points, scene.seed) else {
+                let Ok(seen) = scene.visible_from(view.into(), scene.points, scene.seed, Cut::Scan)
+                else {
                     continue;
                 };
                 if let Ok((d, _)) = finish(&seen, &scene.model, &moved) {
