@@ -398,7 +398,10 @@ const SEARCH_PASSES: usize = 5;
 /// Points of the scan and of the model's visible part per screening pass.
 const SEARCH_POINTS: usize = 256;
 
-/// Screened starts that go on to the full passes.
+/// Screened starts that go on to the full passes. Six, in `pnlk eval partial` (two draws of
+/// 240 test pairs): PointNetLK alone 198 and 185 against 195 and 183, searched ICP 212 and 209
+/// against 210 and 208, all at 90°, at 1.2–1.3× the mean time of a pair there; but the ten
+/// raw bunny scans (all searched) took 1.45× as long for the same errors, so three.
 const SEARCH_KEEP: usize = 3;
 
 /// Iterations of [`icp_scan`]'s last ICP, onto the whole model.
@@ -531,9 +534,14 @@ impl Scene {
                     .collect()
             }
             Visibility::MeanDepth => match cut {
-                Cut::Scan => Some(seen_within(&self.model, sensor, self.scan_span)?)
-                    .filter(|v| v.len() >= MIN_SCAN_POINTS)
-                    .map_or_else(|| seen_from(&self.model, sensor), Ok)?,
+                Cut::Scan => {
+                    let matched = seen_within(&self.model, sensor, self.scan_span)?;
+                    if matched.len() >= MIN_SCAN_POINTS {
+                        matched
+                    } else {
+                        seen_from(&self.model, sensor)?
+                    }
+                }
                 Cut::Own => seen_from(&self.model, sensor)?,
             },
         };
