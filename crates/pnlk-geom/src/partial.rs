@@ -6,6 +6,7 @@
 //!   side facing the sensor. The paper puts the sensor at the origin and shifts the object by
 //!   [`SENSOR_SHIFT`] = 2·[1, 1, 1] (its formula; its text says "a shift of length 2"; we follow
 //!   the formula, which puts the object at a distance of 2√3 ≈ 3.46): [`visibility_mask`].
+//!   [`seen_within`] cuts another sample of the object where such a cut ended.
 //! - [`hidden_point_removal`] (Katz, Tal, Basri, SIGGRAPH 2007): the surface a sensor really
 //!   sees, without normals or a mesh. Each point is flipped about a large sphere centred on the
 //!   sensor (`p ↦ p + 2(R − |p|)·p/|p|`); the points whose images lie on the convex hull of the
@@ -229,7 +230,8 @@ pub fn depth_span(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<f64, GeomErro
 /// `sensor` than `span` beyond the nearest of them. A scan cut at its own sample's mean
 /// depth ends at an edge that another sample's mean would put elsewhere; cutting the model
 /// at the scan's [`depth_span`] from its nearest point puts the two edges together whatever
-/// the two samples' means, and wherever the sensor lies along its line of sight.
+/// the two samples' means; a sensor moved along its line of sight moves every distance
+/// nearly alike and leaves the cut nearly in place.
 pub fn seen_within(
     points: &[[f32; 3]],
     sensor: [f64; 3],
