@@ -383,8 +383,9 @@ pub const FINISH_ROUNDS: usize = 6;
 /// 175 (nine views: 187; turns of 6°: 182; a second draw 182 against 164), at 1.8–3.2× the
 /// median time a pair. With the views' cuts matched to the scan ([`Cut::Scan`]) they still
 /// count: 195 with five, 180 with one, 197 with nine, 195 with five at 2° (they also average
-/// the network's sampling noise). With the surface visibility (real scans) it is not used: on the ten
-/// raw bunny scans it left them within 5.0° (median 2.0°) against 4.2° (1.3°) with one view.
+/// the network's sampling noise). With the surface visibility (real scans) it is not used: on
+/// the ten raw bunny scans it left them within 5.0° (median 2.0°) against 4.2° (1.3°) with one
+/// view.
 pub const FINISH_VIEWS: usize = 5;
 
 /// How far [`FINISH_VIEWS`]' turned sensors are turned, degrees.
