@@ -320,10 +320,12 @@ fn eval_partial_registers_scans_onto_whole_shapes() {
         "0",
         "--points",
         "400",
+        "--save-pairs",
     ]);
     for f in ["trials.csv", "summary.csv", "summary.json", "report.md"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    saved_pairs_are_the_registered_ones(&out.join("pairs"));
     let cells: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let methods: Vec<&str> = cells.iter().filter_map(|c| c["method"].as_str()).collect();
@@ -339,5 +341,93 @@ fn eval_partial_registers_scans_onto_whole_shapes() {
     for c in cells.iter().filter(|c| c["method"] == "ICP scan-to-model") {
         let e = c["median_rotation_deg"].as_f64().unwrap();
         assert!(e < 8.0, "{}: median rotation error {e}°", c["group"]);
+    }
+}
+
+/// `eval partial --save-pairs`: a row per pair (two trials of the seen and unseen families at
+/// 0°), and in each the truth lays the scan on the model, the sensor stands off at about the
+/// protocol's 2√3 and the scan is about the half of a 400-point sample that it sees.
+fn saved_pairs_are_the_registered_ones(dir: &Path) {
+    use pnlk_geom::knn::{NearestNeighbors, nearest_distances};
+    let text = std::fs::read_to_string(dir.join("pairs.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let rows = csv_rows(&dir.join("pairs.csv"));
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    let col = |r: &[String], name: &str| -> String {
+        r[header.iter().position(|h| *h == name).unwrap()].clone()
+    };
+    let num = |r: &[String], name: &str| -> f64 { col(r, name).parse().unwrap() };
+    for r in &rows {
+        let scan = pnlk_io::load_cloud(dir.join(col(r, "scan"))).unwrap();
+        let model = pnlk_io::load_cloud(dir.join(col(r, "model"))).unwrap();
+        assert_eq!(model.len(), 400);
+        assert!(
+            (120..=280).contains(&scan.len()),
+            "scan of {} points",
+            scan.len()
+        );
+        let m = |k: &str| num(r, k);
+        let rot = nalgebra::Matrix3::new(
+            m("r00"),
+            m("r01"),
+            m("r02"),
+            m("r10"),
+            m("r11"),
+            m("r12"),
+            m("r20"),
+            m("r21"),
+            m("r22"),
+        );
+        let t = nalgebra::Vector3::new(m("t0"), m("t1"), m("t2"));
+        assert!((rot.transpose() * rot - nalgebra::Matrix3::identity()).norm() < 1e-9);
+        let tree = NearestNeighbors::new(model.points()).unwrap();
+        let mean_gap = |moved: Vec<[f32; 3]>| {
+            let d = nearest_distances(&tree, &moved);
+            d.iter().map(|v| *v as f64).sum::<f64>() / d.len() as f64
+        };
+        let gap_at = |shift: nalgebra::Vector3<f64>| {
+            mean_gap(
+                scan.points()
+                    .iter()
+                    .map(|p| {
+                        let q = rot * nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+                            + t
+                            + shift;
+                        [q[0] as f32, q[1] as f32, q[2] as f32]
+                    })
+                    .collect(),
+            )
+        };
+        // Two independent 400-point samples of a unit shape lie about 0.05 apart; the truth
+        // lays the scan closer than any move of 0.1 from it.
+        let placed = gap_at(nalgebra::Vector3::zeros());
+        assert!(
+            placed < 0.08,
+            "the truth leaves the scan {placed} off the model"
+        );
+        for axis in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let mut shift = nalgebra::Vector3::zeros();
+                shift[axis] = 0.1 * sign;
+                let moved = gap_at(shift);
+                assert!(
+                    moved > placed,
+                    "{placed} at the truth, {moved} moved by {shift:?}"
+                );
+            }
+        }
+        let sensor = nalgebra::Vector3::new(m("sensor_x"), m("sensor_y"), m("sensor_z"));
+        let c = scan
+            .points()
+            .iter()
+            .fold(nalgebra::Vector3::zeros(), |a, p| {
+                a + nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+            })
+            / scan.len() as f64;
+        let off = (sensor - c).norm();
+        assert!(
+            (2.5..4.5).contains(&off),
+            "the sensor stands {off} from the scan"
+        );
     }
 }

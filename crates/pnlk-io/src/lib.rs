@@ -24,7 +24,7 @@ mod xyz;
 pub use atomic::{write_atomic, write_atomic_with};
 pub use error::{Error, Location, ReadError};
 pub use table::csv_bytes;
-pub use write::{PlyEncoding, save, write_ply, write_xyz};
+pub use write::{PlyEncoding, ply_bytes, save, write_ply, write_xyz};
 
 use pnlk_geom::{PointCloud, TriangleMesh};
 use std::path::Path;

@@ -76,6 +76,11 @@ pub struct PartialArgs {
     /// Visibility passes of the scan-to-model methods.
     #[arg(long, default_value_t = 30)]
     passes: usize,
+    /// Also write every pair to OUT/pairs/ (scan and model as PLY, pairs.csv with the sensor
+    /// and the true transform), for other tools to register the same pairs
+    /// (scripts/compare_partial.py runs Open3D and small_gicp on them).
+    #[arg(long)]
+    save_pairs: bool,
 }
 
 #[derive(clap::Args)]
@@ -543,6 +548,7 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
         points: a.data.points,
         passes: a.passes,
         seed: c.seed,
+        save_pairs: a.save_pairs,
         ..PartialConfig::default()
     };
     let names: Vec<String> = nets

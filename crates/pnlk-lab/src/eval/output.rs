@@ -62,9 +62,15 @@ impl EvalReport {
     }
 }
 
-/// Writes `bytes` to `dir/name` atomically; returns the path.
+/// Writes `bytes` to `dir/name` atomically (`name` may name a subfolder); returns the path.
 pub fn write(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, pnlk_io::Error> {
     let p = dir.join(name);
+    if let Some(parent) = p.parent() {
+        std::fs::create_dir_all(parent).map_err(|source| pnlk_io::Error::Io {
+            path: parent.to_path_buf(),
+            source,
+        })?;
+    }
     pnlk_io::write_atomic(&p, bytes)?;
     Ok(p)
 }

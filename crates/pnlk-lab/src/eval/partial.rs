@@ -36,6 +36,9 @@ pub struct PartialConfig {
     pub passes: usize,
     /// The seed of every random choice.
     pub seed: u64,
+    /// Also write each pair (`pairs/`: the scan, the model, the sensor and the truth), so
+    /// that other tools can register the same pairs (`scripts/compare_partial.py`).
+    pub save_pairs: bool,
 }
 
 impl Default for PartialConfig {
@@ -47,6 +50,7 @@ impl Default for PartialConfig {
             max_translation: 0.3,
             passes: 30,
             seed: 1,
+            save_pairs: false,
         }
     }
 }
@@ -129,6 +133,70 @@ impl PartialMethod<'_> {
     }
 }
 
+/// One row of `pairs/pairs.csv`: a pair's files, where the sensor was (the scan's frame) and
+/// the true transform scan → model (rows of its 3×4 matrix).
+#[derive(serde::Serialize)]
+struct PairRow {
+    pair: usize,
+    group: String,
+    angle_deg: f64,
+    trial: usize,
+    scan: String,
+    model: String,
+    sensor_x: f64,
+    sensor_y: f64,
+    sensor_z: f64,
+    r00: f64,
+    r01: f64,
+    r02: f64,
+    t0: f64,
+    r10: f64,
+    r11: f64,
+    r12: f64,
+    t1: f64,
+    r20: f64,
+    r21: f64,
+    r22: f64,
+    t2: f64,
+    symmetric: u8,
+}
+
+impl PairRow {
+    fn new(
+        pair: usize,
+        (group, angle_deg, trial): (&str, f64, usize),
+        sensor: [f64; 3],
+        truth: &Se3,
+        symmetric: bool,
+    ) -> Self {
+        let (r, t) = (truth.rotation, truth.translation);
+        Self {
+            pair,
+            group: group.into(),
+            angle_deg,
+            trial,
+            scan: format!("{pair:04}-scan.ply"),
+            model: format!("{pair:04}-model.ply"),
+            sensor_x: sensor[0],
+            sensor_y: sensor[1],
+            sensor_z: sensor[2],
+            r00: r[(0, 0)],
+            r01: r[(0, 1)],
+            r02: r[(0, 2)],
+            t0: t[0],
+            r10: r[(1, 0)],
+            r11: r[(1, 1)],
+            r12: r[(1, 2)],
+            t1: t[1],
+            r20: r[(2, 0)],
+            r21: r[(2, 1)],
+            r22: r[(2, 2)],
+            t2: t[2],
+            symmetric: u8::from(symmetric),
+        }
+    }
+}
+
 /// The report: success and median rotation error per group, angle and method.
 /// `tick(done, total)` after each pair.
 pub fn report(
@@ -147,6 +215,7 @@ pub fn report(
     let shaped: Vec<&Group> = groups.iter().filter(|g| !g.clouds.is_empty()).collect();
     let total = shaped.len() * cfg.angles.len() * cfg.trials;
     let (mut done, mut trials) = (0, Vec::new());
+    let (mut pair_rows, mut pair_files) = (Vec::new(), Vec::new());
     for (gi, g) in shaped.iter().enumerate() {
         let symmetric = symmetric_shapes(&g.clouds, cfg.seed)?;
         for (ai, &angle) in cfg.angles.iter().enumerate() {
@@ -169,10 +238,25 @@ pub fn report(
                 let igt = p.transform();
                 let scan = seen.transformed(&igt);
                 let at = igt.apply(&nalgebra::Vector3::from(sensor));
+                let sensor_seen = [at[0], at[1], at[2]];
+                if cfg.save_pairs {
+                    let row = PairRow::new(
+                        pair_rows.len(),
+                        (&g.name, angle, t),
+                        sensor_seen,
+                        &igt.inverse(),
+                        symmetric[t % g.clouds.len()],
+                    );
+                    let ply =
+                        |c: &PointCloud| pnlk_io::ply_bytes(c, &[], pnlk_io::PlyEncoding::Binary);
+                    pair_files.push((format!("pairs/{}", row.scan), ply(&scan)));
+                    pair_files.push((format!("pairs/{}", row.model), ply(&model)));
+                    pair_rows.push(row);
+                }
                 let scorer = pnlk::fit::FitScorer::new(&scan, &model, 0)?;
                 for (name, m) in methods {
                     let start = Instant::now();
-                    let estimate = m.run(&scan, &model, [at[0], at[1], at[2]], cfg)?;
+                    let estimate = m.run(&scan, &model, sensor_seen, cfg)?;
                     let seconds = start.elapsed().as_secs_f64();
                     let add_s = object_add_s(&model, dense, &estimate, &igt.inverse())?;
                     trials.push(Trial {
@@ -216,5 +300,23 @@ points would count a half-bottle turned about its axis as a miss).",
         cfg.passes,
         info.lk.describe()
     );
-    grid.report("partial", &text, tables, (info.thresholds, cfg.seed))
+    let text = if cfg.save_pairs {
+        format!(
+            "{text}\n\n`pairs/`: each pair as registered, the scan and the model (binary PLY) and \
+`pairs.csv` (per pair its files, where the sensor was in the scan's frame, the true transform scan → model as the \
+rows of its 3×4 matrix, and whether the shape is symmetric), for other tools to register the same pairs \
+(`scripts/compare_partial.py`)."
+        )
+    } else {
+        text
+    };
+    let mut report = grid.report("partial", &text, tables, (info.thresholds, cfg.seed))?;
+    if cfg.save_pairs {
+        report.files.push((
+            "pairs/pairs.csv".into(),
+            super::output::csv("pairs.csv", &pair_rows)?,
+        ));
+        report.files.extend(pair_files);
+    }
+    Ok(report)
 }
