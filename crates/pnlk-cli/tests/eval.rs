@@ -326,6 +326,22 @@ fn eval_partial_registers_scans_onto_whole_shapes() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     saved_pairs_are_the_registered_ones(&out.join("pairs"));
+    // `+ ICP` refines the same PointNetLK run as the row before it, and counts its time.
+    let rows = csv_rows(&out.join("trials.csv"));
+    let seconds = |method: &str| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r[1] == method)
+            .map(|r| r[9].parse().unwrap())
+            .collect()
+    };
+    let (lk, refined) = (
+        seconds("PointNetLK (partial) scan-to-model"),
+        seconds("PointNetLK (partial) scan-to-model + ICP"),
+    );
+    assert_eq!((lk.len(), refined.len()), (4, 4));
+    for (a, b) in lk.iter().zip(&refined) {
+        assert!(b >= a, "scan-to-model {a} s, + ICP {b} s");
+    }
     let cells: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let methods: Vec<&str> = cells.iter().filter_map(|c| c["method"].as_str()).collect();

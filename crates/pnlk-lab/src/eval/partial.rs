@@ -19,7 +19,7 @@ use pnlk::search::SearchMode;
 use pnlk_geom::partial::{random_sensor, seen_from};
 use pnlk_geom::perturb::TestPerturbation;
 use pnlk_geom::{PointCloud, Se3, rng};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Settings of the partial-view experiment.
 #[derive(Debug, Clone)]
@@ -81,13 +81,17 @@ fn icp_config(max_iterations: usize) -> IcpConfig {
 }
 
 impl PartialMethod<'_> {
+    /// The estimate, and the time of an earlier run it reused (zero if none): a refined
+    /// scan-to-model row starts from the result of the unrefined row of the same model and
+    /// loop on this pair where that ran (`coarse` holds them), as `register --scan --refine
+    /// icp` would, so PointNetLK runs once for both and its time counts in both.
     fn run(
         &self,
-        scan: &PointCloud,
-        model: &PointCloud,
+        (scan, model): (&PointCloud, &PointCloud),
         sensor: [f64; 3],
         cfg: &PartialConfig,
-    ) -> Result<Se3, LabError> {
+        coarse: &mut Vec<Coarse>,
+    ) -> Result<(Se3, Duration), LabError> {
         let opts = ScanOptions {
             sensor,
             passes: cfg.passes,
@@ -96,13 +100,15 @@ impl PartialMethod<'_> {
             visibility: Visibility::MeanDepth,
             ..ScanOptions::default()
         };
+        let none = Duration::ZERO;
         Ok(match *self {
             PartialMethod::Icp => {
                 let init = centroid_alignment(scan, model)?;
-                icp(scan, model, &init, &icp_config(50))?.transform
+                (icp(scan, model, &init, &icp_config(50))?.transform, none)
             }
             PartialMethod::ScanIcp(search) => {
-                icp_scan(scan, model, &icp_config(3), &ScanOptions { search, ..opts })?.transform
+                let r = icp_scan(scan, model, &icp_config(3), &ScanOptions { search, ..opts })?;
+                (r.transform, none)
             }
             PartialMethod::Lk(net, lk) => {
                 let o = RegisterOptions {
@@ -119,18 +125,45 @@ impl PartialMethod<'_> {
                     },
                     ..RegisterOptions::default()
                 };
-                register(net, scan, model, &o)?.transform
+                (register(net, scan, model, &o)?.transform, none)
             }
             PartialMethod::ScanLk(net, lk, refine) => {
-                let coarse = register_scan(net, scan, model, (&lk, 1), &opts)?;
+                let key = std::ptr::from_ref(net).cast::<()>() as usize;
+                let earlier = coarse.iter().find(|c| c.net == key && c.lk == lk);
+                let (result, reused) = match earlier {
+                    Some(c) => (c.result.clone(), c.took),
+                    None => {
+                        let start = Instant::now();
+                        let result = register_scan(net, scan, model, (&lk, 1), &opts)?;
+                        let took = start.elapsed();
+                        coarse.push(Coarse {
+                            net: key,
+                            lk,
+                            result: result.clone(),
+                            took,
+                        });
+                        (result, none)
+                    }
+                };
                 if refine {
-                    pnlk::scan::refine_scan(scan, model, &coarse, &icp_config(3), &opts)?.transform
+                    let refined =
+                        pnlk::scan::refine_scan(scan, model, &result, &icp_config(3), &opts)?;
+                    (refined.transform, reused)
                 } else {
-                    coarse.transform
+                    (result.transform, reused)
                 }
             }
         })
     }
+}
+
+/// A scan-to-model PointNetLK result on the current pair, for the refined row to start from.
+struct Coarse {
+    /// The network's address: the same model.
+    net: usize,
+    lk: LkConfig,
+    result: pnlk::scan::ScanRegistration,
+    took: Duration,
 }
 
 /// One row of `pairs/pairs.csv`: a pair's files, where the sensor was (the scan's frame) and
@@ -254,10 +287,12 @@ pub fn report(
                     pair_rows.push(row);
                 }
                 let scorer = pnlk::fit::FitScorer::new(&scan, &model, 0)?;
+                let mut coarse = Vec::new();
                 for (name, m) in methods {
                     let start = Instant::now();
-                    let estimate = m.run(&scan, &model, sensor_seen, cfg)?;
-                    let seconds = start.elapsed().as_secs_f64();
+                    let (estimate, reused) =
+                        m.run((&scan, &model), sensor_seen, cfg, &mut coarse)?;
+                    let seconds = (start.elapsed() + reused).as_secs_f64();
                     let add_s = object_add_s(&model, dense, &estimate, &igt.inverse())?;
                     trials.push(Trial {
                         group: g.name.clone(),
