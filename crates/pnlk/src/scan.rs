@@ -279,7 +279,7 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
         scan,
         model,
         opts,
-        &step,
+        (&step, SEARCH_GRID),
         (&whole_loop, FINISH_ROUNDS, views),
     )
 }
@@ -323,7 +323,7 @@ pub fn icp_scan(
         )?;
         Ok((r.transform, r.rmse))
     };
-    scan_loop(scan, model, opts, &step, (&polish, 1, 1))
+    scan_loop(scan, model, opts, (&step, ICP_SEARCH_GRID), (&polish, 1, 1))
 }
 
 /// Whether a move `delta` rotates by less than `tolerance` radians and moves by less than
@@ -391,9 +391,17 @@ pub const FINISH_VIEWS: usize = 5;
 /// How far [`FINISH_VIEWS`]' turned sensors are turned, degrees.
 pub const FINISH_VIEW_TURN_DEG: f64 = 3.0;
 
-/// Rotations of the search's grid ([`crate::search::grid`]) tried as starts where the passes
-/// from the start do not lay the scan on the model.
+/// Rotations of the search's grid ([`crate::search::grid`]) that PointNetLK tries as starts
+/// where the passes from the start do not lay the scan on the model. Of `pnlk eval
+/// partial`'s 60 test pairs at 90° (`--angles 90 --trials 20`) 48 placed 42 and 96 placed 45
+/// against 42, at 1.2× and 1.8× the mean time a pair there; ten screening passes
+/// ([`SEARCH_PASSES`]) 44 (1.1×), three updates a screening pass 43 (1.15×): its screening
+/// passes' reach, not the starts, is what it lacks there.
 pub const SEARCH_GRID: usize = 24;
+
+/// The search grid of [`icp_scan`]: its passes are cheap, and 48 starts placed 48 of the same
+/// 60 pairs against 42 with [`SEARCH_GRID`] (96: 47), at 1.2× its mean time a pair there.
+pub const ICP_SEARCH_GRID: usize = 48;
 
 /// Passes every search start gets, on [`SEARCH_POINTS`] points, before the best by geometry go on.
 const SEARCH_PASSES: usize = 5;
@@ -614,8 +622,8 @@ impl Scene {
 }
 
 /// The visibility loop ([`ScanOptions`]): passes from the start; where they leave the scan
-/// off the model and the search applies, passes from [`SEARCH_GRID`] turned starts too, the
-/// best by geometry kept; then `finish` on the final visible part (its corrections averaged
+/// off the model and the search applies, passes from `grid` turned starts too
+/// ([`SEARCH_GRID`], [`ICP_SEARCH_GRID`]), the best by geometry kept; then `finish` on the final visible part (its corrections averaged
 /// over `views` around the sensor, [`FINISH_VIEWS`]), up to `rounds` times (the visible part
 /// taken again after each), while it lays the scan at least as well and moves it by more
 /// than the tolerance.
@@ -623,7 +631,7 @@ fn scan_loop(
     scan: &PointCloud,
     model: &PointCloud,
     opts: &ScanOptions,
-    step: &Step,
+    (step, grid): (&Step, usize),
     (finish, rounds, views): (&Finish, usize, usize),
 ) -> Result<ScanRegistration, GeomError> {
     use rayon::prelude::*;
@@ -646,7 +654,7 @@ fn scan_loop(
         let few = crate::search::seeded_subset(&scene.scan, SEARCH_POINTS, opts.seed ^ 0x5CA7);
         // A turned start can put the sensor inside the model or show it too little of it
         // (a sensor near the object): such starts drop out instead of failing the pair.
-        let starts: Vec<Se3> = crate::search::grid(SEARCH_GRID)
+        let starts: Vec<Se3> = crate::search::grid(grid)
             .into_iter()
             .filter_map(|r| {
                 scene
