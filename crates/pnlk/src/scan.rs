@@ -370,7 +370,10 @@ type Finish<'a> =
 /// before each. In `pnlk eval partial` (the partial model, 240 pairs of the ModelNet meshes
 /// and the unseen families at 0°–90°) PointNetLK alone placed 166 with one round, 172 with
 /// three, 175 with six and with twelve; six cost 1.27× one in median time per pair (1.06× in
-/// the mean: the passes dominate the slow pairs).
+/// the mean: the passes dominate the slow pairs). With the views and the matched cut (whose
+/// rounds cost more: about 130 ms each, 80–90% of an unsearched pair's time) three rounds, or
+/// rounds that stop once one moves less than 0.005 (radians and model sizes), placed 190
+/// against 195, at about 0.6–0.8× the time a pair: six stay.
 pub const FINISH_ROUNDS: usize = 6;
 
 /// Views of the model's visible part that [`register_scan`]'s last loop averages under the
