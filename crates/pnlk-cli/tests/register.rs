@@ -426,6 +426,50 @@ fn scan_to_model_registration_from_the_command_line() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["mode"], "scan");
     assert!(v["passes"].as_u64().unwrap() >= 2 && v["visible"].as_u64().unwrap() > 0);
+    // Turned 150°, beyond the passes' basin: `--search auto` finds it from turned starts.
+    let turned = Se3::from_rotation_vector_translation(
+        &(Vector3::new(0.3, 1.0, -0.4).normalize() * 150f64.to_radians()),
+        &Vector3::new(0.2, -0.1, 3.5),
+    );
+    let far = dir.path().join("far.xyz");
+    let seen = seen_from(whole.transformed(&turned).points(), [0.0; 3]).unwrap();
+    pnlk_io::write_xyz(&far, &pnlk_geom::PointCloud::new(seen)).unwrap();
+    let icp_far = |search: &str| {
+        ok(&[
+            "icp",
+            s(&far),
+            s(&model),
+            "--scan",
+            "--visibility",
+            "mean-depth",
+            "--method",
+            "point-to-plane",
+            "--trim",
+            "0.2",
+            "--max-iter",
+            "3",
+            "--search",
+            search,
+            "--json",
+        ])
+    };
+    let (local, searched) = (icp_far("off"), icp_far("auto"));
+    let e = PoseError::between(&transform(&local), &turned.inverse());
+    assert!(
+        e.rotation_deg > 20.0,
+        "icp --scan --search off: {e:?}: {local}"
+    );
+    let e = PoseError::between(&transform(&searched), &turned.inverse());
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "icp --scan --search auto: {e:?}: {searched}"
+    );
+    let v: serde_json::Value = serde_json::from_str(&searched).unwrap();
+    assert_eq!(v["searched"], true, "{searched}");
+    // Two whole clouds have no search here: a named error.
+    let o = pnlk(&["icp", s(&far), s(&model), "--search", "auto"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--scan"));
 
     let out = ok(&[
         "register",
