@@ -434,12 +434,15 @@ fn scan_to_model_registration_from_the_command_line() {
     let far = dir.path().join("far.xyz");
     let seen = seen_from(whole.transformed(&turned).points(), [0.0; 3]).unwrap();
     pnlk_io::write_xyz(&far, &pnlk_geom::PointCloud::new(seen)).unwrap();
+    // The sensor written with minus signs (the origin still): negative coordinates parse.
     let icp_far = |search: &str| {
         ok(&[
             "icp",
             s(&far),
             s(&model),
             "--scan",
+            "--sensor",
+            "-0.0,0,-0",
             "--visibility",
             "mean-depth",
             "--method",

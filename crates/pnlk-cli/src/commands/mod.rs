@@ -109,7 +109,8 @@ pub struct ScanArgs {
         long,
         value_name = "X,Y,Z",
         value_delimiter = ',',
-        default_value = "0,0,0"
+        default_value = "0,0,0",
+        allow_hyphen_values = true
     )]
     pub sensor: Vec<f64>,
     /// With --scan: the most visibility passes.
