@@ -626,10 +626,10 @@ impl Scene {
 
 /// The visibility loop ([`ScanOptions`]): passes from the start; where they leave the scan
 /// off the model and the search applies, passes from `grid` turned starts too
-/// ([`SEARCH_GRID`], [`ICP_SEARCH_GRID`]), the best by geometry kept; then `finish` on the final visible part (its corrections averaged
-/// over `views` around the sensor, [`FINISH_VIEWS`]), up to `rounds` times (the visible part
-/// taken again after each), while it lays the scan at least as well and moves it by more
-/// than the tolerance.
+/// ([`SEARCH_GRID`], [`ICP_SEARCH_GRID`]), the best by geometry kept; then `finish` on the
+/// final visible part (its corrections averaged over `views` around the sensor,
+/// [`FINISH_VIEWS`]), up to `rounds` times (the visible part taken again after each), while
+/// it lays the scan at least as well and moves it by more than the tolerance.
 fn scan_loop(
     scan: &PointCloud,
     model: &PointCloud,
