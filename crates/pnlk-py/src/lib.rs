@@ -261,9 +261,22 @@ fn icp<'py>(
     template: CloudArg,
     args: IcpArgs,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let (cfg, init) = args.config()?;
+    if let Some(opts) = args.scan_options(args.init.is_some().then_some(init))? {
+        // As `pnlk icp --scan`: at most 5 iterations a visibility pass.
+        let cfg = IcpConfig {
+            max_iterations: cfg.max_iterations.min(5),
+            ..cfg
+        };
+        let scan = source.cloud("scan", args.skip_invalid)?;
+        let model = template.model_cloud(args.skip_invalid, 0)?;
+        let r = py
+            .detach(|| pnlk::scan::icp_scan(&scan, &model, &cfg, &opts))
+            .map_err(errors::geom)?;
+        return scan_dict(py, &r);
+    }
     let source = source.cloud("source", args.skip_invalid)?;
     let template = template.cloud("template", args.skip_invalid)?;
-    let (cfg, init) = args.config()?;
     let start = std::time::Instant::now();
     let (r, checked) = py
         .detach(|| {

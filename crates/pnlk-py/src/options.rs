@@ -153,9 +153,45 @@ pub struct IcpArgs {
     pub tolerance: f64,
     pub brute_force: bool,
     pub skip_invalid: bool,
+    pub scan: bool,
+    pub sensor: [f64; 3],
+    pub passes: usize,
+    pub points: usize,
+    pub visibility: String,
+    pub search: String,
+    pub keep_start: bool,
 }
 
 impl IcpArgs {
+    /// The settings of scan-to-model ICP (`scan=True`) from `init`, as `pnlk icp --scan`
+    /// takes them; `search` other than "off" is refused without `scan`.
+    pub fn scan_options(&self, init: Option<Se3>) -> PyResult<Option<ScanOptions>> {
+        let search = spelled::<SearchMode>("search", &self.search)?;
+        if !self.scan {
+            if search != SearchMode::Off {
+                return Err(errors::setting(
+                    "search",
+                    "turned starts apply to scan-to-model ICP only (scan=True); \
+                     pnlk.register searches two whole clouds",
+                ));
+            }
+            return Ok(None);
+        }
+        if self.sensor.iter().any(|v| !v.is_finite()) {
+            return Err(errors::setting("sensor", "NaN or infinite coordinates"));
+        }
+        Ok(Some(ScanOptions {
+            sensor: self.sensor,
+            passes: self.passes,
+            points: pnlk::scan::points_per_pass(self.points),
+            init,
+            keep_start: self.keep_start,
+            search,
+            visibility: spelled::<pnlk::scan::Visibility>("visibility", &self.visibility)?,
+            ..ScanOptions::default()
+        }))
+    }
+
     /// The ICP settings and the start.
     pub fn config(&self) -> PyResult<(IcpConfig, Se3)> {
         let init = match &self.init {
@@ -205,5 +241,6 @@ pub fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("icp_max_iter", icp.max_iterations)?;
     d.set_item("icp_tolerance", icp.tolerance)?;
     d.set_item("icp_trim", icp.trim)?;
+    d.set_item("scan_points", scan.points)?;
     Ok(d)
 }

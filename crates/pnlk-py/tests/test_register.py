@@ -101,6 +101,33 @@ def test_scan_onto_a_model_equals_the_cli(pnlk_bin, tmp_path):
     assert rot < 5.0 and trans < 0.05, (rot, trans)
 
 
+def test_scan_to_model_icp_with_turned_starts_equals_the_cli(pnlk_bin, tmp_path):
+    # The chair scan of the test above, turned 150°: beyond the visibility passes' basin, so
+    # ICP alone stays far off and its turned starts (search="auto") find it.
+    model = chair(4000, 5)
+    to_sensor = rigid([0.2, 1.0, 0.1], 150.0, [0.3, 0.2, 2.0])
+    seen = apply(to_sensor, chair(3000, 6))
+    depth = np.linalg.norm(seen, axis=1)
+    s = save_xyz(tmp_path / "scan.xyz", seen[depth < depth.mean()])
+    m = save_xyz(tmp_path / "model.xyz", model)
+    flags = dict(method="point-to-plane", trim=0.2, max_iter=3, visibility="mean-depth")
+    local = pnlk.icp(s, m, scan=True, **flags)
+    found = pnlk.icp(s, m, scan=True, search="auto", **flags)
+    assert isinstance(found, pnlk.ScanRegistration) and found.searched and not local.searched
+    truth = np.linalg.inv(to_sensor)
+    assert pose_error(local.transform, truth)[0] > 20.0
+    rot, trans = pose_error(found.transform, truth)
+    assert rot < 2.0 and trans < 0.05, (rot, trans)
+    cli = cli_json(
+        pnlk_bin, "icp", s, m, "--scan", "--search", "auto", "--method", "point-to-plane",
+        "--trim", 0.2, "--max-iter", 3, "--visibility", "mean-depth",
+    )
+    assert np.abs(found.transform - np.array(cli["transform"])).max() < 1e-6
+    assert found.passes == cli["passes"] and cli["searched"]
+    with pytest.raises(ValueError, match="scan=True"):
+        pnlk.icp(s, m, search="auto")
+
+
 def test_a_registration_that_would_end_worse_keeps_its_start():
     # The source already lies on the template; a loop with a useless Jacobian walks away.
     source, template = chair(1500, 6), chair(1500, 5)

@@ -107,7 +107,8 @@ class Registration:
 
 @dataclass(frozen=True, eq=False)
 class ScanRegistration:
-    """The result of :func:`register` with ``scan=True`` (a partial scan onto a whole model).
+    """The result of :func:`register` or :func:`icp` with ``scan=True`` (a partial scan onto a
+    whole model).
 
     ``transform`` maps the scan onto the model; ``passes`` counts the visibility passes,
     ``visible`` the model points the sensor sees at the estimate; ``residual`` is the last
@@ -229,6 +230,13 @@ def _model(model: ModelLike, default: str = "built-in") -> Model:
     raise TypeError(f"model: a pnlk.Model, a path or None, not {type(model).__name__}")
 
 
+def _sensor(value: Any) -> list:
+    sensor = np.asarray(value, dtype=np.float64).reshape(-1)
+    if sensor.shape != (3,):
+        raise ValueError(f"sensor: {value!r}; three coordinates (x, y, z) are needed")
+    return [float(v) for v in sensor]
+
+
 def _register_args(**kw: Any) -> Dict[str, Any]:
     for name in (
         "points", "seed", "max_iter", "refine_max_iter", "refine_points", "passes", "search_grid"
@@ -239,10 +247,7 @@ def _register_args(**kw: Any) -> Dict[str, Any]:
     kw["refine_max_distance"] = _number(
         "refine_max_distance", kw["refine_max_distance"], optional=True
     )
-    sensor = np.asarray(kw["sensor"], dtype=np.float64).reshape(-1)
-    if sensor.shape != (3,):
-        raise ValueError(f"sensor: {kw['sensor']!r}; three coordinates (x, y, z) are needed")
-    kw["sensor"] = [float(v) for v in sensor]
+    kw["sensor"] = _sensor(kw["sensor"])
     for name in ("trajectory", "scan", "skip_invalid", "keep_start"):
         kw[name] = bool(kw[name])
     return kw
@@ -376,14 +381,29 @@ def icp(
     tolerance: float = _D["icp_tolerance"],
     brute_force: bool = False,
     skip_invalid: bool = False,
-) -> IcpResult:
+    scan: bool = False,
+    sensor: Sequence[float] = (0.0, 0.0, 0.0),
+    passes: int = _D["passes"],
+    points: int = _D["scan_points"],
+    visibility: str = _D["visibility"],
+    search: str = "off",
+    keep_start: bool = True,
+) -> Union[IcpResult, ScanRegistration]:
     """Registers ``source`` onto ``template`` with ICP (``pnlk icp``), from ``init``.
 
     ``method``: ``"point-to-plane"`` (template normals, estimated by PCA over 20 neighbours
-    when a file has none) or ``"point-to-point"`` (Besl–McKay). ``init``: a 4×4 rigid
-    transform (source → template) or a result whose ``transform`` to start from; default
-    the identity. ``max_distance`` ignores pairs farther apart (the clouds' units), ``trim``
-    drops that fraction of the worst pairs every iteration (0–0.9).
+    when a file has none), ``"point-to-point"`` (Besl–McKay) or ``"gicp"``. ``init``: a 4×4
+    rigid transform (source → template) or a result whose ``transform`` to start from;
+    default the identity. ``max_distance`` ignores pairs farther apart (the clouds' units),
+    ``trim`` drops that fraction of the worst pairs every iteration (0–0.9).
+
+    ``scan=True`` is ``pnlk icp --scan``: ``source`` a partial scan in the sensor's frame
+    (the sensor at ``sensor``), ``template`` a model of the whole object (a mesh file is
+    sampled densely); each of at most ``passes`` visibility passes (``points`` per pass,
+    ``visibility`` as in :func:`register`) runs up to ``min(max_iter, 5)`` iterations, and
+    ``search="auto"`` (or ``"full"``) adds turned starts where the passes from the start
+    leave the scan off the model (the default ``"off"``: the paper's local ICP). Partial
+    overlap wants ``trim`` (0.2). Returns a :class:`ScanRegistration`.
 
     >>> r = pnlk.icp(source, template, init=pnlk.register(source, template))
     >>> r.transform, r.fitness, r.rmse
@@ -402,9 +422,17 @@ def icp(
         "tolerance": _number("tolerance", tolerance),
         "brute_force": bool(brute_force),
         "skip_invalid": bool(skip_invalid),
+        "scan": bool(scan),
+        "sensor": _sensor(sensor),
+        "passes": _count("passes", passes),
+        "points": _count("points", points),
+        "visibility": visibility,
+        "search": search,
+        "keep_start": bool(keep_start),
     }
-    d = _pnlk.icp(_cloud(source, "source"), _cloud(template, "template"), args)
-    return IcpResult._from(d)
+    what = ("scan", "model") if scan else ("source", "template")
+    d = _pnlk.icp(_cloud(source, what[0]), _cloud(template, what[1]), args)
+    return ScanRegistration._from(d) if scan else IcpResult._from(d)
 
 
 def read(path: Union[str, "os.PathLike[str]"], *, skip_invalid: bool = False) -> PointData:
