@@ -403,21 +403,27 @@ fn scan_to_model_registration_from_the_command_line() {
     pnlk_io::write_xyz(&scan, &pnlk_geom::PointCloud::new(seen)).unwrap();
     let truth = to_scan.inverse();
 
-    let out = ok(&[
-        "icp",
-        s(&scan),
-        s(&model),
-        "--scan",
-        "--visibility",
-        "mean-depth",
-        "--method",
-        "point-to-plane",
-        "--trim",
-        "0.2",
-        "--max-iter",
-        "3",
-        "--json",
-    ]);
+    // `icp --scan` as `eval partial` runs it: trimmed point-to-plane, 3 iterations a pass.
+    let icp_scan = |scan: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "icp",
+            s(scan),
+            s(&model),
+            "--scan",
+            "--visibility",
+            "mean-depth",
+            "--method",
+            "point-to-plane",
+            "--trim",
+            "0.2",
+            "--max-iter",
+            "3",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args)
+    };
+    let out = icp_scan(&scan, &[]);
     let e = PoseError::between(&transform(&out), &truth);
     assert!(
         e.rotation_deg < 1.0 && e.translation < 0.02,
@@ -435,27 +441,7 @@ fn scan_to_model_registration_from_the_command_line() {
     let seen = seen_from(whole.transformed(&turned).points(), [0.0; 3]).unwrap();
     pnlk_io::write_xyz(&far, &pnlk_geom::PointCloud::new(seen)).unwrap();
     // The sensor written with minus signs (the origin still): negative coordinates parse.
-    let icp_far = |search: &str| {
-        ok(&[
-            "icp",
-            s(&far),
-            s(&model),
-            "--scan",
-            "--sensor",
-            "-0.0,0,-0",
-            "--visibility",
-            "mean-depth",
-            "--method",
-            "point-to-plane",
-            "--trim",
-            "0.2",
-            "--max-iter",
-            "3",
-            "--search",
-            search,
-            "--json",
-        ])
-    };
+    let icp_far = |search| icp_scan(&far, &["--sensor", "-0.0,0,-0", "--search", search]);
     let (local, searched) = (icp_far("off"), icp_far("auto"));
     let e = PoseError::between(&transform(&local), &turned.inverse());
     assert!(
