@@ -183,7 +183,7 @@ impl IcpArgs {
         Ok(Some(ScanOptions {
             sensor: self.sensor,
             passes: self.passes,
-            points: pnlk::scan::points_per_pass(self.points),
+            points: self.points,
             init,
             keep_start: self.keep_start,
             search,
