@@ -7,8 +7,9 @@ sensor was, the true transform) to OUT/pairs/; this script registers each with O
 point-to-plane ICP and small_gicp's GICP (both from the centroid alignment, as pnlk's
 two-cloud ICP row starts) and with Open3D's FPFH + RANSAC + point-to-plane ICP (global, no
 start), and prints per group the success by 5° / 0.01 at each angle beside pnlk's methods read
-from OUT/trials.csv. The peers are not dependencies of pnlk: use a throwaway virtual
-environment.
+from OUT/trials.csv. Open3D's RANSAC draws differ from run to run (seeded or not: its
+threads), so that row varies by a few pairs. The peers are not dependencies of pnlk: use a
+throwaway virtual environment.
 
     cargo build --release
     target/release/pnlk eval partial --trials 20 --shapes 2 \
@@ -25,14 +26,11 @@ import numpy as np
 import open3d as o3d
 import small_gicp
 
+import compare_global  # this folder: the whole-shape comparison, whose helpers these reuse
+
 GROUPS = ["unseen", "modelnet40 seen", "modelnet40 unseen", "seen"]
 # pnlk's test pairs: shapes and categories training never saw, and ModelNet (the paper's).
 TEST_GROUPS = GROUPS[:3]
-
-
-def rotation_deg(a, b):
-    r = a[:3, :3].T @ b[:3, :3]
-    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))))
 
 
 def cloud(points):
@@ -66,22 +64,8 @@ def gicp(scan, model, extent):
 
 
 def fpfh_ransac_icp(scan, model, extent):
-    """Open3D's global registration pipeline (its tutorial's settings, scaled to the shape)."""
-    voxel = 0.03 * extent
-    s, t = cloud(scan), cloud(model)
-    feats = []
-    for c in (s, t):
-        c.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
-        feats.append(o3d.pipelines.registration.compute_fpfh_feature(
-            c, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100)))
-    dist = 1.5 * voxel
-    reg = o3d.pipelines.registration
-    g = reg.registration_ransac_based_on_feature_matching(
-        s, t, feats[0], feats[1], True, dist, reg.TransformationEstimationPointToPoint(False), 3,
-        [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(dist)],
-        reg.RANSACConvergenceCriteria(100000, 0.999))
-    r = reg.registration_icp(s, t, dist, g.transformation, reg.TransformationEstimationPointToPlane())
-    return np.asarray(r.transformation)
+    """Open3D's global registration pipeline, as scripts/compare_global.py runs it."""
+    return np.asarray(compare_global.fpfh_ransac_icp(cloud(scan), cloud(model), extent)[0])
 
 
 PEERS = [
@@ -119,7 +103,7 @@ def main():
             start = time.perf_counter()
             g = method(scan, model, extent)
             secs[name].append(time.perf_counter() - start)
-            good = (rotation_deg(g, truth) < a.max_rotation_deg
+            good = (compare_global.rotation_deg(g, truth) < a.max_rotation_deg
                     and np.linalg.norm(g[:3, 3] - truth[:3, 3]) < a.max_translation)
             ok[(name,) + key].append(good)
         if sys.stderr.isatty():
