@@ -17,6 +17,7 @@
 //!   few spacings of the nearest point of its cell. Written here rather than taken from a
 //!   renderer: it needs no mesh, and a pass costs a few hundred microseconds where the hull's
 //!   costs about a hundred milliseconds on 4000 points.
+//! - [`shared_part`]: what two samples of one surface cut at different edges both hold.
 //!
 //! Masks keep the cloud's coordinates: the sensor position only decides which points count.
 
@@ -207,13 +208,17 @@ pub fn views_around(
 /// The points of `points` a sensor at `sensor` sees under the paper's model
 /// ([`depth_mask`]).
 pub fn seen_from(points: &[[f32; 3]], sensor: [f64; 3]) -> Result<Vec<[f32; 3]>, GeomError> {
-    let mask = depth_mask(points, sensor)?;
-    Ok(points
+    Ok(masked(points, &depth_mask(points, sensor)?))
+}
+
+/// The points whose mask entry is true.
+pub fn masked(points: &[[f32; 3]], mask: &[bool]) -> Vec<[f32; 3]> {
+    points
         .iter()
-        .zip(&mask)
+        .zip(mask)
         .filter(|(_, m)| **m)
         .map(|(p, _)| *p)
-        .collect())
+        .collect()
 }
 
 /// How far a cloud reaches in depth seen from `sensor`: its farthest point's distance from
@@ -250,6 +255,30 @@ pub fn seen_within(
         .filter(|(_, d)| **d - near <= span)
         .map(|(p, _)| *p)
         .collect())
+}
+
+/// Where two samples of a surface overlap: for each point of `a` and of `b`, whether the
+/// other cloud has a point within `factor` × the gap between them, the larger of the two
+/// median distances from a point of one to the nearest point of the other. Two views of an
+/// object cut at different edges (a scan and the model's part a sensor sees at an estimate)
+/// then keep what both hold; the gap follows the clouds' spacing and noise, and where they
+/// lie apart it widens, so a rough estimate keeps nearly all.
+pub fn shared_part(
+    a: &[[f32; 3]],
+    b: &[[f32; 3]],
+    factor: f64,
+) -> Result<(Vec<bool>, Vec<bool>), GeomError> {
+    use crate::knn::{NearestNeighbors, median, nearest_distances};
+    if !(factor > 0.0 && factor.is_finite()) {
+        return Err(GeomError::InvalidParameter(format!(
+            "the shared part's factor must be positive and finite (got {factor})"
+        )));
+    }
+    let (ta, tb) = (NearestNeighbors::new(a)?, NearestNeighbors::new(b)?);
+    let (da, db) = (nearest_distances(&tb, a), nearest_distances(&ta, b));
+    let gap = median(&da).unwrap_or(0.0).max(median(&db).unwrap_or(0.0)) as f64;
+    let keep = |d: &[f32]| d.iter().map(|&d| d as f64 <= factor * gap).collect();
+    Ok((keep(&da), keep(&db)))
 }
 
 /// [`depth_buffer`]'s cell width, in neighbour spacings at the cloud's mean depth: wide

@@ -4,7 +4,8 @@ use nalgebra::Vector3;
 use pnlk_geom::knn::{NearestNeighbors, median};
 use pnlk_geom::partial::{
     SENSOR_SHIFT, depth_buffer, depth_mask, depth_span, hidden_point_removal,
-    hidden_point_removal_with, seen_from, seen_within, views_around, visibility_mask,
+    hidden_point_removal_with, masked, seen_from, seen_within, shared_part, views_around,
+    visibility_mask,
 };
 use pnlk_geom::perturb::{TestPerturbation, training_twist};
 use pnlk_geom::{GeomError, PointCloud, Se3, Spread, rng, shapes};
@@ -570,4 +571,37 @@ fn a_cut_matched_to_a_scan_ends_where_the_scan_ends() {
     assert!(seen_within(b.points(), sensor, f64::NAN).is_err());
     assert!(seen_within(&[], sensor, 0.5).is_err());
     assert!(depth_span(&[], sensor).is_err());
+}
+
+#[test]
+fn shared_part_keeps_what_both_samples_hold() {
+    // Two grids on the plane z = 0 (step 0.02), a on x in [0, 1] and b on x in [0.31, 1.31]
+    // offset by half a step in x and y: where both lie, each point's nearest in the other is
+    // 0.0141 away (the gap); a point one step beyond the other's edge is 0.0316 away.
+    let grid = |x0: f32| -> Vec<[f32; 3]> {
+        (0..51)
+            .flat_map(|i| (0..51).map(move |j| [x0 + 0.02 * i as f32, 0.02 * j as f32, 0.0]))
+            .collect()
+    };
+    let a = grid(0.0);
+    let b: Vec<[f32; 3]> = grid(0.31).iter().map(|p| [p[0], p[1] + 0.01, 0.0]).collect();
+    let (in_a, in_b) = shared_part(&a, &b, 2.0).unwrap();
+    for (p, kept) in a.iter().zip(&in_a) {
+        assert_eq!(*kept, p[0] > 0.295, "a's point at x = {}", p[0]);
+    }
+    for (p, kept) in b.iter().zip(&in_b) {
+        assert_eq!(*kept, p[0] < 1.015, "b's point at x = {}", p[0]);
+    }
+    assert_eq!(masked(&a, &in_a).len(), 36 * 51);
+    assert_eq!(masked(&b, &in_b).len(), 36 * 51);
+    // Lifted 0.2 off the plane (an estimate far off), the gap widens and b keeps every point.
+    let lifted: Vec<[f32; 3]> = b.iter().map(|p| [p[0], p[1], 0.2]).collect();
+    let (_, in_lifted) = shared_part(&a, &lifted, 2.0).unwrap();
+    assert!(in_lifted.iter().all(|k| *k));
+    // Bad factors and empty clouds are named errors.
+    for f in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(shared_part(&a, &b, f).is_err(), "factor {f}");
+    }
+    assert!(shared_part(&[], &b, 2.0).is_err());
+    assert!(shared_part(&a, &[], 2.0).is_err());
 }
