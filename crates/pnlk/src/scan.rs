@@ -299,13 +299,16 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
 /// ten raw Stanford bunny scans all ended within 1.96° against 4.19° (1.5: 1.32°, 3: 1.72°).
 pub const SHARED_PART_FACTOR: f64 = 2.0;
 
+/// Points of a cloud in the scaled units of the passes.
+type Points = Vec<[f32; 3]>;
+
 /// The part of the model's visible points and of the moved scan that both hold
 /// ([`SHARED_PART_FACTOR`]); both whole where either part would keep fewer than
 /// [`MIN_SCAN_POINTS`].
 fn shared(
     visible: &[[f32; 3]],
     moved: &[[f32; 3]],
-) -> Result<(Vec<[f32; 3]>, Vec<[f32; 3]>), GeomError> {
+) -> Result<(Points, Points), GeomError> {
     let (in_visible, in_moved) = shared_part(visible, moved, SHARED_PART_FACTOR)?;
     let (v, m) = (masked(visible, &in_visible), masked(moved, &in_moved));
     Ok(if v.len() < MIN_SCAN_POINTS || m.len() < MIN_SCAN_POINTS {
