@@ -619,7 +619,8 @@ fn raw_bunny_scans_land_on_the_model_from_their_scanner_frames() {
     let model = shared.join("data/stanford_bunny/reconstruction/bun_zipper_res2.ply");
     let poses = pnlk_io::poses::read_stanford_conf(&data.join("bun.conf")).unwrap();
     // The two scans that the bf16 last layer left 125° and 20° off (they start 146° and 34°
-    // from their poses); in f32, `auto`'s arithmetic with --scan, both land within 4.2°.
+    // from their poses); in f32, `auto`'s arithmetic with --scan, both land within 1.2° (4.2°
+    // before the last loop took the shared part, `pnlk::scan::SHARED_PART_FACTOR`).
     for name in ["ear_back.ply", "bun045.ply"] {
         let truth = poses.iter().find(|p| p.file == name).unwrap().scan_to_world;
         let out = ok(&[
@@ -632,6 +633,6 @@ fn raw_bunny_scans_land_on_the_model_from_their_scanner_frames() {
             "--json",
         ]);
         let e = PoseError::between(&transform(&out), &truth);
-        assert!(e.rotation_deg < 6.0, "{name}: {e:?}: {out}");
+        assert!(e.rotation_deg < 3.0, "{name}: {e:?}: {out}");
     }
 }

@@ -584,7 +584,10 @@ fn shared_part_keeps_what_both_samples_hold() {
             .collect()
     };
     let a = grid(0.0);
-    let b: Vec<[f32; 3]> = grid(0.31).iter().map(|p| [p[0], p[1] + 0.01, 0.0]).collect();
+    let b: Vec<[f32; 3]> = grid(0.31)
+        .iter()
+        .map(|p| [p[0], p[1] + 0.01, 0.0])
+        .collect();
     let (in_a, in_b) = shared_part(&a, &b, 2.0).unwrap();
     for (p, kept) in a.iter().zip(&in_a) {
         assert_eq!(*kept, p[0] > 0.295, "a's point at x = {}", p[0]);

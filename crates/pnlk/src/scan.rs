@@ -293,10 +293,11 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
 /// estimate end at edges that differ (where the cut falls on two samples, where the estimate
 /// puts the sensor, a real scan's own reach): what only one of them holds pulls the features
 /// apart, and the loop's answer sits off the truth by 1–2° and 0.01–0.02 on many pairs. In
-/// `pnlk eval partial` (the saved pairs of two draws, 0°–60°, 180 test pairs each) PointNetLK
-/// alone placed 158 and 150 against 153 and 136 with the whole parts (the ModelNet meshes 109
-/// and 107 of 120 against 109 and 96); 1.5 placed 156 and 154, 3 placed 156 and 141. On the
-/// ten raw Stanford bunny scans all ended within 1.96° against 4.19° (1.5: 1.32°, 3: 1.72°).
+/// `pnlk eval partial` PointNetLK alone placed 200, 197 and 200 of three draws' 240 test pairs
+/// against 195, 183 and 196 with the whole parts (the ModelNet meshes to 60°: 91%, 89%, 94%
+/// against 91%, 80%, 90%), and the ten raw Stanford bunny scans all within 1.96° against
+/// 4.19°, in 0.91× the time. On the first two draws' pairs at 0°–60° (180 a draw) 2 placed 158
+/// and 150, 1.5 placed 156 and 154, 3 placed 156 and 141 (the bunny scans: 1.96°, 1.32°, 1.72°).
 pub const SHARED_PART_FACTOR: f64 = 2.0;
 
 /// Points of a cloud in the scaled units of the passes.
@@ -305,10 +306,7 @@ type Points = Vec<[f32; 3]>;
 /// The part of the model's visible points and of the moved scan that both hold
 /// ([`SHARED_PART_FACTOR`]); both whole where either part would keep fewer than
 /// [`MIN_SCAN_POINTS`].
-fn shared(
-    visible: &[[f32; 3]],
-    moved: &[[f32; 3]],
-) -> Result<(Points, Points), GeomError> {
+fn shared(visible: &[[f32; 3]], moved: &[[f32; 3]]) -> Result<(Points, Points), GeomError> {
     let (in_visible, in_moved) = shared_part(visible, moved, SHARED_PART_FACTOR)?;
     let (v, m) = (masked(visible, &in_visible), masked(moved, &in_moved));
     Ok(if v.len() < MIN_SCAN_POINTS || m.len() < MIN_SCAN_POINTS {
