@@ -226,8 +226,9 @@ impl ScanRegistration {
 
 /// Registers `scan` onto `model` with PointNetLK, `updates` updates of the loop `lk` per
 /// visibility pass, and once the passes end the whole loop `lk` (its directions and turned
-/// frames, as [`crate::register::register`] runs it) between the scan and the model's
-/// visible part, up to [`FINISH_ROUNDS`] times. The frames there placed 166 of `pnlk eval
+/// frames, as [`crate::register::register`] runs it) between the parts of the scan and of the
+/// model's visible part that both hold ([`SHARED_PART_FACTOR`]), up to [`FINISH_ROUNDS`]
+/// times. The frames there placed 166 of `pnlk eval
 /// partial`'s 240 ModelNet and unseen-family pairs at 0°–90° against 157 in the scan's own
 /// frame (one round each), at 1.15× the time.
 pub fn register_scan<F: FeatureExtractor + ?Sized>(
