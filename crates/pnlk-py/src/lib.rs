@@ -263,9 +263,11 @@ fn icp<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (cfg, init) = args.config()?;
     if let Some(opts) = args.scan_options(args.init.is_some().then_some(init))? {
-        // As `pnlk icp --scan`: at most 5 iterations a visibility pass.
+        // As `pnlk icp --scan`.
         let cfg = IcpConfig {
-            max_iterations: cfg.max_iterations.min(5),
+            max_iterations: cfg
+                .max_iterations
+                .min(pnlk::scan::MAX_ICP_ITERATIONS_PER_PASS),
             ..cfg
         };
         let scan = source.cloud("scan", args.skip_invalid)?;

@@ -256,7 +256,7 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
         }
     };
     let whole_loop = |visible: &[[f32; 3]], _: &[[f32; 3]], moved: &[[f32; 3]]| {
-        let (visible, moved) = &shared(visible, moved)?;
+        let (visible, moved) = shared(visible, moved)?;
         let o = crate::register::RegisterOptions {
             lk: *lk,
             points: 0,
@@ -267,12 +267,7 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
             },
             ..Default::default()
         };
-        let r = crate::register::register(
-            net,
-            &PointCloud::new(moved.to_vec()),
-            &PointCloud::new(visible.to_vec()),
-            &o,
-        )?;
+        let r = crate::register::register(net, &moved, &visible, &o)?;
         Ok((r.transform, r.lk.residual))
     };
     let views = match opts.visibility {
@@ -301,21 +296,25 @@ pub fn register_scan<F: FeatureExtractor + ?Sized>(
 /// and 150, 1.5 placed 156 and 154, 3 placed 156 and 141 (the bunny scans: 1.96°, 1.32°, 1.72°).
 pub const SHARED_PART_FACTOR: f64 = 2.0;
 
-/// Points of a cloud in the scaled units of the passes.
-type Points = Vec<[f32; 3]>;
-
 /// The part of the model's visible points and of the moved scan that both hold
-/// ([`SHARED_PART_FACTOR`]); both whole where either part would keep fewer than
+/// ([`SHARED_PART_FACTOR`]), as clouds; both whole where either part would keep fewer than
 /// [`MIN_SCAN_POINTS`].
-fn shared(visible: &[[f32; 3]], moved: &[[f32; 3]]) -> Result<(Points, Points), GeomError> {
+fn shared(visible: &[[f32; 3]], moved: &[[f32; 3]]) -> Result<(PointCloud, PointCloud), GeomError> {
     let (in_visible, in_moved) = shared_part(visible, moved, SHARED_PART_FACTOR)?;
     let (v, m) = (masked(visible, &in_visible), masked(moved, &in_moved));
     Ok(if v.len() < MIN_SCAN_POINTS || m.len() < MIN_SCAN_POINTS {
-        (visible.to_vec(), moved.to_vec())
+        (
+            PointCloud::new(visible.to_vec()),
+            PointCloud::new(moved.to_vec()),
+        )
     } else {
-        (v, m)
+        (PointCloud::new(v), PointCloud::new(m))
     })
 }
+
+/// The most ICP iterations a visibility pass of `pnlk icp --scan` (and Python's
+/// `icp(scan=True)`) runs, whatever `--max-iter` asks.
+pub const MAX_ICP_ITERATIONS_PER_PASS: usize = 5;
 
 /// Registers `scan` onto `model` with ICP, `cfg.max_iterations` iterations per visibility
 /// pass (its `max_distance` in the clouds' units).

@@ -115,7 +115,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             keep_start: !a.no_keep_start,
             ..a.scan.options(a.points, 0, init, a.search)?
         };
-        let cfg = a.icp.config(a.max_iter.min(5));
+        let cfg = a
+            .icp
+            .config(a.max_iter.min(pnlk::scan::MAX_ICP_ITERATIONS_PER_PASS));
         let r = pnlk::scan::icp_scan(&source, &model, &cfg, &opts).map_err(|e| {
             anyhow::anyhow!(
                 "cannot register the scan {} onto the model {}: {e}",
