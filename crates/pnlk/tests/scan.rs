@@ -125,6 +125,7 @@ fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
         !r.searched && e.rotation_deg > 20.0,
         "{e:?}: local passes alone"
     );
+    let turned = r;
     let r = icp_scan(&scan, &model, &cfg, &mean_depth()).unwrap();
     let e = PoseError::between(&r.transform, &truth);
     assert!(
@@ -136,6 +137,17 @@ fn turned_starts_find_a_scan_turned_beyond_the_passes_basin() {
         "{e:?} with turned starts"
     );
     assert!(r.fit.solved(), "{:?}", r.fit);
+    // `--refine icp` from a result turned over (here the local passes') searches from the
+    // start as the options ask, so it ends no worse than searched ICP alone.
+    let refined = pnlk::scan::refine_scan(&scan, &model, &turned, &cfg, &mean_depth()).unwrap();
+    let e = PoseError::between(&refined.transform, &truth);
+    assert!(
+        e.rotation_deg < 1.0 && e.translation < 0.02,
+        "{e:?} refined from a turned result"
+    );
+    let refined = pnlk::scan::refine_scan(&scan, &model, &turned, &cfg, &local).unwrap();
+    let e = PoseError::between(&refined.transform, &truth);
+    assert!(e.rotation_deg > 20.0, "{e:?} refined without the search");
     // PointNetLK's loop (which searches the same way where its passes fail) finds the basin;
     // the last few hundredths of translation are what `--refine icp` is for (on this pair
     // 0.54° / 0.031 in f32, 1.0° / 0.054 in bf16: the scan loop's sampling noise, which

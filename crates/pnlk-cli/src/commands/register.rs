@@ -90,8 +90,10 @@ pub struct Args {
     #[arg(long)]
     trajectory: bool,
     /// Refine the PointNetLK result: `icp` runs ICP from it (on a whole shape, also from its
-    /// half turns, in case a nearly symmetric shape ended turned over); "transform" is then
-    /// the refined one and the JSON gives each stage under "stages".
+    /// half turns, in case a nearly symmetric shape ended turned over; with --scan, also
+    /// `icp --scan` from the start, with its turned starts as --search asks), keeping the
+    /// one that lays the source best; "transform" is then the refined one and the JSON gives
+    /// each stage under "stages".
     #[arg(long, value_name = "icp")]
     refine: Option<Refine>,
     /// The refinement's ICP error.

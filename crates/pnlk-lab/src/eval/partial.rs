@@ -66,7 +66,8 @@ pub enum PartialMethod<'a> {
     /// PointNetLK on the two clouds as they are (`register`, both ways).
     Lk(&'a dyn FeatureExtractor, LkConfig),
     /// PointNetLK with visibility passes (turned starts where the start fails), then (when
-    /// `true`) trimmed ICP passes from its result.
+    /// `true`) `--refine icp`: trimmed ICP passes from its result and, with turned starts,
+    /// from the start, the best kept ([`pnlk::scan::refine_scan`]).
     ScanLk(&'a dyn FeatureExtractor, LkConfig, bool),
 }
 
@@ -325,7 +326,8 @@ the sample's centre in a random direction), rotated by the angle about a random 
 {} trials per cell. Methods: point-to-plane ICP (50 iterations) from the centroid alignment; the same with visibility passes \
 (3 trimmed iterations a pass, 20% trimmed); PointNetLK on the two clouds (10 updates, both ways); PointNetLK with visibility \
 passes (one update a pass, at most {} passes, then the whole loop on the part of the scan and of the model's visible part \
-that both hold), alone and followed by the ICP passes. Scan-to-model methods are told where \
+that both hold), alone and followed by the ICP passes (from its result, and searched from the start as the ICP row; the \
+one that lays the scan on the model best is kept). Scan-to-model methods are told where \
 the sensor was. PointNetLK's loop: {}. ADD-S here is that of the object's pose: the whole template (the model) placed in the \
 scan's frame by the inverse of the estimate, against the shape's dense 10 000-point sample placed by the truth (a scan's own \
 points would count a half-bottle turned about its axis as a miss).",
