@@ -317,6 +317,8 @@ def register(
     ``visibility`` is ``--visibility``: ``"surface"`` (the surface facing the sensor, what a
     real scan holds) or ``"mean-depth"`` (the paper's model, for scans cut that way). The
     default model is then the built-in partial-view one (``Model.builtin("partial")``).
+    With ``refine="icp"`` ICP passes run from the result and, as :func:`icp` with
+    ``scan=True`` and ``search``, from the start; the one that lays the scan best is kept.
     Returns a :class:`ScanRegistration`.
 
     Raises ``ValueError`` for a bad array or setting (wrong shape or dtype, NaN, too few
