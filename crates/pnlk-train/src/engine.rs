@@ -57,9 +57,13 @@ impl BurnEngine {
         s: &TrainLkSettings,
         device: &Device,
     ) -> Result<Self, TrainError> {
-        if s.translation_weight != 1.0 || s.feature_weight != 1.0 || s.pose_norm {
+        if s.translation_weight != 1.0
+            || s.feature_weight != 1.0
+            || s.pose_norm
+            || s.truth_feature_weight != 0.0
+        {
             return Err(TrainError::Settings(
-                "the burn engine trains the reference loss: translation_weight and feature_weight must be 1 and pose_norm false (the fused engine has them)".into(),
+                "the burn engine trains the reference loss: translation_weight and feature_weight must be 1, truth_feature_weight 0 and pose_norm false (the fused engine has them)".into(),
             ));
         }
         let adam = AdamConfig::new().with_grad_clipping(
@@ -173,6 +177,7 @@ impl FusedEngine {
                 feature_weight: s.feature_weight,
                 translation_weight: s.translation_weight,
                 pose_norm: s.pose_norm,
+                truth_feature_weight: s.truth_feature_weight,
             },
             clip: s.clip_norm,
         })

@@ -133,6 +133,11 @@ pub struct TrainLkSettings {
     /// The weight of the feature term in the loss (the reference: 1).
     #[config(default = 1.0)]
     pub feature_weight: f64,
+    /// The weight of a feature term at the truth, `φ(G_gt·source) − φ(template)` (scaled as
+    /// the feature term is; 0: off; fused engine). The reference's feature term is taken at
+    /// the loop's estimate.
+    #[config(default = 0.0)]
+    pub truth_feature_weight: f64,
     /// The weight of the translation part of the pose term (the reference: 1; fused engine).
     #[config(default = 1.0)]
     pub translation_weight: f64,

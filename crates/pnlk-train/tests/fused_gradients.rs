@@ -106,6 +106,8 @@ fn check_it(pooling: Pooling, detach: bool, iterations: usize, pose_norm: bool) 
         feature_weight: 0.01,
         translation_weight: 3.0,
         pose_norm,
+        // The truth term too, so that its reverse pass is checked against differences.
+        truth_feature_weight: 0.02,
     };
     let out = lk_step(&mlp, &pairs, &cfg).unwrap();
     assert!(out.loss.iter().all(|v| v.is_finite()));
@@ -199,6 +201,7 @@ fn detached_jacobian_gives_a_different_gradient() {
         feature_weight: 1.0,
         translation_weight: 1.0,
         pose_norm: false,
+        truth_feature_weight: 0.0,
     };
     let full = lk_step(&mlp, &pairs, &cfg).unwrap();
     cfg.detach_jacobian = true;
@@ -372,6 +375,7 @@ fn a_batch_of_clouds_of_different_sizes_is_the_mean_of_its_pairs() {
             feature_weight: 1.0,
             translation_weight: 1.0,
             pose_norm: false,
+            truth_feature_weight: 0.0,
         };
         let both = lk_step(&mlp, &[pair(0), pair(1)], &cfg).unwrap();
         let one = [

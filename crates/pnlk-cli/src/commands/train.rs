@@ -109,6 +109,9 @@ pub struct LkArgs {
     /// Override: the weight of the feature term.
     #[arg(long)]
     feature_weight: Option<f64>,
+    /// Override: the weight of a feature term at the truth (0: off).
+    #[arg(long)]
+    truth_feature_weight: Option<f64>,
     /// Override: the weight of the translation part of the pose term.
     #[arg(long)]
     translation_weight: Option<f64>,
@@ -280,6 +283,9 @@ fn lk(a: LkArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.feature_weight {
         s.feature_weight = v;
+    }
+    if let Some(v) = a.truth_feature_weight {
+        s.truth_feature_weight = v;
     }
     if let Some(v) = a.translation_weight {
         s.translation_weight = v;

@@ -44,11 +44,14 @@ pub struct StepConfig {
     /// of its square (the reference code's): every pair's gradient then has the same size, so
     /// the small errors near the success threshold weigh as much as the gross failures.
     pub pose_norm: bool,
+    /// The weight of a feature term at the truth, `φ(G_gt·source) − φ(template)` (scaled as
+    /// the feature term is; 0: off). The reference's feature term is taken at the estimate.
+    pub truth_feature_weight: f64,
 }
 
 /// The loss of a batch and its gradient.
 pub struct StepOutput {
-    /// Total loss, feature term, pose term.
+    /// Total loss, feature terms (at the estimate, and at the truth when weighted), pose term.
     pub loss: [f64; 3],
     /// d loss / d parameters.
     pub grads: MlpGrads,
@@ -326,14 +329,40 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
     } else {
         cfg.feature_weight
     };
-    let feat_loss = rs
+    let mut feat_loss = rs
         .last()
         .map(|r| r.iter().map(|v| v.norm_squared()).sum::<f64>() * feat_scale)
         .unwrap_or(0.0);
-    // Reverse.
     let mut grads = MlpGrads::zeros(mlp);
-    let mut p_bar: Vec<DMatrix<f64>> = vec![DMatrix::zeros(6, k); b];
     let mut f0_bar = vec![0f64; b * k];
+    if cfg.truth_feature_weight > 0.0 {
+        // The centred source at the truth: t0 · g · t1 = igt⁻¹.
+        let truth_scale = if cfg.normalise_features {
+            cfg.truth_feature_weight / (b * k) as f64
+        } else {
+            cfg.truth_feature_weight
+        };
+        let at_truth: Vec<Vec<[f32; 3]>> = (0..b)
+            .map(|p| {
+                let g = translation(m0[p].map(|v| -v))
+                    * m4(&pairs[p].igt.inverse())
+                    * translation(m1[p]);
+                apply(&g, &q1[p])
+            })
+            .collect();
+        let refs: Vec<&[[f32; 3]]> = at_truth.iter().map(|v| v.as_slice()).collect();
+        let ft = features(&net, &refs);
+        let mut ft_bar = vec![0f64; b * k];
+        for i in 0..b * k {
+            let r = ft.f[i] as f64 - f0.f[i] as f64;
+            feat_loss += r * r * truth_scale;
+            ft_bar[i] = 2.0 * truth_scale * r;
+            f0_bar[i] -= ft_bar[i];
+        }
+        backprop(mlp, &refs, &ft, &ft_bar, &mut grads, false);
+    }
+    // Reverse.
+    let mut p_bar: Vec<DMatrix<f64>> = vec![DMatrix::zeros(6, k); b];
     for it in (0..cfg.iterations).rev() {
         let mut fk_bar = vec![0f64; b * k];
         for p in 0..b {
