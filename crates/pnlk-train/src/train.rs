@@ -235,6 +235,17 @@ pub fn train_lk(
             "batch_size, epochs must be ≥ 1 and points ≥ 8".into(),
         ));
     }
+    for (name, w) in [
+        ("feature_weight", settings.feature_weight),
+        ("truth_feature_weight", settings.truth_feature_weight),
+        ("translation_weight", settings.translation_weight),
+    ] {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(TrainError::Settings(format!(
+                "{name} is {w}: a loss weight must be a finite number ≥ 0"
+            )));
+        }
+    }
     std::fs::create_dir_all(dir).map_err(TrainError::io(dir))?;
     let files = RunFiles::new(dir);
     let mut state = RunState::default();
@@ -434,5 +445,25 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("fused engine"), "{e}");
+    }
+
+    #[test]
+    fn a_negative_or_nan_loss_weight_is_refused_before_anything_is_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        for s in [
+            TrainLkSettings::new().with_truth_feature_weight(-1.0),
+            TrainLkSettings::new().with_feature_weight(f64::NAN),
+            TrainLkSettings::new().with_translation_weight(f64::INFINITY),
+        ] {
+            let e = train_lk(&s, &out, false, &Default::default(), |_| {})
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("weight") && e.contains("finite number ≥ 0"),
+                "{e}"
+            );
+        }
+        assert!(!out.exists(), "nothing written for refused settings");
     }
 }
