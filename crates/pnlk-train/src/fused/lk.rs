@@ -324,11 +324,15 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
         g_bar.push(t0.transpose() * est_bar * t1.transpose());
         estimates.push(Se3::from_matrix(&est).unwrap_or_else(|_| Se3::identity()));
     }
-    let feat_scale = if cfg.normalise_features {
-        cfg.feature_weight / (b * k) as f64
-    } else {
-        cfg.feature_weight
+    // A feature term's weight, as a mean over channels and pairs where asked.
+    let scaled = |w: f64| {
+        if cfg.normalise_features {
+            w / (b * k) as f64
+        } else {
+            w
+        }
     };
+    let feat_scale = scaled(cfg.feature_weight);
     let mut feat_loss = rs
         .last()
         .map(|r| r.iter().map(|v| v.norm_squared()).sum::<f64>() * feat_scale)
@@ -337,11 +341,7 @@ pub fn lk_step(mlp: &Mlp, pairs: &[TrainPair], cfg: &StepConfig) -> Result<StepO
     let mut f0_bar = vec![0f64; b * k];
     if cfg.truth_feature_weight > 0.0 {
         // The centred source at the truth: t0 · g · t1 = igt⁻¹.
-        let truth_scale = if cfg.normalise_features {
-            cfg.truth_feature_weight / (b * k) as f64
-        } else {
-            cfg.truth_feature_weight
-        };
+        let truth_scale = scaled(cfg.truth_feature_weight);
         let at_truth: Vec<Vec<[f32; 3]>> = (0..b)
             .map(|p| {
                 let g = translation(m0[p].map(|v| -v))
