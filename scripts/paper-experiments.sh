@@ -15,6 +15,7 @@ if [ -d "$data/modelnet" ]; then
 fi
 if [ -d "$data" ]; then
   "$pnlk" eval scans --out "$out/scans"
+  "$pnlk" eval scan-to-model --out "$out/scan-to-model"
 fi
 "$pnlk" eval cost --out "$out/cost"
 if [ -f runs/avg/best.safetensors ]; then

@@ -7,15 +7,24 @@ mod common;
 use common::{ok, pnlk, s};
 use std::path::Path;
 
+/// The rows of a CSV file after its header, each field unquoted (a quoted field may hold
+/// commas: "ICP scan-to-model, searched").
 fn csv_rows(p: &Path) -> Vec<Vec<String>> {
     std::fs::read_to_string(p)
         .unwrap()
         .lines()
         .skip(1)
         .map(|l| {
-            l.split(',')
-                .map(|c| c.trim_matches('"').to_string())
-                .collect()
+            let (mut fields, mut field, mut quoted) = (Vec::new(), String::new(), false);
+            for ch in l.chars() {
+                match ch {
+                    '"' => quoted = !quoted,
+                    ',' if !quoted => fields.push(std::mem::take(&mut field)),
+                    _ => field.push(ch),
+                }
+            }
+            fields.push(field);
+            fields
         })
         .collect()
 }
@@ -446,4 +455,146 @@ fn saved_pairs_are_the_registered_ones(dir: &Path) {
             "the sensor stands {off} from the scan"
         );
     }
+}
+
+/// `eval scan-to-model` on scans made here: two views of a chair cut by the paper's mean-depth
+/// model, each in a scanner frame whose origin is the sensor, turned 40° and 110° from the
+/// model's frame, listed in a `.conf` as the Stanford scans are.
+#[test]
+fn eval_scan_to_model_places_scans_of_known_pose_as_register_does() {
+    use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+    use pnlk_geom::{PointCloud, Se3, rng};
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = pnlk_data::procedural::Family::Chair.make(&mut rng(4));
+    let sample = |n, seed| {
+        mesh.sample_surface(n, &mut rng(seed))
+            .unwrap()
+            .without_normals()
+    };
+    let model = sample(6000, 5);
+    pnlk_io::save(&dir.path().join("model.ply"), &model).unwrap();
+    let centre = Vector3::from(model.centroid().unwrap());
+    let mut conf = String::from("camera 0 0 0 0 0 0 1\n");
+    let views = [
+        (
+            Vector3::new(1.0, 0.3, 0.2),
+            40.0,
+            Vector3::new(0.2, 0.9, 0.4),
+        ),
+        (
+            Vector3::new(-0.2, 0.5, 1.0),
+            110.0,
+            Vector3::new(-0.8, 0.3, 0.5),
+        ),
+    ];
+    let mut truths = Vec::new();
+    for (i, (axis, deg, look)) in views.into_iter().enumerate() {
+        let sensor: Vector3<f64> = centre + 2.5 * look.normalize();
+        let seen = pnlk_geom::partial::seen_from(
+            sample(2000, 10 + i as u64).points(),
+            [sensor[0], sensor[1], sensor[2]],
+        )
+        .unwrap();
+        let r =
+            Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), f64::to_radians(deg));
+        // Scan → model: the scanner frame's origin is where the sensor stood.
+        let pose = Se3::new(r.into_inner(), sensor);
+        let scan = PointCloud::new(seen).transformed(&pose.inverse());
+        let name = format!("scan{i}.ply");
+        pnlk_io::save(&dir.path().join(&name), &scan).unwrap();
+        // The Stanford convention: p_world = R(q)ᵀ·p_scan + t.
+        let q = UnitQuaternion::from_rotation_matrix(&r.transpose());
+        conf.push_str(&format!(
+            "bmesh {name} {} {} {} {} {} {} {}\n",
+            sensor[0], sensor[1], sensor[2], q.i, q.j, q.k, q.w
+        ));
+        truths.push(pose);
+    }
+    let conf_path = dir.path().join("views.conf");
+    std::fs::write(&conf_path, conf).unwrap();
+    let model_path = dir.path().join("model.ply");
+    // Without the model or the sensor a custom poses file is refused, before any work.
+    for (missing, says) in [
+        ("--onto", "--onto FILE is needed"),
+        ("--sensor", "--sensor X,Y,Z is needed"),
+    ] {
+        let mut args = vec![
+            "eval",
+            "scan-to-model",
+            "--out",
+            s(dir.path()),
+            "--conf",
+            s(&conf_path),
+        ];
+        if missing != "--onto" {
+            args.extend(["--onto", s(&model_path)]);
+        }
+        let o = pnlk(&args);
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says), "{err}");
+    }
+    let out = dir.path().join("s2m");
+    ok(&[
+        "eval",
+        "scan-to-model",
+        "--out",
+        s(&out),
+        "--conf",
+        s(&conf_path),
+        "--onto",
+        s(&model_path),
+        "--sensor",
+        "0,0,0",
+        "--visibility",
+        "mean-depth",
+        "--errors",
+        "30",
+        "--points",
+        "400",
+        "--seed",
+        "0",
+    ]);
+    assert!(out.join("report.md").is_file());
+    let rows = csv_rows(&out.join("trials.csv"));
+    // 2 scans × (the scanner frame + 1 error) × 4 methods.
+    assert_eq!(rows.len(), 16, "{rows:?}");
+    let scanner_start: f64 = rows.iter().find(|r| r[0] == "scan1.ply").unwrap()[3]
+        .parse()
+        .unwrap();
+    assert!((scanner_start - 110.0).abs() < 1e-6, "{scanner_start}");
+    for r in rows
+        .iter()
+        .filter(|r| r[1].starts_with("ICP scan-to-model, searched") || r[1].ends_with("+ ICP"))
+    {
+        assert_eq!(
+            r[8], "1",
+            "{} from {} ({}°) missed: {r:?}",
+            r[1], r[0], r[3]
+        );
+    }
+    // The PointNetLK row from the scanner frame is `register --scan` on the same files.
+    let json = ok(&[
+        "register",
+        s(&dir.path().join("scan0.ply")),
+        s(&model_path),
+        "--scan",
+        "--sensor",
+        "0,0,0",
+        "--visibility",
+        "mean-depth",
+        "--points",
+        "400",
+        "--seed",
+        "0",
+        "--json",
+    ]);
+    let estimate = pnlk_io::transform::parse_transform(json.as_bytes()).unwrap();
+    let e = pnlk_geom::metrics::rotation_error_deg(&estimate, &truths[0]);
+    let row = rows
+        .iter()
+        .find(|r| r[0] == "scan0.ply" && r[1] == "PointNetLK (partial) scan-to-model")
+        .unwrap();
+    let eval_e: f64 = row[6].parse().unwrap();
+    assert!((e - eval_e).abs() < 1e-6, "register {e}°, eval {eval_e}°");
 }

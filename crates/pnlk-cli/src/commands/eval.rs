@@ -28,6 +28,9 @@ pub enum Experiment {
     /// Real scans with ground-truth poses: every overlapping pair, from the truth plus an
     /// initial error.
     Scans(ScansArgs),
+    /// Real scans with ground-truth poses onto a whole model (`register --scan`): each scan
+    /// from its scanner frame and from the truth turned by an initial error.
+    ScanToModel(ScanToModelArgs),
     /// Partial views (the paper's Section 4.3): the part of a shape a sensor sees, moved by the
     /// initial angle, onto the whole shape; ICP and PointNetLK as two clouds and scan-to-model
     /// with visibility passes, for one or more models.
@@ -253,6 +256,49 @@ pub struct ScansArgs {
     trim: f64,
 }
 
+#[derive(clap::Args)]
+pub struct ScanToModelArgs {
+    #[command(flatten)]
+    common: Common,
+    #[command(flatten)]
+    models: ModelList,
+    /// A Stanford `.conf` poses file; its scans are read from beside it (default: the bunny
+    /// in ../shared/data).
+    #[arg(long, value_name = "FILE")]
+    conf: Option<PathBuf>,
+    /// The whole model, in the poses file's common frame: a mesh (its surface sampled at
+    /// 10 000 points) or a cloud (default with the bunny: its reconstruction
+    /// bun_zipper_res2.ply).
+    #[arg(long, value_name = "FILE")]
+    onto: Option<PathBuf>,
+    /// Where the sensor was in each scan's frame (default with the bunny: 0,0,1, the
+    /// Cyberware scanner looking along z; its distance is a guess).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    sensor: Option<Vec<f64>>,
+    /// Which model points the sensor sees: `surface` (real scans) or `mean-depth` (the
+    /// paper's cut).
+    #[arg(long, default_value = "surface", value_parser = spelled::<pnlk::scan::Visibility>())]
+    visibility: pnlk::scan::Visibility,
+    /// Initial rotation errors from the truth, degrees (besides the starts from the scanner
+    /// frames).
+    #[arg(long, value_delimiter = ',', default_value = "0,30,60,90")]
+    errors: Vec<f64>,
+    /// Trials per scan and error.
+    #[arg(long, default_value_t = 1)]
+    trials: usize,
+    /// The most visibility passes.
+    #[arg(long, default_value_t = 30)]
+    passes: usize,
+    /// Points of the scan and of the model's visible part per pass.
+    #[arg(long, default_value_t = 1000)]
+    points: usize,
+}
+
 pub fn run(e: Experiment) -> anyhow::Result<()> {
     let out = match &e {
         Experiment::Angle(a) => &a.common.out,
@@ -260,6 +306,7 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
         Experiment::Time(a) => &a.common.out,
         Experiment::Cost(a) => &a.common.out,
         Experiment::Scans(a) => &a.common.out,
+        Experiment::ScanToModel(a) => &a.common.out,
         Experiment::Partial(a) => &a.common.out,
         Experiment::Views(a) => &a.common.out,
     }
@@ -273,6 +320,7 @@ pub fn run(e: Experiment) -> anyhow::Result<()> {
         Experiment::Time(a) => time(a)?,
         Experiment::Cost(a) => cost(a)?,
         Experiment::Scans(a) => scans(a)?,
+        Experiment::ScanToModel(a) => scan_to_model(a)?,
         Experiment::Partial(a) => partial(a)?,
         Experiment::Views(a) => views(a)?,
     };
@@ -324,7 +372,8 @@ fn precise(name: String, net: &FusedPointNet) -> String {
 #[derive(clap::Args)]
 pub struct ModelList {
     /// Models (pnlk files, reference checkpoints, or `built-in` / `partial`), each a set of
-    /// PointNetLK rows; default: the built-in one (`eval partial`: both built-in ones).
+    /// PointNetLK rows; default: the built-in one (`eval partial`: both built-in ones; `eval
+    /// scan-to-model`: `partial`).
     #[arg(long = "model", value_name = "PATH")]
     models: Vec<PathBuf>,
     #[command(flatten)]
@@ -428,21 +477,7 @@ fn cost(a: CostArgs) -> anyhow::Result<EvalReport> {
 
 fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
     let c = &a.common;
-    let conf = match &a.conf {
-        Some(p) => p.clone(),
-        None => PathBuf::from("../shared/data/stanford_bunny/data/bun.conf"),
-    };
-    if !conf.is_file() {
-        let why = if a.conf.is_none() {
-            "the default, the bunny in ../shared/data, is absent here"
-        } else {
-            "no such file"
-        };
-        anyhow::bail!(
-            "{}: {why}; pass --conf FILE, a Stanford .conf with its scans beside it",
-            conf.display()
-        );
-    }
+    let conf = conf_or_bunny(a.conf.as_ref())?;
     let model = a.model.load()?;
     let net = a.model.net(&model.weights)?;
     let methods = methods(&a.methods, &net, &a.model.name(), c.lk.lk());
@@ -466,6 +501,113 @@ fn scans(a: ScansArgs) -> anyhow::Result<EvalReport> {
         &methods,
         &cfg,
         &c.info(precise(a.model.name(), &net)),
+        tick,
+    )?;
+    bar.finish_and_clear();
+    Ok(report)
+}
+
+/// The Stanford bunny's poses file in ../shared/data, the default of `eval scans` and
+/// `eval scan-to-model`.
+const BUNNY_CONF: &str = "../shared/data/stanford_bunny/data/bun.conf";
+
+/// The bunny's reconstruction beside [`BUNNY_CONF`], the default model of `eval
+/// scan-to-model`.
+const BUNNY_MODEL: &str = "../shared/data/stanford_bunny/reconstruction/bun_zipper_res2.ply";
+
+/// The poses file `given`, else [`BUNNY_CONF`]; an error that says which is absent.
+fn conf_or_bunny(given: Option<&PathBuf>) -> anyhow::Result<PathBuf> {
+    let conf = given.cloned().unwrap_or_else(|| PathBuf::from(BUNNY_CONF));
+    if !conf.is_file() {
+        let why = if given.is_none() {
+            "the default, the bunny in ../shared/data, is absent here"
+        } else {
+            "no such file"
+        };
+        anyhow::bail!(
+            "{}: {why}; pass --conf FILE, a Stanford .conf with its scans beside it",
+            conf.display()
+        );
+    }
+    Ok(conf)
+}
+
+fn scan_to_model(a: ScanToModelArgs) -> anyhow::Result<EvalReport> {
+    use pnlk_lab::eval::partial::PartialMethod;
+    use pnlk_lab::eval::scan_to_model::{ScanToModelConfig, report};
+    let c = &a.common;
+    let conf = conf_or_bunny(a.conf.as_ref())?;
+    let bunny = a.conf.is_none();
+    let onto = match (&a.onto, bunny) {
+        (Some(p), _) => p.clone(),
+        (None, true) => PathBuf::from(BUNNY_MODEL),
+        (None, false) => anyhow::bail!(
+            "--onto FILE is needed with --conf: the whole model (a mesh or a cloud) in the \
+             poses file's common frame"
+        ),
+    };
+    let sensor = match (&a.sensor, bunny) {
+        (Some(v), _) => v.clone(),
+        (None, true) => vec![0.0, 0.0, 1.0],
+        (None, false) => anyhow::bail!(
+            "--sensor X,Y,Z is needed with --conf: where the scanner was in each scan's frame \
+             (a depth camera's: 0,0,0)"
+        ),
+    };
+    let [x, y, z] = sensor[..] else {
+        anyhow::bail!("--sensor takes three numbers X,Y,Z (got {})", sensor.len());
+    };
+    let loaded = pnlk_io::load(&onto).map_err(|e| anyhow::anyhow!("the model: {e}"))?;
+    let model = pnlk::scan::model_cloud(&loaded, c.seed)
+        .map_err(|e| anyhow::anyhow!("the model {}: {e}", onto.display()))?;
+    let scans = pnlk_lab::eval::scans::read_conf_scans(&conf)?;
+    let for_scans = a.models.precision.for_scans()?;
+    let nets: Vec<(String, FusedPointNet)> =
+        load_models_or(&a.models, &[pnlk::builtin::PARTIAL_NAME])?
+            .into_iter()
+            .map(|(name, _, net)| (name, net.with_precision(for_scans)))
+            .collect();
+    let lk = c.lk.lk();
+    let mut methods = vec![
+        (
+            "ICP scan-to-model".to_string(),
+            PartialMethod::ScanIcp(pnlk::search::SearchMode::Off),
+        ),
+        (
+            "ICP scan-to-model, searched".to_string(),
+            PartialMethod::ScanIcp(pnlk::search::SearchMode::Auto),
+        ),
+    ];
+    for (name, net) in &nets {
+        methods.push((
+            format!("PointNetLK ({name}) scan-to-model"),
+            PartialMethod::ScanLk(net, lk, false),
+        ));
+        methods.push((
+            format!("PointNetLK ({name}) scan-to-model + ICP"),
+            PartialMethod::ScanLk(net, lk, true),
+        ));
+    }
+    let cfg = ScanToModelConfig {
+        errors_deg: a.errors.clone(),
+        trials: a.trials,
+        sensor: [x, y, z],
+        visibility: a.visibility,
+        passes: a.passes,
+        points: pnlk::scan::points_per_pass(a.points),
+        seed: c.seed,
+    };
+    let names: Vec<String> = nets
+        .iter()
+        .map(|(n, net)| precise(n.clone(), net))
+        .collect();
+    let (bar, tick) = progress::counter("scans");
+    let report = report(
+        (&scans, &conf.display().to_string()),
+        (&model, &onto.display().to_string()),
+        &methods,
+        &cfg,
+        &c.info(names.join(", ")),
         tick,
     )?;
     bar.finish_and_clear();

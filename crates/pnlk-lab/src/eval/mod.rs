@@ -5,6 +5,7 @@
 //! - [`time`]: registration time against the number of points, with fitted log-log slopes.
 //! - [`cost`]: the feature residual and the ICP cost against a rotation about z.
 //! - [`scans`]: real scans with ground-truth poses.
+//! - [`scan_to_model`]: real scans with ground-truth poses onto a whole model.
 //! - [`partial`]: a partial view onto the whole shape (the paper's Section 4.3).
 //! - [`views`]: two partial views of one shape, scan to scan.
 
@@ -13,6 +14,7 @@ pub mod cost;
 pub mod methods;
 pub mod output;
 pub mod partial;
+pub mod scan_to_model;
 pub mod scans;
 pub mod symmetry;
 pub mod time;

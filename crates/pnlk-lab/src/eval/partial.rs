@@ -86,21 +86,15 @@ impl PartialMethod<'_> {
     /// scan-to-model row starts from the result of the unrefined row of the same model and
     /// loop on this pair where that ran (`coarse` holds them), as `register --scan --refine
     /// icp` would, so PointNetLK runs once for both and its time counts in both.
-    fn run(
+    /// `opts` are the scan-to-model settings (the sensor among them); the two-cloud methods
+    /// ignore them.
+    pub(crate) fn run(
         &self,
         (scan, model): (&PointCloud, &PointCloud),
-        sensor: [f64; 3],
-        cfg: &PartialConfig,
+        opts: &ScanOptions,
         coarse: &mut Vec<Coarse>,
     ) -> Result<(Se3, Duration), LabError> {
-        let opts = ScanOptions {
-            sensor,
-            passes: cfg.passes,
-            points: cfg.points,
-            // The scans are cut by the paper's model: the loop is told so.
-            visibility: Visibility::MeanDepth,
-            ..ScanOptions::default()
-        };
+        let opts = *opts;
         let none = Duration::ZERO;
         Ok(match *self {
             PartialMethod::Icp => {
@@ -159,7 +153,7 @@ impl PartialMethod<'_> {
 }
 
 /// A scan-to-model PointNetLK result on the current pair, for the refined row to start from.
-struct Coarse {
+pub(crate) struct Coarse {
     /// The network's address: the same model.
     net: usize,
     lk: LkConfig,
@@ -287,12 +281,19 @@ pub fn report(
                     pair_files.push((format!("pairs/{}", row.model), ply(&model)));
                     pair_rows.push(row);
                 }
+                let opts = ScanOptions {
+                    sensor: sensor_seen,
+                    passes: cfg.passes,
+                    points: cfg.points,
+                    // The scans are cut by the paper's model: the loop is told so.
+                    visibility: Visibility::MeanDepth,
+                    ..ScanOptions::default()
+                };
                 let scorer = pnlk::fit::FitScorer::new(&scan, &model, 0)?;
                 let mut coarse = Vec::new();
                 for (name, m) in methods {
                     let start = Instant::now();
-                    let (estimate, reused) =
-                        m.run((&scan, &model), sensor_seen, cfg, &mut coarse)?;
+                    let (estimate, reused) = m.run((&scan, &model), &opts, &mut coarse)?;
                     let seconds = (start.elapsed() + reused).as_secs_f64();
                     let add_s = object_add_s(&model, dense, &estimate, &igt.inverse())?;
                     trials.push(Trial {
