@@ -568,25 +568,9 @@ fn scan_to_model(a: ScanToModelArgs) -> anyhow::Result<EvalReport> {
             .map(|(name, _, net)| (name, net.with_precision(for_scans)))
             .collect();
     let lk = c.lk.lk();
-    let mut methods = vec![
-        (
-            "ICP scan-to-model".to_string(),
-            PartialMethod::ScanIcp(pnlk::search::SearchMode::Off),
-        ),
-        (
-            "ICP scan-to-model, searched".to_string(),
-            PartialMethod::ScanIcp(pnlk::search::SearchMode::Auto),
-        ),
-    ];
+    let mut methods = PartialMethod::scan_icp_rows();
     for (name, net) in &nets {
-        methods.push((
-            format!("PointNetLK ({name}) scan-to-model"),
-            PartialMethod::ScanLk(net, lk, false),
-        ));
-        methods.push((
-            format!("PointNetLK ({name}) scan-to-model + ICP"),
-            PartialMethod::ScanLk(net, lk, true),
-        ));
+        methods.extend(PartialMethod::scan_lk_rows(name, net, lk));
     }
     let cfg = ScanToModelConfig {
         errors_deg: a.errors.clone(),
@@ -661,27 +645,11 @@ fn partial(a: PartialArgs) -> anyhow::Result<EvalReport> {
         })
         .collect();
     let lk = c.lk.lk();
-    let mut methods = vec![
-        ("ICP point-to-plane".to_string(), PartialMethod::Icp),
-        (
-            "ICP scan-to-model".to_string(),
-            PartialMethod::ScanIcp(pnlk::search::SearchMode::Off),
-        ),
-        (
-            "ICP scan-to-model, searched".to_string(),
-            PartialMethod::ScanIcp(pnlk::search::SearchMode::Auto),
-        ),
-    ];
+    let mut methods = vec![("ICP point-to-plane".to_string(), PartialMethod::Icp)];
+    methods.extend(PartialMethod::scan_icp_rows());
     for (name, net, scans) in &nets {
         methods.push((format!("PointNetLK ({name})"), PartialMethod::Lk(net, lk)));
-        methods.push((
-            format!("PointNetLK ({name}) scan-to-model"),
-            PartialMethod::ScanLk(scans, lk, false),
-        ));
-        methods.push((
-            format!("PointNetLK ({name}) scan-to-model + ICP"),
-            PartialMethod::ScanLk(scans, lk, true),
-        ));
+        methods.extend(PartialMethod::scan_lk_rows(name, scans, lk));
     }
     let groups = angle::groups(&a.data.data, a.data.shapes, c.seed)?;
     let cfg = PartialConfig {

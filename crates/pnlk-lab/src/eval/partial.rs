@@ -71,6 +71,38 @@ pub enum PartialMethod<'a> {
     ScanLk(&'a dyn FeatureExtractor, LkConfig, bool),
 }
 
+impl<'a> PartialMethod<'a> {
+    /// The scan-to-model ICP rows, named: alone, and searched.
+    pub fn scan_icp_rows() -> Vec<(String, PartialMethod<'a>)> {
+        vec![
+            ("ICP scan-to-model".into(), Self::ScanIcp(SearchMode::Off)),
+            (
+                "ICP scan-to-model, searched".into(),
+                Self::ScanIcp(SearchMode::Auto),
+            ),
+        ]
+    }
+
+    /// The scan-to-model PointNetLK rows of the model `name`, named: alone, and with
+    /// `--refine icp`.
+    pub fn scan_lk_rows(
+        name: &str,
+        net: &'a dyn FeatureExtractor,
+        lk: LkConfig,
+    ) -> Vec<(String, PartialMethod<'a>)> {
+        vec![
+            (
+                format!("PointNetLK ({name}) scan-to-model"),
+                Self::ScanLk(net, lk, false),
+            ),
+            (
+                format!("PointNetLK ({name}) scan-to-model + ICP"),
+                Self::ScanLk(net, lk, true),
+            ),
+        ]
+    }
+}
+
 /// ICP's settings in this experiment: point-to-plane, trimmed for the partial overlap.
 fn icp_config(max_iterations: usize) -> IcpConfig {
     IcpConfig {
