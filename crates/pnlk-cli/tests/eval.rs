@@ -555,7 +555,13 @@ fn eval_scan_to_model_places_scans_of_known_pose_as_register_does() {
         "--seed",
         "0",
     ]);
-    assert!(out.join("report.md").is_file());
+    for f in [
+        "report.md",
+        "rotation-error-from-the-scanner-frames.png",
+        "success-all-scans-from-the-truth-turned-by-the-error-resample.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
     let rows = csv_rows(&out.join("trials.csv"));
     // 2 scans × (the scanner frame + 1 error) × 4 methods.
     assert_eq!(rows.len(), 16, "{rows:?}");

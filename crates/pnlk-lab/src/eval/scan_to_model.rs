@@ -9,6 +9,7 @@ use super::partial::PartialMethod;
 use super::scans::Scan;
 use super::{Protocol, RunInfo, Trial};
 use crate::LabError;
+use crate::plot::{Chart, Series};
 use nalgebra::Vector3;
 use pnlk::scan::{ScanOptions, Visibility};
 use pnlk_geom::metrics::rotation_error_deg;
@@ -225,6 +226,37 @@ fn scanner_table(trials: &[Trial], scans: &[Scan], thresholds: (f64, f64)) -> St
     s
 }
 
+/// Each method's rotation error from the scanner frames against the scan's start, log scale
+/// (errors under 0.01° drawn at 0.01°), with the success threshold.
+fn scanner_chart(trials: &[Trial], threshold_deg: f64) -> Chart {
+    let methods = super::output::distinct(trials.iter().map(|t| t.method.clone()));
+    let series = methods
+        .iter()
+        .map(|m| {
+            let mut points: Vec<(f64, f64)> = trials
+                .iter()
+                .filter(|t| &t.method == m)
+                .map(|t| (t.angle_deg, t.error().rotation_deg.max(0.01)))
+                .collect();
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series {
+                name: m.clone(),
+                points,
+                dashed: !m.contains("PointNetLK"),
+            }
+        })
+        .collect();
+    Chart {
+        title: "From the scanner frames: each scan's rotation error".into(),
+        x_label: "the scan's start: its recorded rotation (degrees)".into(),
+        y_label: "rotation error (degrees)".into(),
+        series,
+        log_y: true,
+        h_line: Some((threshold_deg, format!("{threshold_deg}°"))),
+        ..Default::default()
+    }
+}
+
 /// The report: the starts from the scanner frames scan by scan, and success against the
 /// initial error from the truth over all scans (charted).
 pub fn report(
@@ -264,6 +296,10 @@ with `--refine icp`. PointNetLK's loop: {}.",
         cfg.points,
         info.lk.describe()
     );
+    grid.charts.push((
+        "rotation-error-from-the-scanner-frames".into(),
+        scanner_chart(&scanner, info.thresholds.0),
+    ));
     grid.cells
         .extend(super::summarise(&scanner, info.thresholds));
     grid.trials.extend(scanner);
