@@ -12,6 +12,11 @@ data=../shared/data
 "$pnlk" eval angle --out "$out/angle-procedural"
 if [ -d "$data/modelnet" ]; then
   "$pnlk" eval angle --data "modelnet40=$data/modelnet" --out "$out/angle-modelnet"
+  # Section 4.3, partial views (both built-in models; about 9 minutes on 2 cores).
+  "$pnlk" eval partial --trials 20 --shapes 2 --data procedural "modelnet40=$data/modelnet" \
+    --out "$out/partial"
+else
+  "$pnlk" eval partial --trials 20 --shapes 2 --out "$out/partial"
 fi
 if [ -d "$data" ]; then
   "$pnlk" eval scans --out "$out/scans"
