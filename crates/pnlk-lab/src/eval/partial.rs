@@ -126,7 +126,6 @@ impl PartialMethod<'_> {
         opts: &ScanOptions,
         coarse: &mut Vec<Coarse>,
     ) -> Result<(Se3, Duration), LabError> {
-        let opts = *opts;
         let none = Duration::ZERO;
         Ok(match *self {
             PartialMethod::Icp => {
@@ -134,7 +133,12 @@ impl PartialMethod<'_> {
                 (icp(scan, model, &init, &icp_config(50))?.transform, none)
             }
             PartialMethod::ScanIcp(search) => {
-                let r = icp_scan(scan, model, &icp_config(3), &ScanOptions { search, ..opts })?;
+                let r = icp_scan(
+                    scan,
+                    model,
+                    &icp_config(3),
+                    &ScanOptions { search, ..*opts },
+                )?;
                 (r.transform, none)
             }
             PartialMethod::Lk(net, lk) => {
@@ -161,7 +165,7 @@ impl PartialMethod<'_> {
                     Some(c) => (c.result.clone(), c.took),
                     None => {
                         let start = Instant::now();
-                        let result = register_scan(net, scan, model, (&lk, 1), &opts)?;
+                        let result = register_scan(net, scan, model, (&lk, 1), opts)?;
                         let took = start.elapsed();
                         coarse.push(Coarse {
                             net: key,
@@ -174,7 +178,7 @@ impl PartialMethod<'_> {
                 };
                 if refine {
                     let refined =
-                        pnlk::scan::refine_scan(scan, model, &result, &icp_config(3), &opts)?;
+                        pnlk::scan::refine_scan(scan, model, &result, &icp_config(3), opts)?;
                     (refined.transform, reused)
                 } else {
                     (result.transform, reused)

@@ -12,7 +12,7 @@ use crate::LabError;
 use crate::plot::{Chart, Series};
 use nalgebra::Vector3;
 use pnlk::scan::{ScanOptions, Visibility};
-use pnlk_geom::metrics::rotation_error_deg;
+use pnlk_geom::metrics::{PoseError, rotation_error_deg};
 use pnlk_geom::perturb::TestPerturbation;
 use pnlk_geom::{PointCloud, Se3, rng};
 use std::fmt::Write;
@@ -170,15 +170,18 @@ pub fn run(
     Ok(trials)
 }
 
-/// The table of the starts from the scanner frames: per scan its start and each method's
-/// errors, then how many each method placed and its worst and median rotation error.
+/// The table of the starts from the scanner frames (`trials` holds only those): per scan its
+/// start and each method's errors, then how many each method placed and its worst and median
+/// rotation error.
 fn scanner_table(trials: &[Trial], scans: &[Scan], thresholds: (f64, f64)) -> String {
     let methods = super::output::distinct(trials.iter().map(|t| t.method.clone()));
-    let from_scanner = |name: &str, m: &str| {
+    let error = |scan: &Scan, m: &str| {
         trials
             .iter()
-            .find(|t| t.group == name && t.method == m && t.group != FROM_TRUTH)
+            .find(|t| t.group == scan.name && t.method == m)
+            .map(Trial::error)
     };
+    let placed = |e: &PoseError| e.within(thresholds.0, thresholds.1);
     let mut s = format!("| scan (start) | {} |\n|---|", methods.join(" | "));
     s.push_str(&"---|".repeat(methods.len()));
     s.push('\n');
@@ -186,39 +189,26 @@ fn scanner_table(trials: &[Trial], scans: &[Scan], thresholds: (f64, f64)) -> St
         let cells: Vec<String> = methods
             .iter()
             .map(|m| {
-                from_scanner(&scan.name, m).map_or("–".into(), |t| {
-                    let e = t.error();
-                    let mark = if e.within(thresholds.0, thresholds.1) {
-                        ""
-                    } else {
-                        " ✗"
-                    };
+                error(scan, m).map_or("–".into(), |e| {
+                    let mark = if placed(&e) { "" } else { " ✗" };
                     format!("{:.2}° / {:.4}{mark}", e.rotation_deg, e.translation)
                 })
             })
             .collect();
-        let start = from_scanner(&scan.name, &methods[0]).map_or(0.0, |t| t.angle_deg);
+        let start = rotation_error_deg(&Se3::identity(), &scan.pose);
         let _ = writeln!(s, "| {} ({start:.0}°) | {} |", scan.name, cells.join(" | "));
     }
     let summary: Vec<String> = methods
         .iter()
         .map(|m| {
-            let mut rot: Vec<f64> = scans
-                .iter()
-                .filter_map(|scan| from_scanner(&scan.name, m))
-                .map(|t| t.error().rotation_deg)
-                .collect();
-            let placed = scans
-                .iter()
-                .filter_map(|scan| from_scanner(&scan.name, m))
-                .filter(|t| t.error().within(thresholds.0, thresholds.1))
-                .count();
-            rot.sort_by(f64::total_cmp);
-            let median = pnlk_geom::metrics::median(&rot);
+            let errors: Vec<PoseError> = scans.iter().filter_map(|scan| error(scan, m)).collect();
+            let rot: Vec<f64> = errors.iter().map(|e| e.rotation_deg).collect();
             format!(
-                "{placed} of {}; worst {:.2}°, median {median:.2}°",
-                rot.len(),
-                rot.last().copied().unwrap_or(f64::NAN)
+                "{} of {}; worst {:.2}°, median {:.2}°",
+                errors.iter().filter(|e| placed(e)).count(),
+                errors.len(),
+                rot.iter().copied().fold(f64::NAN, f64::max),
+                pnlk_geom::metrics::median(&rot)
             )
         })
         .collect();
